@@ -1,0 +1,3 @@
+from dnpr.cli import main
+
+main()

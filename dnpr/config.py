@@ -1,0 +1,328 @@
+"""Frozen configuration dataclasses, loaded from ``configs/*.yaml``.
+
+Every tunable number of the project lives here exactly once: randomization ranges (paper
+Table I), reward weights (Table III), physics and control settings, PPO hyper-parameters.
+Configs are frozen and hashable, so they can be static arguments of ``jax.jit``.
+
+``load_config(path, overrides)`` reads YAML, applies ``key=value`` overrides with dotted
+names (``ppo.learning_rate=3e-4``) and rejects unknown keys and inconsistent values with a
+message that names the field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Mapping, Sequence
+
+import yaml
+
+Range = tuple[float, float]
+
+
+@dataclasses.dataclass(frozen=True)
+class RandomizationConfig:
+    """Per-episode sampling ranges (paper Table I); all uniform."""
+
+    size: Range = (0.05, 0.15)
+    """Box width/length/height [m], each drawn independently."""
+    mass: Range = (0.05, 0.5)
+    """Box mass [kg]."""
+    friction: Range = (0.1, 1.0)
+    """Object/tray friction; one coefficient used as both mu_s and mu_k."""
+    restitution: Range = (0.0, 1.0)
+    """Object/tray coefficient of restitution, mapped to MuJoCo solref."""
+    q5: Range = (0.0, math.pi / 2)
+    """Initial wrist-2 (fifth joint) angle [rad]: yaws the horizontal tray."""
+
+
+@dataclasses.dataclass(frozen=True)
+class RewardConfig:
+    """Reward weights (paper Table III) and success-kernel constants."""
+
+    live: float = 1.0
+    """Constant survival reward r_L."""
+    ori: float = 1.0
+    """Orientation reward r_Ori = trace(R_O^T R_goal), in [-1, 3]."""
+    rot: float = 1.0
+    """Rotation-direction reward r_Rot = sum_i (R_t[:, i] x R_{t-1}[:, i]) . U."""
+    pos: float = 1.0
+    """EE/object XY distance penalty r_p = -||p_O - p_EE||_xy."""
+    success: float = 50.0
+    """Sparse success reward alpha * K(3 - r_Ori) * K(d_p)."""
+    joint_pos: float = 1.0
+    """Penalty -||q - q0|| (scaled by the mean success)."""
+    joint_vel: float = 0.1
+    """Penalty -||qd|| (Table III's r_qdot, scaled by the mean success)."""
+    action: float = 1.0
+    """Penalty -||a|| (scaled by the mean success)."""
+    action_rate: float = 1.0
+    """Penalty -||a - a_prev|| (scaled by the mean success)."""
+    kernel_a: float = 10.0
+    """Logistic kernel K(x) = 1 / (exp(a x) + b + exp(-a x)): sharpness a."""
+    kernel_b: float = 2.0
+    """Logistic kernel offset b (K(0) = 1 / (2 + b))."""
+    ori_threshold: float = 2.0
+    """Success needs r_Ori above this (trace 2.0 = 60 degrees)."""
+    dist_threshold: float = 0.1
+    """Success needs the EE/object distance d_p below this [m]."""
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    """The reorientation MDP: control, physics and episode settings."""
+
+    ctrl_dt: float = 0.05
+    """Policy period [s] (20 Hz); eq. (1) integrates over this."""
+    substeps: int = 6
+    """Physics steps per policy step (6 -> 120 Hz physics, as the paper)."""
+    episode_length: int = 100
+    """Steps before truncation (100 x 50 ms = 5 s)."""
+    action_scale: float = 40.0
+    """Joint acceleration [rad/s^2] of a unit action."""
+    max_jerk_step: float = 10.0
+    """Largest change of joint acceleration per policy step [rad/s^2] (paper: 10)."""
+    solver_iterations: int = 6
+    """MJX Newton iterations (capped: a batched while-loop waits for its slowest env; 4 lets
+    a box on a tilted tray slide where friction should hold it, 6 matches 20)."""
+    ls_iterations: int = 6
+    """MJX line-search iterations."""
+    cone: str = "pyramidal"
+    """Friction cone: 'pyramidal' or 'elliptic'."""
+    contact_timeconst: float = 0.02
+    """Box/tray contact time constant [s]; sets stiffness 1/tc^2 (solref is negative)."""
+    kp: tuple[float, ...] = (6000.0, 6000.0, 6000.0, 6000.0, 6000.0, 6000.0)
+    """Joint PD stiffness [Nm/rad] (the authors' IsaacLab draft: 6000)."""
+    kd: tuple[float, ...] = (250.0, 250.0, 250.0, 250.0, 250.0, 250.0)
+    """Joint PD damping [Nm s/rad] (the authors' IsaacLab draft: 250)."""
+    gravity_compensation: bool = True
+    """Compensate arm gravity in the actuators, as the UR controller does."""
+    drop_height: float = 1.0
+    """Early termination when |z_EE - z_O| exceeds this [m]."""
+    randomization: RandomizationConfig = RandomizationConfig()
+    reward: RewardConfig = RewardConfig()
+
+    @property
+    def physics_dt(self) -> float:
+        return self.ctrl_dt / self.substeps
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOConfig:
+    """Clipped PPO (RL-Games style) hyper-parameters."""
+
+    actor_hidden: tuple[int, ...] = (512, 256, 128)
+    """Actor MLP hidden layer sizes."""
+    critic_hidden: tuple[int, ...] = (512, 256, 128)
+    """Critic MLP hidden layer sizes."""
+    activation: str = "elu"
+    """Hidden activation: 'elu', 'gelu', 'relu', 'tanh' or 'silu'."""
+    init_log_std: float = 0.0
+    """Initial state-independent log standard deviation of the actions."""
+    learning_rate: float = 1e-3
+    """Initial Adam learning rate."""
+    lr_schedule: str = "adaptive"
+    """'adaptive' (KL-driven, RL-Games) or 'fixed' (constant) or 'linear' (decay to 0)."""
+    kl_threshold: float = 0.008
+    """Adaptive schedule: KL target; lr /1.5 above 2x, x1.5 below 0.5x."""
+    min_lr: float = 1e-6
+    """Adaptive schedule lower bound."""
+    max_lr: float = 1e-2
+    """Adaptive schedule upper bound."""
+    gamma: float = 0.99
+    """Discount."""
+    gae_lambda: float = 0.95
+    """GAE lambda."""
+    clip_eps: float = 0.2
+    """Surrogate and value clipping range."""
+    value_coef: float = 2.0
+    """Value-loss coefficient (RL-Games critic_coef)."""
+    entropy_coef: float = 0.0
+    """Entropy bonus coefficient."""
+    bounds_coef: float = 1e-3
+    """Bounds loss on the action mean beyond +-bound."""
+    bounds: float = 1.1
+    """Soft bound of the action mean for the bounds loss."""
+    max_grad_norm: float = 1.0
+    """Global-norm gradient clipping."""
+    horizon: int = 32
+    """Rollout steps per env per update."""
+    num_epochs: int = 5
+    """Passes over the batch per update."""
+    num_minibatches: int = 4
+    """Minibatches per epoch."""
+    normalize_advantages: bool = True
+    """Normalize advantages per minibatch."""
+    normalize_values: bool = True
+    """Running mean/std normalization of the value target."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """A training run: env, PPO and driver settings."""
+
+    name: str = "run"
+    """Run name (directory under runs/ by default)."""
+    seed: int = 0
+    """Root PRNG seed."""
+    num_envs: int = 4096
+    """Parallel environments (divisible by the device count)."""
+    num_updates: int = 1000
+    """PPO updates in total."""
+    updates_per_chunk: int = 10
+    """Updates per jitted chunk between logs/checkpoints."""
+    checkpoint_every: int = 50
+    """Updates between checkpoints."""
+    keep_checkpoints: int = 3
+    """Checkpoints kept by the orbax manager."""
+    reg_success_scale: bool = True
+    """Scale regularization penalties by the running mean success reward (paper III-A-4)."""
+    env: EnvConfig = EnvConfig()
+    ppo: PPOConfig = PPOConfig()
+
+    @property
+    def batch_size(self) -> int:
+        return self.num_envs * self.ppo.horizon
+
+    @property
+    def minibatch_size(self) -> int:
+        return self.batch_size // self.ppo.num_minibatches
+
+
+class ConfigError(ValueError):
+    """A config file or override names an unknown field or holds an inconsistent value."""
+
+
+def _convert(value: Any, target: Any, path: str) -> Any:
+    """Coerce a YAML value to the type of the default ``target``."""
+    if dataclasses.is_dataclass(target):
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{path}: expected a mapping, got {value!r}")
+        return _from_dict(type(target), value, path + ".")
+    if isinstance(target, tuple):
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{path}: expected a list, got {value!r}")
+        if target and isinstance(target[0], float):
+            return tuple(float(v) for v in value)
+        if target and isinstance(target[0], int):
+            return tuple(int(v) for v in value)
+        return tuple(value)
+    if isinstance(target, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(f"{path}: expected true/false, got {value!r}")
+        return value
+    if isinstance(target, int):
+        if isinstance(value, bool) or float(value) != int(float(value)):
+            raise ConfigError(f"{path}: expected an integer, got {value!r}")
+        return int(float(value))
+    if isinstance(target, float):
+        try:
+            return float(value)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{path}: expected a number, got {value!r}") from None
+    if isinstance(target, str):
+        return str(value)
+    return value
+
+
+def _from_dict(cls, data: Mapping[str, Any], prefix: str = ""):
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    default = cls()
+    kwargs = {}
+    for key, value in data.items():
+        if key not in fields:
+            raise ConfigError(
+                f"unknown config key '{prefix}{key}' (valid: {', '.join(sorted(fields))})"
+            )
+        kwargs[key] = _convert(value, getattr(default, key), prefix + key)
+    return cls(**kwargs)
+
+
+def _parse_override(text: str) -> tuple[list[str], Any]:
+    if "=" not in text:
+        raise ConfigError(f"override '{text}' is not of the form key=value")
+    key, raw = text.split("=", 1)
+    return key.strip().split("."), yaml.safe_load(raw)
+
+
+def _nested_set(data: dict, keys: Sequence[str], value: Any) -> None:
+    for k in keys[:-1]:
+        data = data.setdefault(k, {})
+        if not isinstance(data, dict):
+            raise ConfigError(f"override path '{'.'.join(keys)}' crosses a non-mapping")
+    data[keys[-1]] = value
+
+
+def validate(cfg: TrainConfig, num_devices: int = 1) -> TrainConfig:
+    """Check cross-field consistency; raise ConfigError naming the field."""
+    r = cfg.env.randomization
+    for name in ("size", "mass", "friction", "restitution", "q5"):
+        lo, hi = getattr(r, name)
+        if not lo <= hi:
+            raise ConfigError(f"env.randomization.{name}: range ({lo}, {hi}) is inverted")
+    if r.size[0] <= 0 or r.mass[0] <= 0:
+        raise ConfigError("env.randomization.size/mass must be positive")
+    if r.friction[0] < 0 or not 0.0 <= r.restitution[0] <= r.restitution[1] <= 1.0:
+        raise ConfigError("env.randomization: friction >= 0 and restitution within [0, 1]")
+    if cfg.env.substeps < 1 or cfg.env.episode_length < 1:
+        raise ConfigError("env.substeps and env.episode_length must be >= 1")
+    if len(cfg.env.kp) != 6 or len(cfg.env.kd) != 6:
+        raise ConfigError("env.kp and env.kd need 6 values, one per joint")
+    if cfg.env.cone not in ("pyramidal", "elliptic"):
+        raise ConfigError(f"env.cone: '{cfg.env.cone}' is not 'pyramidal' or 'elliptic'")
+    if cfg.num_envs % num_devices:
+        raise ConfigError(
+            f"num_envs: {cfg.num_envs} is not divisible by the {num_devices} devices"
+        )
+    if cfg.batch_size % cfg.ppo.num_minibatches:
+        raise ConfigError(
+            f"ppo.num_minibatches: {cfg.ppo.num_minibatches} does not divide the batch "
+            f"num_envs*horizon = {cfg.batch_size}"
+        )
+    if cfg.ppo.lr_schedule not in ("adaptive", "fixed", "linear"):
+        raise ConfigError(f"ppo.lr_schedule: unknown schedule '{cfg.ppo.lr_schedule}'")
+    if cfg.num_updates % cfg.updates_per_chunk:
+        raise ConfigError(
+            f"updates_per_chunk: {cfg.updates_per_chunk} does not divide "
+            f"num_updates {cfg.num_updates}"
+        )
+    return cfg
+
+
+def from_dict(data: Mapping[str, Any], overrides: Sequence[str] = ()) -> TrainConfig:
+    """Build a validated TrainConfig from a nested mapping plus ``key=value`` overrides."""
+    data = _deep_copy(dict(data or {}))
+    for text in overrides:
+        keys, value = _parse_override(text)
+        _nested_set(data, keys, value)
+    return validate(_from_dict(TrainConfig, data))
+
+
+def load_config(path: str | None = None, overrides: Sequence[str] = ()) -> TrainConfig:
+    """Load ``path`` (YAML) with overrides; ``None`` gives the defaults."""
+    data: dict = {}
+    if path is not None:
+        with open(path) as f:
+            data = yaml.safe_load(f) or {}
+        if not isinstance(data, dict):
+            raise ConfigError(f"{path}: top level must be a mapping")
+    return from_dict(data, overrides)
+
+
+def to_dict(cfg) -> dict:
+    """Plain nested dict (tuples as lists), the inverse of ``from_dict``."""
+
+    def conv(v):
+        if isinstance(v, tuple):
+            return [conv(x) for x in v]
+        if isinstance(v, dict):
+            return {k: conv(x) for k, x in v.items()}
+        return v
+
+    return conv(dataclasses.asdict(cfg))
+
+
+def _deep_copy(d):
+    if isinstance(d, dict):
+        return {k: _deep_copy(v) for k, v in d.items()}
+    return d

@@ -1,0 +1,228 @@
+"""The simulated scene in MJX: per-object model fields, initial state, PD-tracked stepping.
+
+Everything here is a pure function of (model, params, data); the env and the planner's
+open-loop simulator share it. Per-env randomization is a vmap over ``ObjectParams``: each
+env's ``mjx.Model`` differs only in the box/tray fields that ``apply_params`` writes.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from flax import struct
+from mujoco import mjx
+
+from dnpr import control
+from dnpr.config import EnvConfig
+from dnpr.envs import ur5e
+
+ARM_DOF = 6
+BOX_QPOS = slice(6, 13)  # box free joint: position (3), quaternion (4)
+BOX_QVEL = slice(6, 12)
+
+
+@struct.dataclass
+class ObjectParams:
+    """One object model and episode set-up (leading batch axes allowed).
+
+    size: [3] box width/length/height [m] (full edges, along world x/y/z at the start).
+    mass: [] kg.  friction: [] object/tray coefficient (mu_s = mu_k).
+    restitution: [] in [0, 1].  q5: [] initial wrist-2 angle [rad].  target: [] int32.
+    placement: [2] offset of the box centre on the tray, tray frame x/y [m].
+    com_offset: [3] centre of mass from the box centroid, box frame [m].
+    """
+
+    size: jax.Array
+    mass: jax.Array
+    friction: jax.Array
+    restitution: jax.Array
+    q5: jax.Array
+    target: jax.Array
+    placement: jax.Array
+    com_offset: jax.Array
+
+
+def make_params(size, mass, friction, restitution, q5=0.0, target=0, placement=(0.0, 0.0),
+                com_offset=(0.0, 0.0, 0.0)) -> ObjectParams:
+    f = lambda x: jnp.asarray(x, jnp.float32)
+    return ObjectParams(f(size), f(mass), f(friction), f(restitution), f(q5),
+                        jnp.asarray(target, jnp.int32), f(placement), f(com_offset))
+
+
+def sample_params(key, cfg: EnvConfig) -> ObjectParams:
+    """Draw one object and episode set-up from the Table I ranges of ``cfg``."""
+    r = cfg.randomization
+    k = jax.random.split(key, 6)
+    u = lambda kk, rng, shape=(): jax.random.uniform(kk, shape, minval=rng[0], maxval=rng[1])
+    return ObjectParams(
+        size=u(k[0], r.size, (3,)),
+        mass=u(k[1], r.mass),
+        friction=u(k[2], r.friction),
+        restitution=u(k[3], r.restitution),
+        q5=u(k[4], r.q5),
+        target=jax.random.randint(k[5], (), 0, 6),
+        placement=jnp.zeros(2),
+        com_offset=jnp.zeros(3),
+    )
+
+
+def restitution_to_damping_ratio(e):
+    """Coefficient of restitution -> damping ratio of the contact spring-damper.
+
+    A linear spring-damper with damping ratio z rebounds with e = exp(-z pi / sqrt(1 - z^2));
+    inverted: z = -ln e / sqrt(pi^2 + ln^2 e). e = 0 -> z = 1 (MuJoCo's default contact),
+    e = 1 -> z = 0 (undamped).
+    """
+    log_e = jnp.log(jnp.clip(e, 1e-30, 1.0))
+    return jnp.where(e > 0, -log_e / jnp.sqrt(math.pi**2 + log_e**2), 1.0)
+
+
+def restitution_to_solref(e, timeconst):
+    """Restitution -> MuJoCo solref in its direct (negative) form (-stiffness, -damping).
+
+    Stiffness 1/tc^2 is fixed by the time constant; damping 2 z / tc. At e = 0 this equals
+    MuJoCo's default solref (tc, 1); the stiffness does not grow as e rises (the
+    positive (tc, dampratio) form would stiffen the contact as the damping ratio falls).
+    """
+    z = restitution_to_damping_ratio(e)
+    return jnp.stack([-1.0 / timeconst**2 * jnp.ones_like(z), -2.0 * z / timeconst], -1)
+
+
+class Scene:
+    """The compiled scene for one EnvConfig: MuJoCo model, MJX model, ids, home data."""
+
+    def __init__(self, cfg: EnvConfig):
+        self.cfg = cfg
+        self.mj_model = mujoco.MjModel.from_xml_string(ur5e.scene_mjcf(cfg))
+        self.model = mjx.put_model(self.mj_model)
+        m = self.mj_model
+        self.box_body = m.body("box").id
+        self.box_geom = m.geom("box").id
+        self.tray_site = m.site("tray_top").id
+        self.tray_body = m.body("tray").id
+        self.pair_box_tray = m.pair("box_tray").id  # MuJoCo sorts pairs: look it up
+        self.box_dof = np.arange(6, 12)
+        # tray pose at home with q5 = 0, and the wrist-2 axis it turns about as q5 changes
+        d = mujoco.MjData(m)
+        d.qpos[:6] = ur5e.Q_HOME
+        mujoco.mj_kinematics(m, d)
+        self.tray_pos0 = np.array(d.site_xpos[self.tray_site])
+        self.tray_rot0 = np.array(d.site_xmat[self.tray_site]).reshape(3, 3)
+        self.wrist2_point = np.array(d.xpos[m.body("link5").id])
+        axis = np.array(d.xmat[m.body("link5").id]).reshape(3, 3)[:, 2]
+        if abs(abs(axis[2]) - 1) > 1e-9:
+            raise AssertionError("home pose must point the wrist-2 axis vertically")
+        self.q5_zsign = float(np.sign(axis[2]))  # q5 turns the tray about this sign of z
+        self.tray_root = int(m.body_rootid[self.tray_body])
+        self.data0 = mjx.put_data(m, mujoco.MjData(m))
+
+    def home_tray_pose(self, q5):
+        """Tray top-centre position [3] and rotation [3, 3] at home for wrist-2 angle q5."""
+        ang = self.q5_zsign * q5
+        c, s = jnp.cos(ang), jnp.sin(ang)
+        Rz = jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        pos = self.wrist2_point + Rz @ (self.tray_pos0 - self.wrist2_point)
+        return pos, Rz @ self.tray_rot0
+
+    def apply_params(self, model: mjx.Model, p: ObjectParams) -> mjx.Model:
+        """Write one object's size, mass, inertia, COM, friction and restitution into the model.
+
+        geom_rbound (broad phase), body_inertia and the inverse weights MuJoCo uses to scale
+        constraint softness follow the size and mass, so the contact behaves alike for
+        every box. Friction and solref are the box/tray *pair's*: MuJoCo's max-combination
+        of geom frictions does not apply to explicit pairs.
+        """
+        b, g = self.box_body, self.box_geom
+        half = 0.5 * p.size
+        inertia = p.mass / 12.0 * jnp.stack(
+            [p.size[1] ** 2 + p.size[2] ** 2, p.size[0] ** 2 + p.size[2] ** 2,
+             p.size[0] ** 2 + p.size[1] ** 2]
+        )
+        invweight = jnp.stack([1.0 / p.mass, jnp.mean(1.0 / inertia)])
+        friction = jnp.stack([p.friction, p.friction, 0.005, 0.0001, 0.0001])
+        solref = restitution_to_solref(p.restitution, self.cfg.contact_timeconst)
+        k = self.pair_box_tray
+        return model.tree_replace(
+            {
+                "geom_size": model.geom_size.at[g].set(half),
+                "geom_rbound": model.geom_rbound.at[g].set(jnp.linalg.norm(half)),
+                "body_mass": model.body_mass.at[b].set(p.mass),
+                "body_inertia": model.body_inertia.at[b].set(inertia),
+                "body_ipos": model.body_ipos.at[b].set(p.com_offset),
+                "body_invweight0": model.body_invweight0.at[b].set(invweight),
+                "dof_invweight0": model.dof_invweight0.at[self.box_dof].set(
+                    jnp.concatenate([jnp.full(3, 1.0 / p.mass), 1.0 / inertia])
+                ),
+                "pair_friction": model.pair_friction.at[k].set(friction),
+                "pair_solref": model.pair_solref.at[k].set(solref),
+            }
+        )
+
+    def initial_box_pose(self, p: ObjectParams):
+        """Box centre resting on the tray at home: position [3], identity quaternion [4]."""
+        pos, R = self.home_tray_pose(p.q5)
+        offset = R[:, 0] * p.placement[0] + R[:, 1] * p.placement[1]
+        return pos + offset + R[:, 2] * (0.5 * p.size[2]), jnp.array([1.0, 0.0, 0.0, 0.0])
+
+    def home_q(self, q5):
+        return jnp.asarray(ur5e.Q_HOME, jnp.float32).at[4].set(q5)
+
+    def initial_data(self, model: mjx.Model, p: ObjectParams) -> mjx.Data:
+        """Arm at home (q5 from params), box at rest centred on the tray; kinematics done."""
+        q = self.home_q(p.q5)
+        box_pos, box_quat = self.initial_box_pose(p)
+        qpos = jnp.concatenate([q, box_pos, box_quat])
+        data = self.data0.replace(qpos=qpos, qvel=jnp.zeros(self.mj_model.nv),
+                                  ctrl=self.pd_ctrl(q, jnp.zeros(6)))
+        return mjx.kinematics(model, data)
+
+    def pd_ctrl(self, q_ref, qd_ref):
+        """Actuator input for PD tracking of (q_ref, qd_ref).
+
+        The general actuators apply kp*ctrl - kp*q - kd*qd, so ctrl = q_ref + kd/kp qd_ref
+        gives tau = kp (q_ref - q) + kd (qd_ref - qd); the -kd*qd part is integrated
+        implicitly (implicitfast), which keeps the stiff gains stable at 120 Hz.
+        """
+        kp = jnp.asarray(self.cfg.kp)
+        kd = jnp.asarray(self.cfg.kd)
+        return q_ref + kd / kp * qd_ref
+
+    def step(self, model: mjx.Model, data: mjx.Data, q, qd, qdd) -> mjx.Data:
+        """One 50 ms control step: eq. (1) targets at every physics sub-tick, PD, mjx.step."""
+        q_ref, qd_ref = control.upsample(q, qd, qdd, self.cfg.ctrl_dt, self.cfg.substeps)
+
+        def sub(d, ref):
+            d = d.replace(ctrl=self.pd_ctrl(*ref))
+            return mjx.step(model, d), None
+
+        data, _ = jax.lax.scan(sub, data, (q_ref, qd_ref))
+        return data
+
+    # --- readings ---
+    def tray_pose(self, data):
+        return data.site_xpos[self.tray_site], data.site_xmat[self.tray_site].reshape(3, 3)
+
+    def box_pose(self, data):
+        return data.xpos[self.box_body], data.xmat[self.box_body].reshape(3, 3)
+
+    def tray_velocity(self, data):
+        """Tray linear and angular velocity [6] in the world frame (at the body origin)."""
+        # cvel is [angular, linear] about the subtree COM of the tree's root body
+        cvel = data.cvel[self.tray_body]
+        offset = data.xpos[self.tray_body] - data.subtree_com[self.tray_root]
+        return jnp.concatenate([cvel[3:] - jnp.cross(offset, cvel[:3]), cvel[:3]])
+
+    def box_velocity(self, data):
+        """Box linear [3] (centre, world) and angular [3] (world) velocity."""
+        return jnp.concatenate([data.qvel[6:9], data.xmat[self.box_body].reshape(3, 3) @ data.qvel[9:12]])
+
+
+@functools.lru_cache(maxsize=8)
+def get_scene(cfg: EnvConfig) -> Scene:
+    """One compiled Scene per (hashable, frozen) EnvConfig."""
+    return Scene(cfg)

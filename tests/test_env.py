@@ -1,0 +1,174 @@
+"""The reorientation env: shapes, purity, determinism, start state, rewards, bad input."""
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from dnpr import targets
+from dnpr.config import ConfigError, load_config
+from dnpr.envs import make, make_params
+from dnpr.envs.reorient import kernel, orientation_reward, rotation_reward
+
+N = 4  # envs per batch in every compiled call of this module
+
+
+@pytest.fixture(scope="module")
+def rollout(env, reset_batch, step_batch):
+    """10 random-action steps from a fixed key, twice (determinism)."""
+
+    def run():
+        s = reset_batch(jax.random.PRNGKey(7), N)
+        first = s
+        key = jax.random.PRNGKey(1)
+        states = []
+        for _ in range(10):
+            key, k = jax.random.split(key)
+            s = step_batch(s, jax.random.uniform(k, (N, 6), minval=-1, maxval=1), 1.0)
+            states.append(s)
+        return first, states
+
+    return run(), run()
+
+
+def test_shapes_dtypes_and_no_nan(rollout):
+    (first, states), _ = rollout
+    for s in [first] + states:
+        chex.assert_shape(s.obs["actor"], (N, 29))
+        chex.assert_shape(s.obs["critic"], (N, 59))
+        chex.assert_shape([s.reward, s.done, s.info["terminated"], s.info["truncated"]], (N,))
+        chex.assert_type([s.obs["actor"], s.obs["critic"], s.reward], jnp.float32)
+        chex.assert_tree_all_finite((s.obs, s.reward, s.metrics))
+        assert s["obs"] is s.obs  # dict-style access
+    for name in ("ori", "rot", "pos", "success", "is_success", "distance", "ori_similarity"):
+        chex.assert_shape(states[-1].metrics[name], (N,))
+
+
+def test_deterministic_for_a_fixed_key(rollout):
+    (_, a), (_, b) = rollout
+    chex.assert_trees_all_close(a[-1].obs, b[-1].obs)
+    chex.assert_trees_all_close(a[-1].data.qpos, b[-1].data.qpos)
+
+
+def test_actor_sees_its_own_estimates_not_the_simulator(rollout):
+    (_, states), _ = rollout
+    s = states[-1]
+    np.testing.assert_allclose(s.obs["actor"][:, 17:23], s.info["q"], atol=1e-6)
+    np.testing.assert_allclose(s.obs["actor"][:, 23:29], s.info["qd"], atol=1e-6)
+    # and the arm tracks them: under full-scale random accelerations the wrists hit their
+    # 28 Nm limit, so the bound is loose; held still the error is < 1e-3 (test below)
+    assert np.abs(s.data.qpos[:, :6] - s.info["q"]).max() < 0.2
+
+
+def _start_params(restitution):
+    return make_params(
+        size=jnp.array([[0.05, 0.1, 0.15], [0.15, 0.15, 0.05], [0.1, 0.05, 0.1], [0.08, 0.12, 0.07]]),
+        mass=jnp.array([0.05, 0.5, 0.2, 0.3]),
+        friction=jnp.array([0.1, 1.0, 0.5, 0.3]),
+        restitution=jnp.asarray(restitution, jnp.float32),
+        q5=jnp.array([0.0, np.pi / 6, np.pi / 3, np.pi / 2]),
+        target=jnp.arange(4),
+        placement=jnp.zeros((4, 2)),
+        com_offset=jnp.zeros((4, 3)),
+    )
+
+
+def _settle(env, step_batch, params):
+    s = jax.vmap(env.reset_with)(params)
+    for _ in range(4):  # 0.2 s holding still
+        s = step_batch(s, jnp.zeros((N, 6)), 1.0)
+    return s
+
+
+def test_start_state_box_centred_and_at_rest_for_every_q5(env, step_batch):
+    params = _start_params([0.0, 0.0, 0.05, 0.0])
+    s = _settle(env, step_batch, params)
+    p_o, p_t = s.data.xpos[:, env.scene.box_body], s.data.site_xpos[:, env.scene.tray_site]
+    np.testing.assert_allclose(p_o[:, :2], p_t[:, :2], atol=2e-3)
+    np.testing.assert_allclose(p_o[:, 2] - p_t[:, 2], params.size[:, 2] / 2, atol=2e-3)
+    assert np.abs(s.data.qvel[:, 6:]).max() < 0.05
+    np.testing.assert_allclose(s.data.xmat[:, env.scene.box_body, 2, 2], 1.0, atol=1e-3)
+    assert np.abs(s.data.qpos[:, :6] - s.info["q"]).max() < 1e-3
+
+
+@pytest.mark.xfail(strict=True, reason="known defect (BUILD_NOTES.md): an underdamped "
+                   "contact (high restitution) leaves a resting box rocking at 120 Hz")
+def test_bouncy_box_comes_to_rest(env, step_batch):
+    s = _settle(env, step_batch, _start_params([0.5, 0.7, 0.9, 1.0]))
+    assert np.abs(s.data.qvel[:, 6:]).max() < 0.05
+
+
+def test_targets_table():
+    assert list(targets.TARGETS) == ["pitch-90", "pitch-180", "roll-90", "roll-180", "yaw-90", "yaw+90"]
+    R = targets.TARGET_ROTATION
+    np.testing.assert_allclose(np.einsum("nij,nkj->nik", R, R), np.tile(np.eye(3), (6, 1, 1)), atol=1e-6)
+    # pitch-90 turns +x to +z (negative rotation about +y)
+    np.testing.assert_allclose(R[0] @ [1, 0, 0], [0, 0, 1], atol=1e-6)
+    with pytest.raises(ValueError, match="valid targets: pitch-90"):
+        targets.target_index("pitch+90")
+
+
+def _rz(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]], np.float32)
+
+
+def test_reward_terms_by_hand():
+    I = np.eye(3, dtype=np.float32)
+    assert float(orientation_reward(I, I)) == pytest.approx(3.0)
+    # 90 degrees about z: trace = 1 + 2 cos 90 = 1
+    assert float(orientation_reward(_rz(np.pi / 2), I)) == pytest.approx(1.0, abs=1e-6)
+    # r_Rot: a small negative turn about U = +z earns ~ 2 * angle, a positive one loses it
+    d = 0.01
+    up = jnp.array([0.0, 0.0, 1.0])
+    assert float(rotation_reward(_rz(-d), I, up)) == pytest.approx(2 * np.sin(d), rel=1e-4)
+    assert float(rotation_reward(_rz(d), I, up)) == pytest.approx(-2 * np.sin(d), rel=1e-4)
+    # yaw+90's axis is -z: the positive turn is rewarded
+    U = jnp.asarray(targets.TARGET_AXIS[targets.TARGETS["yaw+90"]])
+    assert float(rotation_reward(_rz(d), I, U)) > 0
+    # kernel: K(0) = 1 / (2 + b), symmetric
+    assert float(kernel(0.0, 10.0, 2.0)) == pytest.approx(0.25)
+    assert float(kernel(0.1, 10.0, 2.0)) == pytest.approx(1 / (np.e + 2 + 1 / np.e), rel=1e-5)
+
+
+def test_reward_weights_and_success_by_hand(env):
+    rc = env.cfg.reward
+    p = make_params((0.1, 0.1, 0.1), 0.2, 0.5, 0.0, 0.0, targets.TARGETS["yaw-90"])
+    R_goal = jnp.asarray(targets.TARGET_ROTATION[p.target])
+    p_ee = jnp.array([0.4, -0.2, 0.4])
+    p_o = p_ee + jnp.array([0.03, 0.04, 0.05])  # resting, 5 cm off centre in xy
+    q = env.scene.home_q(0.0) + 0.1
+    qd = jnp.full(6, 0.2)
+    a, a_prev = jnp.full(6, 0.5), jnp.full(6, 0.25)
+    t = env.reward_terms(p, R_goal, R_goal, p_o, p_ee, jnp.eye(3), q, qd, a, a_prev)
+    assert float(t["ori"]) == pytest.approx(3.0)
+    assert float(t["pos"]) == pytest.approx(-0.05, rel=1e-5)
+    assert float(t["distance"]) == pytest.approx(0.05, rel=1e-5)
+    assert float(t["is_success"]) == 1.0
+    k = 1 / (np.exp(0.5) + 2 + np.exp(-0.5))
+    assert float(t["success"]) == pytest.approx(0.25 * k, rel=1e-5)
+    assert float(t["joint_pos"]) == pytest.approx(-0.1 * np.sqrt(6), rel=1e-5)
+    assert float(t["action_rate"]) == pytest.approx(-0.25 * np.sqrt(6), rel=1e-5)
+    total = float(env.total_reward(t, 0.5))
+    by_hand = (rc.live + 3 * rc.ori + 0 * rc.rot - 0.05 * rc.pos + rc.success * 0.25 * k
+               + 0.5 * (rc.joint_pos * t["joint_pos"] + rc.joint_vel * t["joint_vel"]
+                        + rc.action * t["action"] + rc.action_rate * t["action_rate"]))
+    assert total == pytest.approx(float(by_hand), rel=1e-5)
+    # 70 degrees off: no success
+    t2 = env.reward_terms(p, _rz(70 / 180 * np.pi) @ R_goal, R_goal, p_o, p_ee, jnp.eye(3), q, qd, a, a_prev)
+    assert float(t2["is_success"]) == 0.0
+
+
+def test_bad_input_is_named(env):
+    s = env.reset_with(make_params((0.1, 0.1, 0.1), 0.2, 0.5, 0.0))
+    with pytest.raises(ValueError, match="shape"):
+        env.step(s, jnp.zeros(5))
+    with pytest.raises(ValueError, match="NaN"):
+        env.step(s, jnp.array([0.0, np.nan, 0, 0, 0, 0]))
+    with pytest.raises(ConfigError, match="mass"):
+        load_config(None, ["env.randomization.mass=[0.5, 0.05]"])
+    with pytest.raises(ConfigError, match="unknown config key 'env.bogus'"):
+        load_config(None, ["env.bogus=1"])
+    with pytest.raises(TypeError):
+        make({"substeps": 6})

@@ -1,0 +1,138 @@
+"""Physics behaves as its parameters say: drop, bounce, tilt and slide, in MJX.
+
+All scenarios run as ONE vmapped, jitted probe (one compile) of 1.5 s at 120 Hz.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from dnpr.config import EnvConfig
+from dnpr.envs import ur5e
+from dnpr.envs.physics import get_scene, make_params
+from dnpr.envs.probe import run_probe
+
+T = 180  # physics steps (1.5 s)
+SIZE = (0.1, 0.1, 0.06)
+TILT = 0.35  # rad, tan = 0.365
+G = 9.81
+
+
+def _quat_of(R):
+    import mujoco
+
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.asarray(R, float).reshape(9))
+    return q
+
+
+def _tray_frame(scene, q):
+    import mujoco
+
+    d = mujoco.MjData(scene.mj_model)
+    d.qpos[:6] = q
+    mujoco.mj_kinematics(scene.mj_model, d)
+    return d.site_xpos[scene.tray_site].copy(), d.site_xmat[scene.tray_site].reshape(3, 3).copy()
+
+
+def _scenarios(scene):
+    """(name, params, qpos0, q_ref [T,6], qd_ref [T,6]) for every case."""
+    out = []
+    q_home = np.array(ur5e.Q_HOME)
+    hold = np.tile(q_home, (T, 1)), np.zeros((T, 6))
+
+    def box_on(q, height, mass, mu, e, size=SIZE):
+        p, R = _tray_frame(scene, q)
+        pos = p + R[:, 2] * (size[2] / 2 + height)
+        qpos = np.concatenate([q, pos, _quat_of(R)])
+        return make_params(size, mass, mu, e), qpos
+
+    # drop 5 cm onto the static tray
+    for mass in (0.05, 0.5):
+        prm, qpos = box_on(q_home, 0.05, mass, 0.5, 0.0)
+        out.append((f"drop_m{mass}", prm, qpos, *hold))
+    # bounce: drop 20 cm with rising restitution
+    for e in (0.0, 0.5, 0.9):
+        prm, qpos = box_on(q_home, 0.20, 0.2, 0.5, e)
+        out.append((f"bounce_e{e}", prm, qpos, *hold))
+    # tray tilted by TILT about its pointing axis (wrist 3), box at rest on it
+    q_tilt = q_home.copy()
+    q_tilt[5] = TILT
+    for mu in (np.tan(TILT) - 0.1, np.tan(TILT) + 0.1):
+        prm, qpos = box_on(q_tilt, 0.0, 0.2, mu, 0.0)
+        out.append((f"tilt_mu{mu:.2f}", prm, qpos, np.tile(q_tilt, (T, 1)), np.zeros((T, 6))))
+    # tray accelerated horizontally by the shoulder pan: a = r * qdd for 0.15 s, then held
+    p0, _ = _tray_frame(scene, q_home)
+    radius = np.linalg.norm(p0[:2])
+    mu = 0.3
+    dt = scene.cfg.physics_dt
+    for factor in (0.5, 2.0):
+        for mass in (0.05, 0.5):
+            qdd = factor * mu * G / radius
+            t = np.arange(1, T + 1) * dt
+            ta = np.minimum(t, 0.15)
+            q_ref = np.tile(q_home, (T, 1))
+            qd_ref = np.zeros((T, 6))
+            q_ref[:, 0] += 0.5 * qdd * ta**2 + qdd * 0.15 * (t - ta)
+            qd_ref[:, 0] = qdd * ta
+            prm, qpos = box_on(q_home, 0.0, mass, mu, 0.0)
+            out.append((f"accel_x{factor}_m{mass}", prm, qpos, q_ref, qd_ref))
+    return out
+
+
+@pytest.fixture(scope="module")
+def results():
+    scene = get_scene(EnvConfig())
+    cases = _scenarios(scene)
+    stack = lambda xs: jax.tree.map(lambda *a: jnp.stack([jnp.asarray(x, jnp.float32) for x in a]), *xs)
+    params = stack([c[1] for c in cases])
+    args = [jnp.asarray(np.stack([c[i] for c in cases]), jnp.float32) for i in (2, 3, 4)]
+    probe = jax.jit(jax.vmap(lambda p, a, b, c: run_probe(scene, p, a, b, c)))
+    p_o, R_o, p_t, R_t, dist = jax.device_get(probe(params, *args))
+    return {c[0]: dict(p_o=p_o[i], R_o=R_o[i], p_t=p_t[i], R_t=R_t[i], dist=dist[i, :, :4])
+            for i, c in enumerate(cases)}
+
+
+def _height_above_tray(r):
+    return np.einsum("ti,ti->t", r["p_o"] - r["p_t"], r["R_t"][:, :, 2]) - SIZE[2] / 2
+
+
+@pytest.mark.parametrize("mass", [0.05, 0.5])
+def test_drop_settles_with_small_penetration(results, mass):
+    r = results[f"drop_m{mass}"]
+    settled = -_height_above_tray(r)[-30:]  # last 0.25 s
+    assert np.all(settled < 2e-3), settled.max()
+    assert np.all(settled > -1e-3)  # resting, not hovering
+    assert np.linalg.norm(r["p_o"][-1, :2] - r["p_t"][-1, :2]) < 5e-3  # stayed put
+
+
+def test_bounce_height_rises_with_restitution(results):
+    peaks = []
+    for e in (0.0, 0.5, 0.9):
+        h = _height_above_tray(results[f"bounce_e{e}"])
+        first = np.argmax(h < 0.01)  # first impact
+        peaks.append(h[first:].max())
+    assert peaks[0] < 0.01, peaks  # e = 0: no bounce
+    assert peaks[0] < peaks[1] < peaks[2], peaks
+    assert peaks[2] > 0.05, peaks
+
+
+def _slip(r):
+    """Box displacement relative to the tray, in the tray frame, at the end [m]."""
+    rel0 = r["R_t"][0].T @ (r["p_o"][0] - r["p_t"][0])
+    rel1 = r["R_t"][-1].T @ (r["p_o"][-1] - r["p_t"][-1])
+    return np.linalg.norm((rel1 - rel0)[:2])
+
+
+def test_tilted_tray_slides_iff_tan_exceeds_friction(results):
+    # tolerance: mu = tan(theta) -+ 0.1 must slide / stick. MuJoCo's soft friction lets a
+    # sticking box creep (about 2 mm/s here), so "sticks" means under 5 mm in 1.5 s.
+    assert _slip(results[f"tilt_mu{np.tan(TILT) - 0.1:.2f}"]) > 0.05
+    assert _slip(results[f"tilt_mu{np.tan(TILT) + 0.1:.2f}"]) < 5e-3
+
+
+@pytest.mark.parametrize("mass", [0.05, 0.5])
+def test_accelerating_tray_slides_above_mu_g_whatever_the_mass(results, mass):
+    stick, slide = _slip(results[f"accel_x0.5_m{mass}"]), _slip(results[f"accel_x2.0_m{mass}"])
+    assert stick < 1e-2 and slide > 0.05, (stick, slide)  # soft-friction creep < 1 cm

@@ -1,0 +1,53 @@
+"""The MJCF scene against the UR5e's public parameters."""
+
+import mujoco
+import numpy as np
+
+from dnpr.config import EnvConfig
+from dnpr.envs import ur5e
+from dnpr.envs.physics import get_scene
+
+
+def test_flange_matches_dh_forward_kinematics():
+    scene = get_scene(EnvConfig())
+    m = scene.mj_model
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(0)
+    sid = m.site("flange").id
+    for _ in range(50):
+        q = rng.uniform(ur5e.JOINT_RANGE[:, 0], ur5e.JOINT_RANGE[:, 1])
+        d.qpos[:6] = q
+        mujoco.mj_kinematics(m, d)
+        T = ur5e.dh_fk(q)
+        assert np.linalg.norm(d.site_xpos[sid] - T[:3, 3]) < 1e-3
+        assert np.abs(d.site_xmat[sid].reshape(3, 3) - T[:3, :3]).max() < 1e-6
+
+
+def test_model_parameters_are_the_ur5e():
+    m = get_scene(EnvConfig()).mj_model
+    arm = [m.body(f"link{i + 1}").id for i in range(6)]
+    np.testing.assert_allclose(m.body_mass[arm], ur5e.LINK_MASS)
+    np.testing.assert_allclose(m.jnt_range[:6], ur5e.JOINT_RANGE)
+    np.testing.assert_allclose(m.jnt_actfrcrange[:6, 1], ur5e.TORQUE_LIMIT)
+    np.testing.assert_allclose(m.dof_armature[:6], ur5e.ARMATURE)
+    # only the box-tray and box-floor pairs collide
+    assert m.npair == 2 and np.all(m.geom_contype == 0) and np.all(m.geom_conaffinity == 0)
+    assert abs(m.opt.timestep - 1 / 120) < 1e-9
+
+
+def test_home_tray_is_horizontal_for_every_q5():
+    scene = get_scene(EnvConfig())
+    m = scene.mj_model
+    d = mujoco.MjData(m)
+    for q5 in np.linspace(0, np.pi / 2, 7):
+        d.qpos[:6] = ur5e.Q_HOME
+        d.qpos[4] = q5
+        mujoco.mj_kinematics(m, d)
+        R = d.site_xmat[scene.tray_site].reshape(3, 3)
+        assert R[2, 2] > 1 - 1e-9  # surface normal straight up
+        pos, R_an = scene.home_tray_pose(q5)  # the analytic pose used at reset
+        np.testing.assert_allclose(pos, d.site_xpos[scene.tray_site], atol=1e-6)
+        np.testing.assert_allclose(R_an, R, atol=1e-6)
+    # q5 = 0 points the tray along +X, q5 = pi/2 along -Y
+    np.testing.assert_allclose(scene.home_tray_pose(0.0)[1][:, 0], [1, 0, 0], atol=1e-6)
+    np.testing.assert_allclose(scene.home_tray_pose(np.pi / 2)[1][:, 0], [0, -1, 0], atol=1e-6)
