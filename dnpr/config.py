@@ -175,6 +175,8 @@ class TrainConfig:
     """Updates between checkpoints."""
     keep_checkpoints: int = 3
     """Checkpoints kept by the orbax manager."""
+    checkpoint_env_state: bool = True
+    """Save env states in checkpoints (exact resume); off for big GPU runs (~12 KB per env)."""
     reg_success_scale: bool = True
     """Scale regularization penalties by the running mean success reward (paper III-A-4)."""
     env: EnvConfig = EnvConfig()

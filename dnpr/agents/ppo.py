@@ -1,0 +1,348 @@
+"""The jitted PPO update: rollout -> GAE -> epochs x minibatches of Adam steps.
+
+``make_train(cfg, env, mesh)`` returns pure functions over a ``TrainState`` pytree;
+``train_chunk`` runs ``cfg.updates_per_chunk`` whole updates inside one ``jit`` (a
+``lax.scan`` over updates), so the host only syncs between chunks.
+
+Data parallelism: a 1-D ``Mesh`` named 'data' over the devices; the env batch axis (env
+states, per-env counters, rollout data) is sharded, parameters/optimizer state replicated.
+Every reduction is written as a global mean under ``jit``, so XLA inserts the all-reduces and
+the gradient is the average over all devices' data; one device runs the very same program.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from typing import Any, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import struct
+from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
+
+from dnpr.agents import normalization as norm
+from dnpr.agents.gae import gae
+from dnpr.agents.losses import Batch, ppo_loss
+from dnpr.agents.networks import Networks, Params, gaussian_log_prob, make_networks
+from dnpr.agents.policy import Policy, make_policy
+from dnpr.config import TrainConfig, validate
+
+
+@struct.dataclass
+class TrainState:
+    """Everything a run needs to continue exactly (all leaves are arrays).
+
+    env_state, episode_length [B] (steps so far), episode_return [B]: sharded over 'data'.
+    key: raw uint32 PRNG key [2]; update: [] int32 updates done; reg_scale: [] multiplier
+    passed to ``env.step``; lr: [] current learning rate.
+    """
+
+    params: Params
+    opt_state: Any
+    actor_stats: norm.RunningStats
+    critic_stats: norm.RunningStats
+    value_stats: norm.RunningStats
+    env_state: Any
+    episode_length: jax.Array
+    episode_return: jax.Array
+    key: jax.Array
+    update: jax.Array
+    reg_scale: jax.Array
+    lr: jax.Array
+
+
+class Transition(NamedTuple):
+    """One rollout step for all envs; leaves [B, ...] (stacked by the scan to [T, B, ...])."""
+
+    obs_actor: jax.Array
+    obs_critic: jax.Array
+    action: jax.Array
+    log_prob: jax.Array
+    mean: jax.Array
+    log_std: jax.Array
+    reward: jax.Array
+    done: jax.Array
+    terminated: jax.Array
+    final_obs_critic: jax.Array
+    episode_length: jax.Array  # length of the episode that ended here, else 0
+    episode_return: jax.Array  # return of the episode that ended here, else 0
+    metrics: dict
+
+
+class RolloutCarry(NamedTuple):
+    env_state: Any
+    episode_length: jax.Array
+    episode_return: jax.Array
+
+
+class OptCarry(NamedTuple):
+    params: Params
+    opt_state: Any
+    lr: jax.Array
+
+
+class TrainFns(NamedTuple):
+    """What ``make_train`` returns. ``chunk(n)`` jits an n-update chunk (cached)."""
+
+    init: Callable[[jax.Array], TrainState]
+    train_chunk: Callable[[TrainState], tuple[TrainState, dict]]
+    chunk: Callable[[int], Callable]
+    policy: Callable[[TrainState], Policy]
+    abstract_state: Any  # TrainState of ShapeDtypeStruct with this mesh's shardings
+    state_shardings: Any
+    networks: Networks
+    mesh: Mesh
+
+
+def default_mesh() -> Mesh:
+    return Mesh(np.asarray(jax.devices()), ("data",))
+
+
+def _set_lr(opt_state, lr):
+    """opt_state = (clip state, InjectHyperparamsState): overwrite the Adam learning rate."""
+    clip_state, adam_state = opt_state
+    hyper = dict(adam_state.hyperparams, learning_rate=jnp.asarray(lr, jnp.float32))
+    return (clip_state, adam_state._replace(hyperparams=hyper))
+
+
+_CACHE: dict = {}
+
+
+def make_train(cfg: TrainConfig, env, mesh: Mesh | None = None) -> TrainFns:
+    """Build the jitted ``init(key)`` and ``train_chunk(state)`` for ``env`` on ``mesh``.
+
+    Results are cached per (env object, mesh, config up to fields that do not change the
+    compiled program), so a resumed run in the same process reuses the compiled chunk."""
+    mesh = default_mesh() if mesh is None else mesh
+    validate(cfg, num_devices=mesh.size)  # ConfigError naming num_envs if not divisible
+    key_cfg = dataclasses.replace(
+        cfg, name="", checkpoint_every=1, keep_checkpoints=1,
+        num_updates=cfg.num_updates if cfg.ppo.lr_schedule == "linear" else 0,
+    )
+    key = (key_cfg, env, mesh)
+    try:
+        hash(key)
+    except TypeError:  # an unhashable env: no caching
+        return _build(key_cfg, env, mesh)
+    if key not in _CACHE:
+        _CACHE[key] = _build(key_cfg, env, mesh)
+    return _CACHE[key]
+
+
+def _build(cfg: TrainConfig, env, mesh: Mesh) -> TrainFns:
+    ppo, B, T = cfg.ppo, cfg.num_envs, cfg.ppo.horizon
+    n_samples, n_mb = B * T, ppo.num_minibatches
+    mb_size = n_samples // n_mb
+    networks = make_networks(ppo, env.observation_size, env.action_size)
+    tx = optax.chain(
+        optax.clip_by_global_norm(ppo.max_grad_norm),
+        optax.inject_hyperparams(optax.adam)(learning_rate=ppo.learning_rate),
+    )
+    replicated = NamedSharding(mesh, P())
+
+    def shard(tree, axis=0):
+        """Constrain the env-batch axis of every leaf to the 'data' mesh axis."""
+        spec = P(*([None] * axis + ["data"]))
+        return jax.tree.map(
+            lambda x: jax.lax.with_sharding_constraint(x, NamedSharding(mesh, spec)), tree
+        )
+
+    v_reset = jax.vmap(env.reset)
+    v_step = jax.vmap(env.step, in_axes=(0, 0, None))
+
+    def init(key: jax.Array) -> TrainState:
+        if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
+            key = jax.random.key_data(key)
+        k_net, k_env, k_train = jax.random.split(key, 3)
+        params = networks.init(k_net)
+        env_state = shard(v_reset(jax.random.split(k_env, B)))
+        # Start reg_scale from the env's own signal at reset (0 until it succeeds).
+        has_reg = cfg.reg_success_scale and "reg_signal" in env_state.metrics
+        reg = jnp.mean(env_state.metrics["reg_signal"]) if has_reg else jnp.ones(())
+        return TrainState(
+            params=params,
+            opt_state=_set_lr(tx.init(params), ppo.learning_rate),
+            actor_stats=norm.init(networks.obs_size["actor"]),
+            critic_stats=norm.init(networks.obs_size["critic"]),
+            value_stats=norm.init(()),
+            env_state=env_state,
+            episode_length=shard(jnp.zeros((B,), jnp.int32)),
+            episode_return=shard(jnp.zeros((B,), jnp.float32)),
+            key=k_train,
+            update=jnp.zeros((), jnp.int32),
+            reg_scale=jnp.asarray(reg, jnp.float32),
+            lr=jnp.asarray(ppo.learning_rate, jnp.float32),
+        )
+
+    def rollout(ts: TrainState, key: jax.Array) -> tuple[RolloutCarry, Transition]:
+        def step(carry: RolloutCarry, k):
+            obs = carry.env_state.obs
+            obs_a = norm.normalize(ts.actor_stats, obs["actor"], clip=norm.OBS_CLIP)
+            mean, log_std = networks.apply_actor(ts.params.actor, obs_a)
+            action = mean + jnp.exp(log_std) * jax.random.normal(k, mean.shape)
+            nxt = shard(v_step(carry.env_state, action, ts.reg_scale))
+            done = nxt.done.astype(jnp.float32)
+            length = carry.episode_length + 1
+            ret = carry.episode_return + nxt.reward
+            trans = Transition(
+                obs_actor=obs["actor"],
+                obs_critic=obs["critic"],
+                action=action,
+                log_prob=gaussian_log_prob(action, mean, log_std),
+                mean=mean,
+                log_std=log_std,
+                reward=nxt.reward.astype(jnp.float32),
+                done=done,
+                terminated=nxt.info["terminated"].astype(jnp.float32),
+                final_obs_critic=nxt.info["final_obs"]["critic"],
+                episode_length=jnp.where(done > 0, length, 0),
+                episode_return=jnp.where(done > 0, ret, 0.0),
+                metrics=nxt.metrics,
+            )
+            new = RolloutCarry(
+                nxt, jnp.where(done > 0, 0, length), jnp.where(done > 0, 0.0, ret)
+            )
+            return new, trans
+
+        carry = RolloutCarry(ts.env_state, ts.episode_length, ts.episode_return)
+        return jax.lax.scan(step, carry, jax.random.split(key, T))
+
+    def value(ts: TrainState, obs_critic: jax.Array) -> jax.Array:
+        """Critic in real (denormalized) units; [..., O_c] -> [...]."""
+        v = networks.apply_critic(
+            ts.params.critic, norm.normalize(ts.critic_stats, obs_critic, clip=norm.OBS_CLIP)
+        )
+        return norm.denormalize(ts.value_stats, v) if ppo.normalize_values else v
+
+    def minibatch_step(carry: OptCarry, mb: Batch):
+        grad_fn = jax.value_and_grad(ppo_loss, has_aux=True)
+        (_, metrics), grads = grad_fn(carry.params, mb, networks, ppo)
+        opt_state = _set_lr(carry.opt_state, carry.lr)
+        updates, opt_state = tx.update(grads, opt_state, carry.params)
+        params = optax.apply_updates(carry.params, updates)
+        lr = carry.lr
+        if ppo.lr_schedule == "adaptive":  # RL-Games: steer the lr to keep KL near target
+            kl = metrics["approx_kl"]
+            lr = jnp.where(kl > 2.0 * ppo.kl_threshold, jnp.maximum(lr / 1.5, ppo.min_lr), lr)
+            lr = jnp.where(kl < 0.5 * ppo.kl_threshold, jnp.minimum(lr * 1.5, ppo.max_lr), lr)
+        return OptCarry(params, opt_state, lr), metrics
+
+    def epoch(batch: Batch, carry: OptCarry, key: jax.Array):
+        perm = jax.random.permutation(key, n_samples)
+        mbs = jax.tree.map(lambda x: x[perm].reshape((n_mb, mb_size) + x.shape[1:]), batch)
+        if mb_size % mesh.size == 0:  # keep each minibatch spread over the devices
+            mbs = shard(mbs, axis=1)
+        return jax.lax.scan(minibatch_step, carry, mbs)
+
+    def update(ts: TrainState, _):
+        key, k_roll, k_epochs = jax.random.split(ts.key, 3)
+        carry, traj = rollout(ts, k_roll)
+
+        # Values: V(s_t), V(final_obs_t) and V(s_T) for the bootstrap, in real units.
+        values = value(ts, traj.obs_critic)
+        final_values = value(ts, traj.final_obs_critic)
+        last_value = value(ts, carry.env_state.obs["critic"])
+        following = jnp.concatenate([values[1:], last_value[None]], axis=0)
+        next_values = jnp.where(traj.done > 0, final_values, following)
+        adv, returns = gae(
+            traj.reward, values, next_values, traj.terminated, traj.done,
+            ppo.gamma, ppo.gae_lambda,
+        )
+        value_stats, to_n = ts.value_stats, lambda v: v
+        if ppo.normalize_values:
+            value_stats = norm.update(ts.value_stats, returns)
+            to_n = lambda v: norm.normalize(value_stats, v)  # noqa: E731
+
+        # [T, B, ...] -> [B*T, ...]: env-major, so the sharded env axis stays contiguous.
+        flat = lambda x: jnp.swapaxes(x, 0, 1).reshape((n_samples,) + x.shape[2:])
+        batch = jax.tree.map(flat, Batch(
+            obs_actor=norm.normalize(ts.actor_stats, traj.obs_actor, clip=norm.OBS_CLIP),
+            obs_critic=norm.normalize(ts.critic_stats, traj.obs_critic, clip=norm.OBS_CLIP),
+            actions=traj.action, log_probs=traj.log_prob, means=traj.mean,
+            log_stds=traj.log_std, values=to_n(values), returns=to_n(returns), advantages=adv,
+        ))
+        lr = ts.lr
+        if ppo.lr_schedule == "linear":
+            lr = ppo.learning_rate * (1.0 - ts.update.astype(jnp.float32) / cfg.num_updates)
+        elif ppo.lr_schedule == "fixed":
+            lr = jnp.asarray(ppo.learning_rate, jnp.float32)
+        opt, loss_metrics = jax.lax.scan(
+            functools.partial(epoch, batch),
+            OptCarry(ts.params, ts.opt_state, lr),
+            jax.random.split(k_epochs, ppo.num_epochs),
+        )
+
+        has_reg = cfg.reg_success_scale and "reg_signal" in traj.metrics
+        reg = jnp.mean(traj.metrics["reg_signal"]) if has_reg else jnp.ones(())
+        n_done = jnp.sum(traj.done)
+        mean_or_nan = lambda total: jnp.where(n_done > 0, total / jnp.maximum(n_done, 1.0), jnp.nan)
+        metrics = {k: jnp.mean(v) for k, v in loss_metrics.items()}
+        metrics.update(
+            {f"env/{k}": jnp.mean(v.astype(jnp.float32)) for k, v in traj.metrics.items()}
+        )
+        metrics.update(
+            lr=opt.lr,
+            reward=jnp.mean(traj.reward),
+            done_rate=jnp.mean(traj.done),
+            terminated_rate=jnp.mean(traj.terminated),
+            episode_length=mean_or_nan(jnp.sum(traj.episode_length.astype(jnp.float32))),
+            episode_return=mean_or_nan(jnp.sum(traj.episode_return)),
+            episodes=n_done,
+            reg_scale=ts.reg_scale,
+            value_mean=value_stats.mean,
+            value_std=jnp.sqrt(value_stats.var),
+        )
+        # Observation stats move only after the epochs, so the policy that collected the
+        # data and the one optimized start identical (PPO ratio exactly 1 at the first step).
+        new = ts.replace(
+            params=opt.params,
+            opt_state=opt.opt_state,
+            actor_stats=norm.update(ts.actor_stats, traj.obs_actor),
+            critic_stats=norm.update(ts.critic_stats, traj.obs_critic),
+            value_stats=value_stats,
+            env_state=carry.env_state,
+            episode_length=carry.episode_length,
+            episode_return=carry.episode_return,
+            key=key,
+            update=ts.update + 1,
+            reg_scale=jnp.asarray(reg, jnp.float32),
+            lr=opt.lr,
+        )
+        return new, metrics
+
+    # Shardings: env-batch leaves over 'data', everything else replicated.
+    abstract = jax.eval_shape(init, jax.random.PRNGKey(0))
+    data = NamedSharding(mesh, P("data"))
+    shardings = jax.tree.map(lambda _: replicated, abstract).replace(
+        env_state=jax.tree.map(lambda _: data, abstract.env_state),
+        episode_length=data,
+        episode_return=data,
+    )
+    abstract_state = jax.tree.map(
+        lambda a, s: jax.ShapeDtypeStruct(a.shape, a.dtype, sharding=s), abstract, shardings
+    )
+
+    @functools.lru_cache(maxsize=None)
+    def chunk(n: int):
+        def run_chunk(ts):
+            return jax.lax.scan(update, ts, None, length=n)
+
+        # No buffer donation: the driver may still be checkpointing the previous state.
+        return jax.jit(run_chunk, in_shardings=(shardings,), out_shardings=(shardings, replicated))
+
+    def policy(ts: TrainState) -> Policy:
+        return make_policy(ppo, env.action_size, ts.params.actor, ts.actor_stats)
+
+    return TrainFns(
+        init=jax.jit(init, out_shardings=shardings),
+        train_chunk=chunk(cfg.updates_per_chunk),
+        chunk=chunk,
+        policy=policy,
+        abstract_state=abstract_state,
+        state_shardings=shardings,
+        networks=networks,
+        mesh=mesh,
+    )

@@ -1,0 +1,303 @@
+"""PPO training driver: jitted chunks, metrics CSV, orbax checkpoints, resume, policy export.
+
+    dnpr train --config configs/x.yaml [--resume DIR] [--run-dir DIR] [key=value ...]
+
+``make_train`` (re-exported from ``dnpr.agents.ppo``) builds the pure jitted functions;
+``run`` is the host loop around them. A run directory holds::
+
+    config.yaml      the full config (config.to_dict)
+    metrics.csv      one row per PPO update
+    checkpoints/     orbax CheckpointManager: {state: full TrainState, config: dict}
+    policy/          slim export for deployment (dnpr.agents.policy.load_policy)
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import time
+from typing import Any, Sequence
+
+import jax
+import numpy as np
+import orbax.checkpoint as ocp
+import yaml
+
+from dnpr.agents.policy import save_policy
+from dnpr.agents.ppo import TrainFns, TrainState, make_train
+from dnpr.config import ConfigError, TrainConfig, load_config, to_dict
+
+__all__ = ["TrainState", "make_train", "run", "main", "restore_checkpoint"]
+
+RESUMABLE_FIELDS = ("num_updates", "updates_per_chunk", "checkpoint_every", "name")
+"""Config fields a resumed run may change; any other difference is refused."""
+
+
+# ---------------------------------------------------------------------------------------
+# Checkpoints. Typed PRNG keys (if an env uses them) are stored as their raw uint32 data.
+
+def _is_key(x) -> bool:
+    return jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key)
+
+
+def _is_empty(x) -> bool:
+    return int(np.prod(x.shape)) == 0
+
+
+def _to_saveable(tree):
+    """Keys as raw uint32; zero-size arrays (orbax refuses them) as None."""
+    return jax.tree.map(
+        lambda x: None if _is_empty(x) else (jax.random.key_data(x) if _is_key(x) else x), tree
+    )
+
+
+def _abstract_saveable(abstract):
+    def conv(a):
+        if _is_empty(a):
+            return None
+        if not _is_key(a):
+            return a
+        raw = jax.eval_shape(jax.random.key_data, a)
+        return jax.ShapeDtypeStruct(raw.shape, raw.dtype, sharding=a.sharding)
+
+    return jax.tree.map(conv, abstract)
+
+
+def _from_saveable(tree, abstract):
+    """Inverse of ``_to_saveable`` given the abstract target (same structure, None holes)."""
+    flat_a, treedef = jax.tree.flatten(abstract)
+    flat_t = jax.tree.leaves(tree, is_leaf=lambda x: x is None)
+    if len(flat_a) != len(flat_t):
+        raise ValueError("checkpoint structure does not match the train state")
+
+    def conv(x, a):
+        if _is_empty(a):
+            return jax.device_put(np.zeros(a.shape, a.dtype), a.sharding)
+        if not _is_key(a):
+            return x
+        return jax.random.wrap_key_data(x, impl=getattr(a.dtype, "_impl", None))
+
+    return jax.tree.unflatten(treedef, [conv(x, a) for x, a in zip(flat_t, flat_a)])
+
+
+def _manager(directory: str, cfg: TrainConfig | None = None) -> ocp.CheckpointManager:
+    keep = cfg.keep_checkpoints if cfg is not None else None
+    options = ocp.CheckpointManagerOptions(max_to_keep=keep, create=cfg is not None)
+    return ocp.CheckpointManager(os.path.abspath(directory), options=options)
+
+
+def _flatten(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def check_resume_config(saved: dict, cfg: TrainConfig, source: str) -> None:
+    """Raise ConfigError naming the first field (other than RESUMABLE_FIELDS) that differs."""
+    old, new = _flatten(saved), _flatten(to_dict(cfg))
+    for name in sorted(set(old) | set(new)):
+        if name in RESUMABLE_FIELDS:
+            continue
+        a, b = old.get(name, "<absent>"), new.get(name, "<absent>")
+        if a != b:
+            raise ConfigError(
+                f"{name}: cannot resume from {source}: checkpoint has {a!r}, config has {b!r} "
+                f"(only {', '.join(RESUMABLE_FIELDS)} may change)"
+            )
+
+
+def restore_checkpoint(run_dir: str, cfg: TrainConfig, fns: TrainFns) -> TrainState:
+    """Latest TrainState under ``run_dir/checkpoints``, placed on ``fns``' mesh.
+
+    The restore target is the abstract state of *this* process's devices/shardings, so a
+    checkpoint written on a GPU host restores on a CPU (and vice versa)."""
+    directory = os.path.join(run_dir, "checkpoints")
+    if not os.path.isdir(directory):
+        raise FileNotFoundError(f"no checkpoints to resume: {directory} does not exist")
+    mngr = _manager(directory)
+    try:
+        step = mngr.latest_step()
+        if step is None:
+            raise FileNotFoundError(f"no checkpoints to resume in {directory}")
+        saved_cfg = mngr.restore(step, args=ocp.args.Composite(config=ocp.args.JsonRestore()))
+        check_resume_config(saved_cfg["config"], cfg, f"{directory}/{step}")
+        abstract = _checkpointed(fns.abstract_state, cfg)
+        target = _abstract_saveable(abstract)
+        restored = mngr.restore(
+            step, args=ocp.args.Composite(state=ocp.args.StandardRestore(target))
+        )
+    finally:
+        mngr.close()
+    ts = _from_saveable(restored["state"], abstract)
+    if not cfg.checkpoint_env_state:  # episodes restart from fresh envs (not bit-exact)
+        fresh = fns.init(jax.random.PRNGKey(cfg.seed + int(ts.update)))
+        ts = ts.replace(env_state=fresh.env_state, episode_length=fresh.episode_length,
+                        episode_return=fresh.episode_return)
+    return ts
+
+
+def _checkpointed(ts, cfg: TrainConfig):
+    """The part of a TrainState written to checkpoints (env states only if configured)."""
+    if cfg.checkpoint_env_state:
+        return ts
+    return ts.replace(env_state=None, episode_length=None, episode_return=None)
+
+
+def _save(mngr: ocp.CheckpointManager, ts: TrainState, cfg: TrainConfig) -> None:
+    step = int(ts.update)
+    args = ocp.args.Composite(
+        state=ocp.args.StandardSave(_to_saveable(_checkpointed(ts, cfg))),
+        config=ocp.args.JsonSave(to_dict(cfg)),
+    )
+    mngr.save(step, args=args, force=True)
+
+
+# ---------------------------------------------------------------------------------------
+# Driver.
+
+class _CsvLog:
+    """Appends one row per update; keeps an existing file's header when resuming."""
+
+    def __init__(self, path: str, append: bool):
+        self.path, self.fields = path, None
+        if append and os.path.isfile(path) and os.path.getsize(path) > 0:
+            with open(path, newline="") as f:
+                self.fields = next(csv.reader(f), None)
+        else:
+            open(path, "w").close()
+
+    def write(self, rows: list[dict]) -> None:
+        if self.fields is None:
+            self.fields = ["update", "env_steps", "wall_time"] + sorted(
+                k for k in rows[0] if k not in ("update", "env_steps", "wall_time")
+            )
+            with open(self.path, "w", newline="") as f:
+                csv.writer(f).writerow(self.fields)
+        with open(self.path, "a", newline="") as f:
+            w = csv.DictWriter(f, self.fields, restval="", extrasaction="ignore")
+            w.writerows(rows)
+
+
+def _postfix(row: dict, steps_per_s: float) -> dict:
+    post = {"steps/s": f"{steps_per_s:.3g}"}
+    if "env/is_success" in row:  # fraction of env steps in the success state
+        post["success"] = f"{row['env/is_success']:.3f}"
+    post["ep_len"] = f"{row['episode_length']:.1f}"
+    post["R"] = f"{row['reward']:.3g}"
+    return post
+
+
+def run(
+    cfg: TrainConfig,
+    env,
+    run_dir: str,
+    resume: str | None = None,
+    progress: bool = True,
+    mesh=None,
+) -> dict[str, Any]:
+    """Train ``cfg.num_updates`` updates (continuing a checkpoint from ``resume``).
+
+    Returns ``{"metrics": last update's row, "update", "env_steps", "wall_time",
+    "train_state", "run_dir"}``."""
+    from tqdm.auto import tqdm
+
+    fns = make_train(cfg, env, mesh)
+    os.makedirs(run_dir, exist_ok=True)
+    with open(os.path.join(run_dir, "config.yaml"), "w") as f:
+        yaml.safe_dump(to_dict(cfg), f, sort_keys=False)
+
+    ts = restore_checkpoint(resume, cfg, fns) if resume else fns.init(jax.random.PRNGKey(cfg.seed))
+    update = int(ts.update)
+    if update > cfg.num_updates:
+        raise ConfigError(f"num_updates: {cfg.num_updates} is below the checkpoint's {update}")
+    log = _CsvLog(os.path.join(run_dir, "metrics.csv"), append=resume is not None)
+    mngr = _manager(os.path.join(run_dir, "checkpoints"), cfg)
+    steps_per_update = cfg.num_envs * cfg.ppo.horizon
+    bar = tqdm(total=cfg.num_updates, initial=update, disable=not progress, unit="upd",
+               dynamic_ncols=True)
+    t0, last_row, saved, interrupted = time.time(), {}, None, False
+    try:
+        try:
+            while update < cfg.num_updates:
+                n = min(cfg.updates_per_chunk, cfg.num_updates - update)
+                tic = time.time()
+                new_ts, metrics = fns.chunk(n)(ts)
+                metrics = jax.device_get(metrics)  # waits for the chunk
+                ts, toc = new_ts, time.time()  # only a finished chunk replaces the state
+                rows = []
+                for i in range(n):
+                    u = update + i + 1
+                    row = {k: float(np.asarray(v)[i]) for k, v in metrics.items()}
+                    row.update(update=u, env_steps=u * steps_per_update, wall_time=toc - t0)
+                    rows.append(row)
+                log.write(rows)
+                last_row = rows[-1]
+                prev, update = update, update + n
+                if update // cfg.checkpoint_every > prev // cfg.checkpoint_every:
+                    _save(mngr, ts, cfg)
+                    saved = update
+                bar.update(n)
+                bar.set_postfix(_postfix(last_row, n * steps_per_update / max(toc - tic, 1e-9)))
+        except KeyboardInterrupt:  # a run stopped by hand keeps its progress
+            interrupted = True
+        if saved != update and update not in mngr.all_steps():
+            _save(mngr, ts, cfg)
+        mngr.wait_until_finished()
+    finally:
+        bar.close()
+        mngr.close()
+    save_policy(os.path.join(run_dir, "policy"), fns.policy(ts), cfg)
+    if interrupted:
+        raise KeyboardInterrupt
+    return {
+        "metrics": last_row,
+        "update": update,
+        "env_steps": update * steps_per_update,
+        "wall_time": time.time() - t0,
+        "train_state": ts,
+        "run_dir": run_dir,
+    }
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """CLI: ``train --config PATH [--resume DIR] [--run-dir DIR] [--env toy] [key=value ...]``.
+
+    Returns 0 (an exit status) after printing a one-line summary."""
+    argv = list(argv) if argv is not None else None
+    if argv and argv[0] == "train":  # accept being handed the subcommand too
+        argv = argv[1:]
+    parser = argparse.ArgumentParser(prog="dnpr train", description="Train PPO.")
+    parser.add_argument("--config", default=None, help="YAML config (defaults if omitted)")
+    parser.add_argument("--resume", default=None, help="run directory to continue from")
+    parser.add_argument("--run-dir", default=None, help="output directory (default runs/NAME)")
+    parser.add_argument("--env", default="reorient", choices=("reorient", "toy"),
+                        help="'toy' trains the PointMass task (demos, tests)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("overrides", nargs="*", help="dotted key=value config overrides")
+    args = parser.parse_args(argv)
+
+    cfg = load_config(args.config, args.overrides)
+    if args.env == "toy":
+        from dnpr.envs.toy import PointMass
+
+        env = PointMass()
+    else:
+        from dnpr.envs import make
+
+        env = make(cfg.env)
+    run_dir = args.run_dir or args.resume or os.path.join("runs", cfg.name)
+    out = run(cfg, env, run_dir, resume=args.resume, progress=not args.no_progress)
+    m = out["metrics"]
+    summary = ", ".join(f"{k}={m[k]:.4g}" for k in ("reward", "episode_return") if k in m)
+    print(f"done: {out['update']} updates, {out['env_steps']} env steps, "
+          f"{out['wall_time']:.1f} s -> {run_dir} ({summary})")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,201 @@
+"""Training driver: resume equivalence, data parallelism, config errors, run outputs."""
+
+import csv
+import os
+import subprocess
+import sys
+import textwrap
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from dnpr.agents.policy import load_policy
+from dnpr.config import ConfigError, from_dict, validate
+from dnpr.envs.toy import PointMass
+from dnpr.train import main, make_train, run
+
+TINY = {
+    "num_envs": 8,
+    "updates_per_chunk": 2,
+    "checkpoint_every": 2,
+    "keep_checkpoints": 2,
+    "ppo": {"actor_hidden": [16, 16], "critic_hidden": [16, 16], "horizon": 8,
+            "num_epochs": 2, "num_minibatches": 2},
+}
+TINY_ARGS = ["num_envs=8", "updates_per_chunk=2", "checkpoint_every=2", "keep_checkpoints=2",
+             "ppo.actor_hidden=[16,16]", "ppo.critic_hidden=[16,16]", "ppo.horizon=8",
+             "ppo.num_epochs=2", "ppo.num_minibatches=2"]
+
+
+def tiny_cfg(**kw):
+    return from_dict({**TINY, **kw})
+
+
+@pytest.fixture(scope="module")
+def resumed_runs(tmp_path_factory):
+    """4 straight updates vs 2 + checkpoint + resume + 2 more (one env object, so the
+    compiled chunk is shared)."""
+    root = tmp_path_factory.mktemp("runs")
+    env = PointMass()
+    straight = run(tiny_cfg(num_updates=4), env, str(root / "straight"), progress=False)
+    first = run(tiny_cfg(num_updates=2), env, str(root / "first"), progress=False)
+    resumed = run(tiny_cfg(num_updates=4), env, str(root / "resumed"),
+                  resume=str(root / "first"), progress=False)
+    return root, straight, first, resumed
+
+
+def test_resume_matches_straight_run(resumed_runs):
+    _, straight, first, resumed = resumed_runs
+    assert first["update"] == 2 and resumed["update"] == straight["update"] == 4
+    # The full state: params, Adam moments, normalizers, env states, PRNG key, counters.
+    chex.assert_trees_all_close(resumed["train_state"], straight["train_state"],
+                                rtol=1e-5, atol=1e-6)
+    for k in ("loss", "reward", "approx_kl", "lr"):
+        np.testing.assert_allclose(resumed["metrics"][k], straight["metrics"][k], rtol=1e-4)
+
+
+def test_run_outputs(resumed_runs):
+    root, straight, _, _ = resumed_runs
+    d = root / "straight"
+    assert (d / "config.yaml").is_file()
+    assert sorted(os.listdir(d / "checkpoints")) == ["2", "4"]
+    with open(d / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["update"]) for r in rows] == [1, 2, 3, 4]
+    for key in ("env_steps", "wall_time", "loss", "actor_loss", "value_loss", "entropy",
+                "approx_kl", "clip_fraction", "explained_variance", "lr", "reward",
+                "done_rate", "terminated_rate", "episode_length", "env/dist"):
+        assert key in rows[0], key
+    assert int(rows[-1]["env_steps"]) == 4 * 8 * 8
+    policy, cfg = load_policy(str(d / "policy"))
+    assert cfg.num_updates == 4
+    chex.assert_trees_all_close(policy.actor_params, straight["train_state"].params.actor)
+    # The resumed run appended to nothing (fresh dir) but wrote its own rows 3..4.
+    with open(root / "resumed" / "metrics.csv") as f:
+        assert [int(r["update"]) for r in csv.DictReader(f)] == [3, 4]
+
+
+def test_resume_refuses_changed_config(resumed_runs):
+    root = resumed_runs[0]
+    with pytest.raises(ConfigError, match="ppo.gamma"):
+        run(tiny_cfg(num_updates=4, ppo={**TINY["ppo"], "gamma": 0.9}), PointMass(),
+            str(root / "bad"), resume=str(root / "first"), progress=False)
+    with pytest.raises(FileNotFoundError, match="checkpoints"):
+        run(tiny_cfg(num_updates=4), PointMass(), str(root / "bad"),
+            resume=str(root / "nowhere"), progress=False)
+
+
+def test_cli(resumed_runs, capsys):
+    root = resumed_runs[0]
+    # Resuming a finished run through the CLI: restores, trains nothing, re-exports.
+    policy_file = root / "first" / "policy" / "policy.json"
+    policy_file.unlink()
+    assert main(["train", "--env", "toy", "--resume", str(root / "first"), "--no-progress",
+                 "num_updates=2", *TINY_ARGS]) == 0
+    assert "done: 2 updates" in capsys.readouterr().out and policy_file.is_file()
+    with pytest.raises(ConfigError, match="ppo.horizon"):
+        main(["train", "--env", "toy", "--resume", str(root / "first"), "--no-progress",
+              "num_updates=4", *TINY_ARGS, "ppo.horizon=4"])
+
+
+def test_bad_sizes_raise():
+    with pytest.raises(ConfigError, match="num_envs"):
+        validate(tiny_cfg(num_updates=2), num_devices=3)
+    with pytest.raises(ConfigError, match="num_minibatches"):
+        tiny_cfg(num_updates=2, ppo={**TINY["ppo"], "num_minibatches": 7})
+
+
+_TWO_DEVICES = textwrap.dedent("""
+    import sys, jax, numpy as np
+    from jax.sharding import Mesh
+    from dnpr.config import ConfigError, from_dict
+    from dnpr.envs.toy import PointMass
+    from dnpr.agents.ppo import make_train
+    assert len(jax.devices()) == 2, jax.devices()
+    tiny, env, out = %r, PointMass(), {}
+    for n in ((1, 2) if sys.argv[2] == "both" else (2,)):
+        mesh = Mesh(np.array(jax.devices()[:n]), ("data",))
+        fns = make_train(from_dict({**tiny, "num_updates": 2}), env, mesh)
+        ts, _ = fns.train_chunk(fns.init(jax.random.PRNGKey(0)))
+        assert len(ts.env_state.obs["actor"].sharding.device_set) == n
+        assert len(ts.params.actor["params"]["log_std"].sharding.device_set) == n  # replicated
+        for i, x in enumerate(jax.tree.leaves(jax.device_get(ts.params))):
+            out[f"d{n}_{i}"] = np.asarray(x)
+    np.savez(sys.argv[1], **out)
+    try:
+        make_train(from_dict({**tiny, "num_envs": 3, "num_updates": 2,
+                              "ppo": {**tiny["ppo"], "num_minibatches": 1}}), env)
+    except ConfigError as e:
+        print("CONFIG_ERROR:", e)
+""")
+
+
+def test_two_devices_match_one(tmp_path, resumed_runs):
+    """2 updates sharded over 2 (forced host) devices == the same 2 updates on 1 device.
+
+    On a CPU-only host the 1-device reference is the fixture's first run (same config, seed
+    0, this process's single CPU device), which saves a compile; elsewhere (GPU) the
+    subprocess computes it on one CPU device itself, since GPU matmuls round differently."""
+    reuse = jax.default_backend() == "cpu" and len(jax.devices()) == 1
+    script, out = tmp_path / "two.py", tmp_path / "params.npz"
+    script.write_text(_TWO_DEVICES % (TINY,))
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
+               JAX_PLATFORMS="cpu")
+    proc = subprocess.run([sys.executable, str(script), str(out), "two" if reuse else "both"],
+                          env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "CONFIG_ERROR:" in proc.stdout and "num_envs" in proc.stdout, proc.stdout
+    data = np.load(out)
+    two = [data[f"d2_{i}"] for i in range(sum(k.startswith("d2_") for k in data.files))]
+    if reuse:
+        params = jax.device_get(resumed_runs[2]["train_state"].params)
+        one = [np.asarray(x) for x in jax.tree.leaves(params)]
+    else:
+        one = [data[f"d1_{i}"] for i in range(len(two))]
+    chex.assert_trees_all_close(one, two, rtol=1e-4, atol=1e-6)
+
+
+class _RegPointMass(PointMass):
+    """PointMass that reports a ``reg_signal`` and echoes the reg_scale it was given."""
+
+    def _with(self, state, reg_scale):
+        sig = jnp.clip(1.0 - state.metrics["dist"], 0.0, 1.0)
+        seen = jnp.asarray(reg_scale) + 0.0 * sig
+        metrics = dict(state.metrics, reg_signal=sig, seen_reg_scale=seen)
+        return state.replace(metrics=metrics)
+
+    def reset(self, key):
+        return self._with(super().reset(key), 1.0)
+
+    def step(self, state, action, reg_scale=1.0):
+        return self._with(super().step(state, action), reg_scale)
+
+
+def test_reg_scale_is_last_rollout_mean_of_reg_signal():
+    env = _RegPointMass()
+    cfg = tiny_cfg(num_updates=2, reg_success_scale=True)
+    fns = make_train(cfg, env)
+    ts0 = fns.init(jax.random.PRNGKey(0))
+    np.testing.assert_allclose(ts0.reg_scale, jnp.mean(ts0.env_state.metrics["reg_signal"]))
+    ts, m = fns.train_chunk(ts0)
+    seen, sig = m["env/seen_reg_scale"], m["env/reg_signal"]
+    np.testing.assert_allclose(seen[0], ts0.reg_scale, rtol=1e-6)
+    np.testing.assert_allclose(seen[1], sig[0], rtol=1e-5)  # update 2 used update 1's mean
+    np.testing.assert_allclose(ts.reg_scale, sig[1], rtol=1e-5)
+
+
+def test_reg_scale_is_one_without_reg_signal(resumed_runs):
+    assert float(resumed_runs[1]["train_state"].reg_scale) == 1.0  # PointMass has none
+
+
+@pytest.mark.parametrize("override", [
+    {"lr_schedule": "linear"}, {"lr_schedule": "fixed"},
+    {"normalize_values": False, "normalize_advantages": False, "activation": "tanh"},
+])
+def test_other_options_trace(override):
+    """Every schedule/option combination traces (lowering only: no compile, fast)."""
+    fns = make_train(tiny_cfg(num_updates=2, ppo={**TINY["ppo"], **override}), PointMass())
+    fns.train_chunk.lower(fns.abstract_state)
