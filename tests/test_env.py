@@ -75,7 +75,7 @@ def _start_params(restitution):
 
 
 def _settle(env, step_batch, params):
-    s = jax.vmap(env.reset_with)(params)
+    s = jax.jit(jax.vmap(env.reset_with))(params)
     for _ in range(4):  # 0.2 s holding still
         s = step_batch(s, jnp.zeros((N, 6)), 1.0)
     return s

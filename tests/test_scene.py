@@ -51,3 +51,19 @@ def test_home_tray_is_horizontal_for_every_q5():
     # q5 = 0 points the tray along +X, q5 = pi/2 along -Y
     np.testing.assert_allclose(scene.home_tray_pose(0.0)[1][:, 0], [1, 0, 0], atol=1e-6)
     np.testing.assert_allclose(scene.home_tray_pose(np.pi / 2)[1][:, 0], [0, -1, 0], atol=1e-6)
+
+
+def test_no_arm_pose_brings_the_tray_within_a_metre_of_the_floor():
+    """A dropped box must always end the episode: |z_tray - z_box_on_floor| > 1 m."""
+    scene = get_scene(EnvConfig())
+    m = scene.mj_model
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(1)
+    lowest = np.inf
+    for _ in range(3000):
+        d.qpos[:6] = rng.uniform(ur5e.JOINT_RANGE[:, 0], ur5e.JOINT_RANGE[:, 1])
+        mujoco.mj_kinematics(m, d)
+        # any point of the tray plate: its centre minus its half diagonal
+        lowest = min(lowest, d.site_xpos[scene.tray_site][2] - np.hypot(ur5e.TRAY_LENGTH, ur5e.TRAY_WIDTH) / 2)
+    box_on_floor = ur5e.FLOOR_Z + 0.15 / 2
+    assert lowest - box_on_floor > 1.0, (lowest, box_on_floor)

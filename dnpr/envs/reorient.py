@@ -18,7 +18,7 @@ import numpy as np
 
 from dnpr import control, targets
 from dnpr.config import EnvConfig
-from dnpr.envs import physics
+from dnpr.envs import physics, ur5e
 from dnpr.envs.base import State
 from dnpr.envs.physics import ObjectParams
 
@@ -62,7 +62,8 @@ class ReorientEnv:
     def __init__(self, cfg: EnvConfig | None = None):
         self.cfg = cfg or EnvConfig()
         self.scene = physics.get_scene(self.cfg)
-        self._q_home = jnp.asarray(self.scene.home_q(0.0))
+        self._q_lo = jnp.asarray(ur5e.JOINT_RANGE[:, 0], jnp.float32)
+        self._q_hi = jnp.asarray(ur5e.JOINT_RANGE[:, 1], jnp.float32)
 
     # ------------------------------------------------------------------ observation
     def actor_obs(self, step, last_action, params: ObjectParams, q, qd):
@@ -194,12 +195,18 @@ class ReorientEnv:
         reward = self.total_reward(terms, reg_scale)
         finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
         dropped = jnp.abs(p_ee[2] - p_o[2]) > cfg.drop_height
-        terminated = (dropped | ~finite).astype(jnp.float32)
+        # the arm model has no joint-limit constraints: a plan that leaves the UR5e's ranges
+        # ends the episode instead, so every trained plan stays executable
+        out_of_range = jnp.any(q < self._q_lo) | jnp.any(q > self._q_hi)
+        terminated = (dropped | out_of_range | ~finite).astype(jnp.float32)
         truncated = (step >= cfg.episode_length).astype(jnp.float32) * (1.0 - terminated)
         done = jnp.maximum(terminated, truncated)
-        reward = jnp.where(finite, reward, 0.0)
-        obs = self._obs(data, step, a, params, q, qd)
-        obs = jax.tree.map(lambda x: jnp.where(finite, x, 0.0), obs)
+        # a diverged env (rare: deep penetration at a violent catch) ends its episode; its
+        # NaNs must not reach the learner, nor the batch means (reg_scale) through metrics
+        sanitize = lambda x: jnp.where(finite, x, 0.0)
+        reward = sanitize(reward)
+        terms = jax.tree.map(sanitize, terms)
+        obs = jax.tree.map(sanitize, self._obs(data, step, a, params, q, qd))
 
         key, k_reset = jax.random.split(info["key"])
         fresh = self.reset(k_reset)

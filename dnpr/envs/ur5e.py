@@ -60,7 +60,11 @@ TRAY_WIDTH = 0.30
 TRAY_THICKNESS = 0.03  # collision slab below the top surface (thick against tunnelling)
 TRAY_GAP = 0.01  # flange face to the tray's near edge
 TRAY_MASS = 0.5  # kg
-FLOOR_Z = -0.75  # the floor under the robot's pedestal: a dropped box ends > 1 m below the tray
+FLOOR_Z = -3.0
+"""The floor, far below the pedestal: no arm pose brings the tray (lowest ~ -1.1 m) within
+1 m of a box lying there, so a drop always ends the episode (|z_EE - z_O| > 1 m). With the
+floor at -0.75 m the first GPU policy learned to drop the box and lower the tray to stay
+within 1 m of it, collecting the live reward (BUILD_NOTES.md)."""
 
 
 def dh_transform(theta, d, a, alpha, xp=np):
