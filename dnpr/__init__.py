@@ -1,5 +1,21 @@
-"""dnpr: dynamic non-prehensile object reorientation (UR5e + tray) in JAX/MJX."""
+"""dnpr: dynamic non-prehensile object reorientation (UR5e + tray) in JAX/MJX.
 
+    import dnpr
+    plan = dnpr.plan(dnpr.ObjectModel(size=(0.1, 0.08, 0.06), mass=0.2, friction=0.5,
+                                      restitution=0.2), "pitch-180")
+    outcome = dnpr.simulate(plan)
+"""
+
+from dnpr.planning import (  # noqa: F401
+    ExtrapolationWarning,
+    LimitError,
+    ObjectModel,
+    Outcome,
+    Plan,
+    load_policy,
+    plan,
+    simulate,
+)
 from dnpr.targets import TARGETS  # noqa: F401
 
 __version__ = "0.1.0"

@@ -1,4 +1,4 @@
-"""Command line: ``python -m dnpr demo|train ...``."""
+"""Command line: ``python -m dnpr plan|eval|train|plot-curves|demo ...``."""
 
 from __future__ import annotations
 
@@ -45,13 +45,75 @@ def demo(argv):
               f"{float(state.metrics['distance'][i]):8.3f}")
 
 
+def plan(argv):
+    """Plan one box with the shipped (or a given) policy; optionally simulate and export."""
+    ap = argparse.ArgumentParser(prog="dnpr plan", description=plan.__doc__)
+    ap.add_argument("--size", type=float, nargs=3, required=True, metavar=("W", "L", "H"),
+                    help="box size [m]")
+    ap.add_argument("--mass", type=float, required=True, help="[kg]")
+    ap.add_argument("--friction", type=float, nargs="+", required=True, metavar="MU",
+                    help="mu, or mu_s mu_k (equal)")
+    ap.add_argument("--restitution", type=float, default=0.0)
+    ap.add_argument("--target", required=True, help="pitch-90 pitch-180 roll-90 roll-180 yaw-90 yaw+90")
+    ap.add_argument("--q5", type=float, default=0.0, help="initial wrist-2 angle [rad]")
+    ap.add_argument("--policy", default=None, help="policy export dir (default: shipped)")
+    ap.add_argument("--out", default=None, help="save the plan (.npz)")
+    ap.add_argument("--csv", default=None, help="servoJ trajectory at 500 Hz (.csv)")
+    ap.add_argument("--override-limits", action="store_true", help="export even over UR5e limits")
+    ap.add_argument("--simulate", action="store_true", help="execute the plan open loop in MJX")
+    ap.add_argument("--allow-extrapolation", action="store_true")
+    args = ap.parse_args(argv)
+
+    import numpy as np
+
+    import dnpr
+
+    fr = args.friction[0] if len(args.friction) == 1 else tuple(args.friction[:2])
+    try:
+        obj = dnpr.ObjectModel(tuple(args.size), args.mass, fr, args.restitution)
+        t0 = time.perf_counter()
+        p = dnpr.plan(obj, args.target, policy=args.policy, q5=args.q5,
+                      allow_extrapolation=args.allow_extrapolation)
+    except ValueError as e:
+        sys.exit(f"dnpr plan: {e}")
+    print(f"{p.summary()}\n(planned in {time.perf_counter() - t0:.2f} s, compile included)")
+    if args.out:
+        print(f"saved {p.save(args.out)}")
+    if args.csv:
+        try:
+            print(f"servoJ trajectory: {p.to_servoj_csv(args.csv, 500, args.override_limits)}")
+        except dnpr.LimitError as e:
+            sys.exit(f"dnpr plan: {e}")
+    if args.simulate:
+        o = dnpr.simulate(p)
+        print(f"simulated open loop: success={bool(o.success)}, final orientation error "
+              f"{np.degrees(float(o.ori_error)):.1f} deg, d_p {float(o.distance):.3f} m, "
+              f"dropped={bool(o.terminated)}")
+
+
+def evaluate(argv):
+    from dnpr.planning import evaluate as ev
+
+    ev.main(argv)
+
+
+def plot_curves(argv):
+    ap = argparse.ArgumentParser(prog="dnpr plot-curves")
+    ap.add_argument("run_dir", help="a training run directory (or its metrics.csv)")
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args(argv)
+    from dnpr.plots import plot_curves as pc
+
+    print(pc(args.run_dir, args.out))
+
+
 def train(argv):
     from dnpr import train as train_mod
 
     train_mod.main(argv)
 
 
-COMMANDS = {"demo": demo, "train": train}
+COMMANDS = {"plan": plan, "demo": demo, "train": train, "eval": evaluate, "plot-curves": plot_curves}
 
 
 def main(argv=None):

@@ -14,6 +14,7 @@ at every 50 ms knot whatever the rate.
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 
 UR5E_MAX_JOINT_SPEED = jnp.pi  # rad/s, every joint of the UR5e
 
@@ -85,5 +86,5 @@ def resample_trajectory(q0, qd0, qdd, dt, hz):
     q_f = jnp.concatenate([q_f.reshape(T * n, -1), qs[-1][None]])
     qd_f = jnp.concatenate([qd_f.reshape(T * n, -1), qds[-1][None]])
     acc = jnp.concatenate([jnp.repeat(qdd, n, axis=0), qdd[-1:]])
-    t = jnp.arange(T * n + 1) * (dt / n)
+    t = np.arange(T * n + 1) * (dt / n)  # float64: servoJ ticks must be exact
     return t, q_f, qd_f, acc

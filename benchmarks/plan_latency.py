@@ -1,0 +1,63 @@
+"""Planner latency: cold start (import + load + first plan, in a fresh process), single-plan
+latency after compile, and batched throughput.
+
+  python benchmarks/plan_latency.py [--batch 1024 16384]
+"""
+
+import argparse
+import subprocess
+import sys
+import time
+
+COLD = (
+    "import time; t=time.perf_counter(); import dnpr; "
+    "p=dnpr.plan(dnpr.ObjectModel((0.1,0.08,0.06),0.2,0.5,0.2),'pitch-180'); "
+    "print(time.perf_counter()-t)"
+)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--batch", type=int, nargs="+", default=[64, 1024])
+    ap.add_argument("--repeats", type=int, default=50)
+    args = ap.parse_args()
+    t0 = time.perf_counter()
+    out = subprocess.run([sys.executable, "-c", COLD], capture_output=True, text=True, check=True)
+    cold_inner = float(out.stdout.strip().splitlines()[-1])
+    cold_total = time.perf_counter() - t0
+
+    import jax
+
+    import dnpr
+    from dnpr.planning.api import _env
+    from dnpr.planning.objects import stack_params
+    from dnpr.planning.planner import compiled_planner
+
+    box = dnpr.ObjectModel((0.1, 0.08, 0.06), 0.2, 0.5, 0.2)
+    dnpr.plan(box, "pitch-180")
+    t0 = time.perf_counter()
+    for _ in range(args.repeats):
+        dnpr.plan(box, "pitch-180")
+    single = (time.perf_counter() - t0) / args.repeats
+    policy, cfg = dnpr.load_policy()
+    env = _env(cfg.env)
+    fn = compiled_planner(env, cfg.env.episode_length, True)
+    rows = []
+    for n in args.batch:
+        params = stack_params([box] * n, [1] * n)
+        jax.block_until_ready(fn(policy, params))
+        t0 = time.perf_counter()
+        for _ in range(5):
+            jax.block_until_ready(fn(policy, params))
+        rows.append((n, n * 5 / (time.perf_counter() - t0)))
+    print(f"device: {jax.devices()[0].device_kind}")
+    print(f"cold start (fresh process: import + load + first plan): {cold_total:.2f} s "
+          f"(inside Python: {cold_inner:.2f} s)")
+    print(f"single plan after compile (dnpr.plan, 100 steps): {single * 1e3:.2f} ms")
+    print(f"{'batch':>8} {'plans/s':>12}")
+    for n, r in rows:
+        print(f"{n:>8} {r:>12,.0f}")
+
+
+if __name__ == "__main__":
+    main()

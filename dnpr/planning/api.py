@@ -1,0 +1,179 @@
+"""The public planning API: ``dnpr.plan``, ``dnpr.simulate``, ``dnpr.load_policy``, ``Plan``.
+
+Data flow: ObjectModel + target -> actor observation -> plan (scan, eq. (1)) -> 20 Hz
+accelerations and q, qd -> resampled 120/480/500 Hz -> simulate in MJX -> Outcome.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import os
+import zipfile
+from typing import Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from dnpr import control, targets
+from dnpr.envs import make
+from dnpr.planning import export
+from dnpr.planning.objects import ObjectModel, stack_params
+from dnpr.planning.planner import compiled_planner
+from dnpr.planning.simulate import Outcome, simulate_params
+
+SHIPPED_POLICY = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(__file__))),
+                              "checkpoints", "reorient")
+
+
+@functools.lru_cache(maxsize=4)
+def _load(path: str):
+    from dnpr.agents.policy import load_policy as _load_policy
+
+    return _load_policy(path)
+
+
+def load_policy(path: str | None = None):
+    """(policy, train config) from a policy export; no argument: the shipped checkpoint."""
+    path = os.path.abspath(path or SHIPPED_POLICY)
+    return _load(path)
+
+
+@functools.lru_cache(maxsize=4)
+def _env(env_cfg):
+    return make(env_cfg)
+
+
+@dataclasses.dataclass
+class Plan:
+    """A 20 Hz plan: qdd [T, 6] held over each 50 ms step, and q, qd [T+1, 6] at the knots."""
+
+    qdd: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    object: ObjectModel
+    target: str
+    q5: float = 0.0
+    dt: float = 0.05
+
+    @property
+    def duration(self) -> float:
+        return self.qdd.shape[0] * self.dt
+
+    def resample(self, hz: float):
+        """(t, q, qd, qdd) at ``hz`` (120 sim, 480 paper robot, 500 servoJ), from eq. (1)."""
+        t, q, qd, qdd = control.resample_trajectory(self.q[0], self.qd[0], self.qdd, self.dt, hz)
+        return tuple(np.asarray(x) for x in (t, q, qd, qdd))
+
+    def limit_violations(self, hz: float = 500) -> list[str]:
+        t, q, qd, qdd = self.resample(hz)
+        return export.check_limits(t, q, qd, qdd, self.object.size, self.object.mass)
+
+    def to_servoj_csv(self, path: str, hz: float = 500, override_limits: bool = False) -> str:
+        """Write the servoJ trajectory; refuse (LimitError) a plan over a UR5e limit."""
+        t, q, qd, qdd = self.resample(hz)
+        problems = export.check_limits(t, q, qd, qdd, self.object.size, self.object.mass)
+        if problems and not override_limits:
+            raise export.LimitError("plan exceeds UR5e limits: " + "; ".join(problems[:6]))
+        export.write_servoj_csv(path, t, q, qd, hz)
+        return path
+
+    def save(self, path: str) -> str:
+        o = self.object
+        np.savez(path, qdd=self.qdd, q=self.q, qd=self.qd, size=np.array(o.size),
+                 mass=o.mass, friction=o.friction, restitution=o.restitution,
+                 target=self.target, q5=self.q5, dt=self.dt, format="dnpr-plan-1")
+        return path
+
+    @classmethod
+    def load(cls, path: str) -> "Plan":
+        if not os.path.exists(path):
+            raise FileNotFoundError(f"no plan file at {path}")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                f = {k: z[k] for k in z.files}
+        except (zipfile.BadZipFile, OSError, EOFError, ValueError) as e:
+            raise ValueError(f"{path} is not a readable dnpr plan: {e}") from None
+        if str(f.get("format", "")) != "dnpr-plan-1":
+            raise ValueError(f"{path} is not a dnpr plan (no dnpr-plan-1 format tag)")
+        for k in ("qdd", "q", "qd"):
+            if not np.all(np.isfinite(f[k])):
+                raise ValueError(f"{path}: plan field {k} contains NaN or inf")
+        obj = ObjectModel(tuple(f["size"]), float(f["mass"]), float(f["friction"]),
+                          float(f["restitution"]))
+        return cls(f["qdd"], f["q"], f["qd"], obj, str(f["target"]), float(f["q5"]), float(f["dt"]))
+
+    def summary(self) -> str:
+        peak_qd = np.abs(self.qd).max(0)
+        return (f"plan for {self.target}: {self.qdd.shape[0]} steps x {self.dt * 1000:.0f} ms = "
+                f"{self.duration:.2f} s; object size {self.object.size} m, mass {self.object.mass} kg, "
+                f"mu {self.object.friction}, e {self.object.restitution}; peak |qd| per joint "
+                f"{np.round(peak_qd, 2).tolist()} rad/s")
+
+
+def _params(objects, target_ids, q5):
+    return stack_params(objects, target_ids, q5)
+
+
+def plan(object, target, policy=None, q5: float = 0.0, allow_extrapolation: bool = False,
+         steps: int | None = None):
+    """Plan offline for one object (returns a Plan) or a list of objects (a list of Plans).
+
+    ``target``: a name of ``dnpr.TARGETS`` (or index), or one per object. ``policy``: a
+    policy from ``load_policy`` or a path; None means the shipped checkpoint. Objects outside
+    the trained ranges raise ValueError unless ``allow_extrapolation=True`` (then a warning).
+    """
+    single = isinstance(object, ObjectModel)
+    objects = [object] if single else list(object)
+    if not objects or not all(isinstance(o, ObjectModel) for o in objects):
+        raise TypeError("plan() takes an ObjectModel or a non-empty list of them")
+    tgts = [target] * len(objects) if isinstance(target, (str, int)) else list(target)
+    if len(tgts) != len(objects):
+        raise ValueError(f"got {len(objects)} objects but {len(tgts)} targets")
+    ids = [targets.target_index(t) for t in tgts]
+    if policy is None or isinstance(policy, str):
+        policy, cfg = load_policy(policy)
+        env_cfg = cfg.env
+    else:
+        policy, env_cfg = (policy[0], policy[1].env) if isinstance(policy, tuple) else (policy, None)
+    env = _env(env_cfg) if env_cfg is not None else _env(None)
+    for o in objects:
+        o.check_range(env.cfg.randomization, allow_extrapolation)
+    T = env.cfg.episode_length if steps is None else int(steps)
+    params = _params(objects, ids, q5)
+    qdd, q, qd = jax.device_get(compiled_planner(env, T, True)(policy, params))
+    plans = [Plan(np.asarray(qdd[i]), np.asarray(q[i]), np.asarray(qd[i]), objects[i],
+                  targets.TARGET_LIST[ids[i]].name, float(params.q5[i]), env.cfg.ctrl_dt)
+             for i in range(len(objects))]
+    return plans[0] if single else plans
+
+
+@functools.lru_cache(maxsize=8)
+def _compiled_simulate(env):
+    return jax.jit(jax.vmap(lambda p, a, b, c: simulate_params(env, p, a, b, c)))
+
+
+def simulate(plans, true_object: ObjectModel | None = None, placement_offset=(0.0, 0.0),
+             com_offset=(0.0, 0.0, 0.0), env_cfg=None):
+    """Execute plan(s) open loop in MJX on the true object (default: the planned one).
+
+    Returns an Outcome (batched with a leading axis when given a list of plans).
+    """
+    single = isinstance(plans, Plan)
+    plans = [plans] if single else list(plans)
+    env = _env(env_cfg)
+    objs = [true_object or p.object for p in plans]
+    params = stack_params(objs, [targets.TARGETS[p.target] for p in plans],
+                          [p.q5 for p in plans])
+    n = len(plans)
+    params = params.replace(
+        placement=jnp.broadcast_to(jnp.asarray(placement_offset, jnp.float32), (n, 2)),
+        com_offset=jnp.broadcast_to(jnp.asarray(com_offset, jnp.float32), (n, 3)),
+    )
+    stack = lambda k: jnp.asarray(np.stack([getattr(p, k) for p in plans]), jnp.float32)
+    out = jax.device_get(_compiled_simulate(env)(params, stack("qdd"), stack("q"), stack("qd")))
+    return jax.tree.map(lambda x: x[0], out) if single else out
+
+
+__all__ = ["Plan", "Outcome", "plan", "simulate", "load_policy", "SHIPPED_POLICY"]

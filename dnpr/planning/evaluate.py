@@ -1,0 +1,89 @@
+"""Deployment-mode evaluation: plan offline from the object model alone, execute open loop.
+
+    python -m dnpr eval --checkpoint checkpoints/reorient --n 4096 --seed 12345
+
+Objects, targets and q5 are drawn from Table I (the policy's config ranges) with a seed that
+training never uses (training seeds PRNGKey(cfg.seed) for its own draws); success is the
+paper's condition at the last step with the box resting on the tray (planning/simulate.py).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import jax
+import numpy as np
+
+from dnpr import targets
+from dnpr.envs import make, sample_params
+from dnpr.planning.api import load_policy
+from dnpr.planning.planner import plan_params
+from dnpr.planning.simulate import simulate_params
+
+
+def evaluate(policy, train_cfg, n: int, seed: int, batch: int = 1024, sampled: bool = False):
+    """Success per target (over n objects) for mean-action (or sampled) plans -> dict."""
+    env = make(train_cfg.env)
+
+    @jax.jit
+    def run(key):
+        k_obj, k_act = jax.random.split(key)
+        params = jax.vmap(lambda k: sample_params(k, env.cfg))(jax.random.split(k_obj, batch))
+        if sampled:
+            qdd, q, qd = jax.vmap(lambda p, k: plan_params(policy, env, p, key=k))(
+                params, jax.random.split(k_act, batch))
+        else:
+            qdd, q, qd = jax.vmap(lambda p: plan_params(policy, env, p))(params)
+        out = jax.vmap(lambda p, a, b, c: simulate_params(env, p, a, b, c))(params, qdd, q, qd)
+        return params.target, out.success, out.terminated, out.ori_error, out.distance
+
+    cols = [[] for _ in range(5)]
+    key = jax.random.PRNGKey(seed)
+    for _ in range(-(-n // batch)):
+        key, k = jax.random.split(key)
+        for c, v in zip(cols, jax.device_get(run(k))):
+            c.append(np.asarray(v))
+    tgt, succ, term, ori, dist = (np.concatenate(c)[:n] for c in cols)
+    per = {}
+    for i, t in enumerate(targets.TARGET_LIST):
+        sel = tgt == i
+        per[t.name] = {"n": int(sel.sum()), "success": float(succ[sel].mean()) if sel.any() else float("nan"),
+                       "drops": float(term[sel].mean()) if sel.any() else float("nan")}
+    return {
+        "n": int(n),
+        "seed": int(seed),
+        "mode": "sampled" if sampled else "mean",
+        "per_target": per,
+        "success_mean_over_targets": float(np.nanmean([v["success"] for v in per.values()])),
+        "drop_rate": float(term.mean()),
+        "median_ori_error_deg": float(np.degrees(np.median(ori))),
+        "median_distance_m": float(np.median(dist)),
+    }
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="dnpr eval", description="Deployment-mode evaluation.")
+    ap.add_argument("--checkpoint", default=None, help="policy export dir (default: shipped)")
+    ap.add_argument("--n", type=int, default=4096)
+    ap.add_argument("--seed", type=int, default=12345)
+    ap.add_argument("--batch", type=int, default=1024)
+    ap.add_argument("--json", default=None, help="write the results here")
+    args = ap.parse_args(argv)
+    policy, cfg = load_policy(args.checkpoint)
+    t0 = time.perf_counter()
+    res = [evaluate(policy, cfg, args.n, args.seed, min(args.batch, args.n), sampled=s)
+           for s in (False, True)]
+    print(f"deployment-mode evaluation: {args.n} objects from Table I, seed {args.seed}, "
+          f"{jax.devices()[0].device_kind}, {time.perf_counter() - t0:.1f} s")
+    print(f"{'target':>10} {'n':>6} {'success(mean)':>14} {'success(sampled)':>17} {'drops':>7}")
+    for name in targets.TARGETS:
+        a, b = res[0]["per_target"][name], res[1]["per_target"][name]
+        print(f"{name:>10} {a['n']:>6} {a['success']:>14.3f} {b['success']:>17.3f} {a['drops']:>7.3f}")
+    print(f"{'average':>10} {args.n:>6} {res[0]['success_mean_over_targets']:>14.3f} "
+          f"{res[1]['success_mean_over_targets']:>17.3f} {res[0]['drop_rate']:>7.3f}")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({"mean": res[0], "sampled": res[1]}, f, indent=1)
+    return res

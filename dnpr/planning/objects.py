@@ -1,0 +1,103 @@
+"""The user's object model and its validation against the trained ranges."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import warnings
+from typing import Sequence
+
+import numpy as np
+
+from dnpr.config import RandomizationConfig
+from dnpr.envs.physics import ObjectParams, make_params
+
+
+class ExtrapolationWarning(UserWarning):
+    """An object lies outside the ranges the policy was trained on."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ObjectModel:
+    """A cuboid: size (w, l, h) [m], mass [kg], friction (mu_s, mu_k) or one mu, restitution.
+
+    The trained policy and MJX both model one sliding coefficient, so mu_s and mu_k must be
+    equal (the paper's sensitivity study and real runs set them equal too).
+    """
+
+    size: tuple[float, float, float]
+    mass: float
+    friction: float | tuple[float, float] = 0.5
+    restitution: float = 0.0
+
+    def __post_init__(self):
+        size = tuple(float(x) for x in np.ravel(self.size))
+        if len(size) != 3:
+            raise ValueError(f"size must be (w, l, h) in metres, got {self.size!r}")
+        for name, v in zip("wlh", size):
+            if not math.isfinite(v) or v <= 0:
+                raise ValueError(f"size.{name} must be a positive finite length [m], got {v}")
+        mass = float(self.mass)
+        if not math.isfinite(mass) or mass <= 0:
+            raise ValueError(f"mass must be a positive finite value [kg], got {mass}")
+        fr = np.ravel(np.asarray(self.friction, float))
+        if fr.size not in (1, 2) or not np.all(np.isfinite(fr)) or np.any(fr < 0):
+            raise ValueError(f"friction must be mu or (mu_s, mu_k), finite and >= 0, got {self.friction!r}")
+        if fr.size == 2 and abs(fr[0] - fr[1]) > 1e-9:
+            raise ValueError(
+                f"friction: mu_s={fr[0]} != mu_k={fr[1]}; the policy and MJX model one "
+                "sliding coefficient, pass equal values"
+            )
+        e = float(self.restitution)
+        if not math.isfinite(e) or not 0.0 <= e <= 1.0:
+            raise ValueError(f"restitution must be within [0, 1], got {e}")
+        object.__setattr__(self, "size", size)
+        object.__setattr__(self, "mass", mass)
+        object.__setattr__(self, "friction", float(fr[0]))
+        object.__setattr__(self, "restitution", e)
+
+    def out_of_range(self, ranges: RandomizationConfig) -> list[str]:
+        """Descriptions of every field outside the trained ``ranges`` (empty if inside)."""
+        bad = []
+        for name, v in zip(("w", "l", "h"), self.size):
+            if not ranges.size[0] - 1e-9 <= v <= ranges.size[1] + 1e-9:
+                bad.append(f"size.{name}={v} outside the trained {ranges.size}")
+        for field in ("mass", "friction", "restitution"):
+            lo, hi = getattr(ranges, field)
+            v = getattr(self, field)
+            if not lo - 1e-9 <= v <= hi + 1e-9:
+                bad.append(f"{field}={v} outside the trained ({lo}, {hi})")
+        return bad
+
+    def check_range(self, ranges: RandomizationConfig, allow_extrapolation: bool = False):
+        """Raise ValueError (or warn, with ``allow_extrapolation``) outside the trained ranges."""
+        bad = self.out_of_range(ranges)
+        if bad and not allow_extrapolation:
+            raise ValueError(
+                "object outside the training ranges: " + "; ".join(bad)
+                + " (pass allow_extrapolation=True to plan anyway)"
+            )
+        for msg in bad:
+            warnings.warn(msg, ExtrapolationWarning, stacklevel=3)
+
+    def to_params(self, target: int, q5: float = 0.0, placement=(0.0, 0.0),
+                  com_offset=(0.0, 0.0, 0.0)) -> ObjectParams:
+        return make_params(self.size, self.mass, self.friction, self.restitution, q5, target,
+                           placement, com_offset)
+
+
+def stack_params(objects: Sequence[ObjectModel], targets: Sequence[int], q5=0.0) -> ObjectParams:
+    """Many objects and targets -> one ObjectParams with a leading batch axis."""
+    if len(objects) != len(targets):
+        raise ValueError(f"got {len(objects)} objects but {len(targets)} targets")
+    q5 = np.broadcast_to(np.asarray(q5, np.float32), (len(objects),))
+    return make_params(
+        size=np.array([o.size for o in objects], np.float32),
+        mass=np.array([o.mass for o in objects], np.float32),
+        friction=np.array([o.friction for o in objects], np.float32),
+        restitution=np.array([o.restitution for o in objects], np.float32),
+        q5=q5,
+        target=np.asarray(targets, np.int32),
+        placement=np.zeros((len(objects), 2), np.float32),
+        com_offset=np.zeros((len(objects), 3), np.float32),
+    )

@@ -1,0 +1,52 @@
+"""Offline motion planning (paper III-B-2): the actor rolls itself out with ``lax.scan``,
+recursively updating its own joint position/velocity estimates with eq. (1) — the env's
+own observation function and integrator, imported, not copied. No simulator is involved.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+
+from dnpr import control
+from dnpr.envs.physics import ObjectParams
+from dnpr.envs.reorient import ReorientEnv
+
+
+def plan_params(policy, env: ReorientEnv, params: ObjectParams, steps: int | None = None,
+                key=None):
+    """Plan for one object: (qdd [T, 6], q [T+1, 6], qd [T+1, 6]) at 20 Hz.
+
+    Row 0 of q, qd is the home pose at rest; qdd[t] is held over (t, t+1] * 50 ms. The mean
+    action is used unless a PRNG ``key`` is given (then actions are sampled, as in
+    training). Pure and jittable; vmap it over ``params``, jvp/jacfwd it over model fields.
+    """
+    cfg = env.cfg
+    T = cfg.episode_length if steps is None else steps
+    q0 = env.scene.home_q(params.q5)
+    zeros = jnp.zeros_like(q0)
+
+    keys = jax.random.split(jax.random.PRNGKey(0) if key is None else key, T)
+
+    def body(carry, xs):
+        step, k = xs
+        q, qd, qdd_prev = carry
+        obs = env.actor_obs(step, qdd_prev / cfg.action_scale, params, q, qd)
+        action = policy.mean_action(obs) if key is None else policy.sample_action(k, obs)
+        qdd, q, qd = control.command(q, qd, qdd_prev, action, cfg.action_scale,
+                                     cfg.max_jerk_step, cfg.ctrl_dt)
+        return (q, qd, qdd), (qdd, q, qd)
+
+    _, (qdd, q, qd) = jax.lax.scan(body, (q0, zeros, zeros), (jnp.arange(T), keys))
+    return qdd, jnp.concatenate([q0[None], q]), jnp.concatenate([zeros[None], qd])
+
+
+@functools.lru_cache(maxsize=16)
+def compiled_planner(env: ReorientEnv, steps: int, batched: bool):
+    """One jitted planner per (env, horizon, batched); jit itself caches per input shape."""
+    fn = lambda policy, params: plan_params(policy, env, params, steps)
+    if batched:
+        fn = jax.vmap(fn, in_axes=(None, 0))
+    return jax.jit(fn)

@@ -1,0 +1,83 @@
+"""Open-loop execution of a plan in MJX on the true object (deployment mode).
+
+The plan's 20 Hz accelerations and the q, qd they imply become PD targets at the physics
+rate exactly as in training (``Scene.step``); nothing is fed back to the plan.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from dnpr import targets
+from dnpr.envs.physics import ObjectParams
+from dnpr.envs.reorient import ReorientEnv, orientation_reward, resting_offset
+
+REST_SPEED = 0.25  # m/s: box speed relative to the tray below which it counts as resting
+
+
+@struct.dataclass
+class Outcome:
+    """Result of executing one plan (leading batch axes allowed).
+
+    success: [] bool, the paper's success condition at the last step with the box resting on
+      the tray.  ori_error: [] final angle to the target orientation [rad].
+    distance: [] final d_p [m].  score: [] smooth outcome in (-inf, 1]: orientation cosine
+      similarity minus d_p / d_p_threshold (used for sensitivity gradients).
+    box_pos [T+1, 3], box_rot [T+1, 3, 3], tray_pos [T+1, 3], tray_rot [T+1, 3, 3],
+    q [T+1, 6] (simulated joints) at 20 Hz; terminated: [] bool, the box fell away.
+    """
+
+    success: jax.Array
+    ori_error: jax.Array
+    distance: jax.Array
+    score: jax.Array
+    box_pos: jax.Array
+    box_rot: jax.Array
+    tray_pos: jax.Array
+    tray_rot: jax.Array
+    q: jax.Array
+    terminated: jax.Array
+
+
+def simulate_params(env: ReorientEnv, true: ObjectParams, qdd, q, qd) -> Outcome:
+    """Execute (qdd [T,6], q [T+1,6], qd [T+1,6]) on the object ``true``; pure, jittable."""
+    scene, rc = env.scene, env.cfg.reward
+    model = env.model_for(true)
+    data0 = scene.initial_data(model, true)
+
+    def read(d):
+        p_o, R_o = scene.box_pose(d)
+        p_t, R_t = scene.tray_pose(d)
+        return p_o, R_o, p_t, R_t, d.qpos[:6]
+
+    def body(d, k):
+        d = scene.step(model, d, q[k], qd[k], qdd[k])
+        return d, read(d)
+
+    d_end, traj = jax.lax.scan(body, data0, jnp.arange(qdd.shape[0]))
+    traj = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), read(data0), traj)
+    box_pos, box_rot, tray_pos, tray_rot, q_sim = traj
+    R_goal = jnp.asarray(targets.TARGET_ROTATION)[true.target]
+    r_ori = orientation_reward(box_rot[-1], R_goal)
+    normal = tray_rot[-1][:, 2]
+    p_rest = tray_pos[-1] + normal * resting_offset(box_rot[-1], true.size, normal)
+    dist = jnp.linalg.norm(box_pos[-1] - p_rest)
+    v_rel = scene.box_velocity(d_end)[:3] - scene.tray_velocity(d_end)[:3]
+    resting = jnp.linalg.norm(v_rel) < REST_SPEED
+    success = (r_ori > rc.ori_threshold) & (dist < rc.dist_threshold) & resting
+    terminated = jnp.any(jnp.abs(box_pos[:, 2] - tray_pos[:, 2]) > env.cfg.drop_height)
+    cos = jnp.clip((r_ori - 1.0) / 2.0, -1.0, 1.0)
+    return Outcome(
+        success=success,
+        ori_error=jnp.arccos(cos),
+        distance=dist,
+        score=r_ori / 3.0 - dist / rc.dist_threshold,
+        box_pos=box_pos,
+        box_rot=box_rot,
+        tray_pos=tray_pos,
+        tray_rot=tray_rot,
+        q=q_sim,
+        terminated=terminated,
+    )

@@ -1,0 +1,51 @@
+"""Matplotlib figures (PNG): learning curves like the paper's Fig. 3."""
+
+from __future__ import annotations
+
+import csv
+import os
+
+import numpy as np
+
+CURVES = (
+    ("env/is_success", "success rate (fraction of steps)"),
+    ("episode_length", "episode length [steps]"),
+    ("env/ori_similarity", "rotation cosine similarity"),
+    ("env/distance", "relative position error d_p [m]"),
+)
+
+
+def read_metrics(path: str) -> dict[str, np.ndarray]:
+    """metrics.csv of a training run -> column name -> float array."""
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        raise ValueError(f"{path} has no rows")
+    return {k: np.array([float(r[k]) if r[k] not in ("", None) else np.nan for r in rows])
+            for k in rows[0]}
+
+
+def plot_curves(run_dir_or_csv: str, out: str | None = None) -> str:
+    """Fig. 3-style curves against env steps from a run directory (or its CSV) -> PNG path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = run_dir_or_csv
+    if os.path.isdir(path):
+        path = os.path.join(path, "metrics.csv")
+    m = read_metrics(path)
+    x = m["env_steps"] / 1e6
+    fig, axes = plt.subplots(1, len(CURVES), figsize=(4 * len(CURVES), 3.2))
+    for ax, (key, label) in zip(axes, CURVES):
+        if key in m:
+            ax.plot(x, m[key], lw=1.2)
+        ax.set_title(label, fontsize=10)
+        ax.set_xlabel("env steps [M]")
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    out = out or os.path.join(os.path.dirname(path), "curves.png")
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out

@@ -1,0 +1,146 @@
+"""The offline planner: the same integrator as the env, batching, export, bad input."""
+
+import warnings
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import dnpr
+from dnpr import control
+from dnpr.planning.api import SHIPPED_POLICY
+
+BOX = dnpr.ObjectModel(size=(0.1, 0.08, 0.06), mass=0.2, friction=0.5, restitution=0.2)
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    return dnpr.load_policy()
+
+
+def test_load_policy_defaults_to_the_shipped_checkpoint(shipped):
+    policy, cfg = shipped
+    assert cfg.env.episode_length == 100
+    a = policy.mean_action(jnp.zeros(29))
+    chex.assert_shape(a, (6,))
+
+
+def test_plan_integrates_eq1_and_matches_the_env_actor(shipped, env, step_batch):
+    p = dnpr.plan(BOX, "pitch-90", policy=shipped)
+    assert p.qdd.shape == (100, 6) and p.q.shape == (101, 6) and p.target == "pitch-90"
+    q, qd = p.q[0], p.qd[0]
+    for t in range(100):
+        q, qd = control.integrate(q, qd, p.qdd[t], 0.05)
+        np.testing.assert_allclose(q, p.q[t + 1], atol=1e-4)
+        np.testing.assert_allclose(qd, p.qd[t + 1], atol=1e-5)
+    assert np.abs(p.qd).max() <= np.pi + 1e-5  # the speed limit lives in the integrator
+    # the planner feeds the actor exactly what the env would: run the policy in the env
+    # (a batch of 4 copies, the shape conftest's compiled step already has)
+    assert shipped[1].env == env.cfg
+    params = jax.tree.map(lambda x: jnp.stack([x] * 4), BOX.to_params(dnpr.TARGETS["pitch-90"]))
+    s = jax.jit(jax.vmap(env.reset_with))(params)
+    policy = shipped[0]
+    for t in range(3):
+        s = step_batch(s, policy.mean_action(s.obs["actor"]), 1.0)
+        np.testing.assert_allclose(s.info["qdd"][0], p.qdd[t], atol=1e-4)
+
+
+def test_resample_rates_agree_at_the_knots(shipped):
+    p = dnpr.plan(BOX, "roll-90", policy=shipped)
+    for hz in (120, 480, 500):
+        t, q, qd, qdd = p.resample(hz)
+        n = round(hz * 0.05)
+        np.testing.assert_allclose(q[::n], p.q, atol=1e-5)
+        np.testing.assert_allclose(qd[::n], p.qd, atol=1e-5)
+        assert t[-1] == pytest.approx(5.0)
+
+
+def test_batched_planning_equals_single(shipped):
+    objs = [BOX, dnpr.ObjectModel((0.05, 0.15, 0.1), 0.4, 0.9, 0.0)]
+    plans = dnpr.plan(objs, ["pitch-90", "yaw+90"], policy=shipped)
+    single = dnpr.plan(objs[1], "yaw+90", policy=shipped)
+    # float32 matmuls of batch 1 and batch 2 differ in the last bits; a closed-loop rollout
+    # amplifies that over the horizon (the interim policy saturates its jerk clip), so only
+    # the first steps are compared
+    np.testing.assert_allclose(plans[1].qdd[:6], single.qdd[:6], atol=1e-3)
+
+
+def test_save_load_and_servoj_export(shipped, tmp_path):
+    p = dnpr.plan(BOX, "yaw-90", policy=shipped)
+    path = p.save(str(tmp_path / "plan.npz"))
+    p2 = dnpr.Plan.load(path)
+    np.testing.assert_array_equal(p2.qdd, p.qdd)
+    assert p2.object == p.object and p2.target == p.target
+    problems = p.limit_violations()
+    csv = tmp_path / "servoj.csv"
+    if problems:
+        with pytest.raises(dnpr.LimitError, match="joint"):
+            p.to_servoj_csv(str(csv))
+        assert not csv.exists()
+    p.to_servoj_csv(str(csv), override_limits=True)
+    lines = csv.read_text().splitlines()
+    assert "servoJ" in lines[0] and "lookahead_time=0.1" in lines[0] and "gain=300" in lines[0]
+    rows = np.loadtxt(str(csv), delimiter=",", skiprows=2)
+    assert rows.shape == (2501, 13)
+    np.testing.assert_allclose(np.diff(rows[:, 0]), 0.002, atol=1e-9)
+
+
+def test_limit_check_names_joint_time_and_value():
+    from dnpr.planning import export
+
+    t = np.arange(3) * 0.002
+    q = np.tile(dnpr.envs.ur5e.Q_HOME, (3, 1))
+    qd = np.zeros((3, 6))
+    qd[1, 2] = 4.0
+    problems = export.check_limits(t, q, qd, np.zeros((3, 6)), (0.1, 0.1, 0.1), 0.2)
+    assert len(problems) == 1 and "elbow" in problems[0] and "t=0.002" in problems[0] and "4.000" in problems[0]
+    # holding still: torques well within limits (gravity only)
+    tau = export.torque_estimate(t, q, np.zeros((3, 6)), np.zeros((3, 6)), (0.1, 0.1, 0.1), 0.2)
+    assert np.all(np.abs(tau) < dnpr.envs.ur5e.TORQUE_LIMIT) and np.abs(tau).max() > 1.0
+
+
+def test_bad_input_is_named(shipped, tmp_path):
+    with pytest.raises(ValueError, match="mass"):
+        dnpr.ObjectModel((0.1, 0.1, 0.1), -0.2)
+    with pytest.raises(ValueError, match="size.h"):
+        dnpr.ObjectModel((0.1, 0.1, float("nan")), 0.2)
+    with pytest.raises(ValueError, match="friction"):
+        dnpr.ObjectModel((0.1, 0.1, 0.1), 0.2, friction=-0.1)
+    with pytest.raises(ValueError, match="mu_s"):
+        dnpr.ObjectModel((0.1, 0.1, 0.1), 0.2, friction=(0.5, 0.3))
+    with pytest.raises(ValueError, match="restitution"):
+        dnpr.ObjectModel((0.1, 0.1, 0.1), 0.2, restitution=1.5)
+    with pytest.raises(ValueError, match="valid targets: pitch-90"):
+        dnpr.plan(BOX, "pitch+90", policy=shipped)
+    big = dnpr.ObjectModel((0.3, 0.1, 0.1), 0.2)
+    with pytest.raises(ValueError, match="size.w=0.3 outside the trained"):
+        dnpr.plan(big, "pitch-90", policy=shipped)
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        dnpr.plan(big, "pitch-90", policy=shipped, allow_extrapolation=True)
+    assert any(issubclass(x.category, dnpr.ExtrapolationWarning) for x in w)
+    with pytest.raises(ValueError, match="2 objects but 1 targets"):
+        dnpr.plan([BOX, BOX], ["pitch-90"], policy=shipped)
+    with pytest.raises(FileNotFoundError):
+        dnpr.Plan.load(str(tmp_path / "missing.npz"))
+    junk = tmp_path / "junk.npz"
+    junk.write_bytes(b"not a plan")
+    with pytest.raises(ValueError, match="not a readable dnpr plan"):
+        dnpr.Plan.load(str(junk))
+    np.savez(tmp_path / "other.npz", x=np.zeros(3))
+    with pytest.raises(ValueError, match="not a dnpr plan"):
+        dnpr.Plan.load(str(tmp_path / "other.npz"))
+
+
+def test_corrupt_checkpoint_is_named(tmp_path):
+    import shutil
+
+    from dnpr.agents.policy import PolicyLoadError, load_policy
+
+    bad = tmp_path / "bad"
+    shutil.copytree(SHIPPED_POLICY, bad, ignore=shutil.ignore_patterns("train_state"))
+    (bad / "arrays.npz").write_bytes(b"garbage")
+    with pytest.raises(PolicyLoadError, match="arrays.npz"):
+        load_policy(str(bad))
