@@ -52,11 +52,12 @@ def simulate_params(env: ReorientEnv, true: ObjectParams, qdd, q, qd) -> Outcome
         p_t, R_t = scene.tray_pose(d)
         return p_o, R_o, p_t, R_t, d.qpos[:6]
 
-    def body(d, k):
-        d = scene.step(model, d, q[k], qd[k], qdd[k])
+    def body(d, knot):
+        d = scene.step(model, d, *knot)
         return d, read(d)
 
-    d_end, traj = jax.lax.scan(body, data0, jnp.arange(qdd.shape[0]))
+    knots = (jnp.asarray(q)[:-1], jnp.asarray(qd)[:-1], jnp.asarray(qdd))
+    d_end, traj = jax.lax.scan(body, data0, knots)
     traj = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), read(data0), traj)
     box_pos, box_rot, tray_pos, tray_rot, q_sim = traj
     R_goal = jnp.asarray(targets.TARGET_ROTATION)[true.target]

@@ -1,0 +1,117 @@
+"""Sensitivity of a plan's outcome to the object model (paper IV-B), by forward-mode AD
+through the planner and simulator scans, by central differences, and smoothed.
+
+Two derivatives of the smooth outcome score (``Outcome.score``: final orientation cosine
+similarity minus d_p / d_p threshold) with respect to theta = (mass, friction):
+
+- ``replanning``: the model the *policy* sees changes (the plan is recomputed), the true
+  object stays — how much a modelling error in the planner's input matters;
+- ``physics``: the *true* object changes, the plan is held fixed — how sensitive the
+  executed trajectory is to the real object.
+
+Reverse mode fails through MJX's solver while-loop, so AD is forward mode (``jax.jacfwd``,
+two tangents). Contact makes the score non-smooth: raw AD and small-step differences can
+disagree wildly (shared/DESIGN.md), so the default estimate is the Gaussian-smoothed
+gradient E[(f(theta + s u) - f(theta - s u)) u] / (2 s), u ~ N(0, diag(scale^2)),
+estimated with antithetic samples — the gradient of the score averaged over small model
+perturbations. ``method="ad"`` returns the raw forward-mode derivative.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from dnpr import targets
+from dnpr.envs.physics import ObjectParams
+from dnpr.planning.planner import plan_params
+from dnpr.planning.simulate import simulate_params
+
+PARAM_NAMES = ("mass", "friction")
+
+
+def _with_theta(p: ObjectParams, theta) -> ObjectParams:
+    return p.replace(mass=theta[0], friction=theta[1])
+
+
+def replanning_score(policy, env, planned: ObjectParams, true: ObjectParams, theta, steps=None):
+    """Score of executing, on ``true``, the plan made for ``planned`` with (mass, friction) = theta."""
+    qdd, q, qd = plan_params(policy, env, _with_theta(planned, theta), steps)
+    return simulate_params(env, true, qdd, q, qd).score
+
+
+def physics_score(env, true: ObjectParams, qdd, q, qd, theta):
+    """Score of executing the fixed plan (qdd, q, qd) on ``true`` with (mass, friction) = theta."""
+    return simulate_params(env, _with_theta(true, theta), qdd, q, qd).score
+
+
+@functools.lru_cache(maxsize=8)
+def _compiled(env, steps):
+    rep = lambda pol, a, b, th: replanning_score(pol, env, a, b, th, steps)
+    phy = lambda b, qdd, q, qd, th: physics_score(env, b, qdd, q, qd, th)
+    return {
+        "replanning": jax.jit(rep),
+        "replanning_ad": jax.jit(jax.jacfwd(rep, argnums=3)),
+        "replanning_batch": jax.jit(jax.vmap(rep, in_axes=(None, None, None, 0))),
+        "physics": jax.jit(phy),
+        "physics_ad": jax.jit(jax.jacfwd(phy, argnums=4)),
+        "physics_batch": jax.jit(jax.vmap(phy, in_axes=(None, None, None, None, 0))),
+    }
+
+
+def smoothed_gradient(f_batch, theta, scale, samples, key):
+    """Antithetic Gaussian-smoothing gradient of f at theta: f_batch maps [K, 2] -> [K]."""
+    u = jax.random.normal(key, (samples, theta.shape[0])) * scale
+    vals = f_batch(jnp.concatenate([theta + u, theta - u]))
+    diff = vals[:samples] - vals[samples:]
+    return jnp.mean(diff[:, None] * u / (2 * scale**2), axis=0)
+
+
+def central_difference(f_batch, theta, eps):
+    """Central differences per component with step eps[i] (one batched call)."""
+    eye = jnp.diag(jnp.asarray(eps, jnp.float32))
+    vals = f_batch(jnp.concatenate([theta + eye, theta - eye]))
+    n = theta.shape[0]
+    return (vals[:n] - vals[n:]) / (2 * jnp.asarray(eps))
+
+
+def sensitivity(object, target, policy=None, q5: float = 0.0, method: str = "smoothed",
+                scale=(0.02, 0.05), samples: int = 16, seed: int = 0, steps: int | None = None):
+    """d(outcome score)/d(mass, friction), through replanning and through physics.
+
+    Returns ``{"score": s, "replanning": {"mass": .., "friction": ..}, "physics": {...},
+    "method": method}``. method: "smoothed" (default; Gaussian smoothing with per-parameter
+    std ``scale`` and ``samples`` antithetic pairs) or "ad" (raw forward-mode AD).
+    """
+    from dnpr.planning.api import _env, load_policy
+
+    if method not in ("smoothed", "ad"):
+        raise ValueError(f"method must be 'smoothed' or 'ad', got {method!r}")
+    if policy is None or isinstance(policy, str):
+        policy, cfg = load_policy(policy)
+    else:
+        policy, cfg = policy
+    env = _env(cfg.env)
+    object.check_range(env.cfg.randomization)
+    params = object.to_params(targets.target_index(target), q5)
+    T = env.cfg.episode_length if steps is None else int(steps)
+    fns = _compiled(env, T)
+    theta = jnp.array([object.mass, object.friction], jnp.float32)
+    qdd, q, qd = jax.jit(lambda p: plan_params(policy, env, p, T))(params)
+    score = float(fns["physics"](params, qdd, q, qd, theta))
+    if method == "ad":
+        g_rep = fns["replanning_ad"](policy, params, params, theta)
+        g_phy = fns["physics_ad"](params, qdd, q, qd, theta)
+    else:
+        k1, k2 = jax.random.split(jax.random.PRNGKey(seed))
+        sc = jnp.asarray(scale, jnp.float32)
+        g_rep = smoothed_gradient(lambda th: fns["replanning_batch"](policy, params, params, th),
+                                  theta, sc, samples, k1)
+        g_phy = smoothed_gradient(lambda th: fns["physics_batch"](params, qdd, q, qd, th),
+                                  theta, sc, samples, k2)
+    as_dict = lambda g: dict(zip(PARAM_NAMES, np.asarray(g, float).tolist()))
+    return {"score": score, "replanning": as_dict(g_rep), "physics": as_dict(g_phy),
+            "method": method}

@@ -1,0 +1,46 @@
+"""Sensitivity gradients against central differences on the same smooth score.
+
+Scenario (smooth by construction): the shoulder pan accelerates the tray at ~4.8 m/s^2 for
+0.15 s and brakes, a box with mu = 0.3 slides (mu g = 2.9 m/s^2); the outcome score depends
+on friction through the slip and should not depend on mass (Coulomb sliding is mass-free).
+Measured here (BUILD_NOTES.md): d/d mu by raw forward AD 2.08, by central differences 0.47
+(eps 0.01), -0.35 (eps 0.005), 1.16 (eps 0.05), 0.99 (eps 0.1); Gaussian-smoothed (std 0.05,
+32 antithetic pairs) 0.90-1.00. Raw AD and small-step differences are unreliable; the
+smoothed estimate agrees with wide differences, which is why the API defaults to it.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from dnpr import control
+from dnpr.envs import make_params
+from dnpr.planning.sensitivity import central_difference, physics_score, smoothed_gradient
+
+T = 10
+
+
+@pytest.fixture(scope="module")
+def slide(env):
+    qdd = np.zeros((T, 6), np.float32)
+    qdd[:3, 0], qdd[3:6, 0] = 10.0, -10.0
+    q, qd = [env.scene.home_q(0.0)], [jnp.zeros(6)]
+    for t in range(T):
+        a, b = control.integrate(q[-1], qd[-1], qdd[t], 0.05)
+        q.append(a)
+        qd.append(b)
+    p = make_params((0.1, 0.1, 0.06), 0.2, 0.3, 0.0)
+    f = lambda th: physics_score(env, p, qdd, jnp.stack(q), jnp.stack(qd), th)
+    return jax.jit(jax.vmap(f)), jnp.array([0.2, 0.3])
+
+
+def test_smoothed_gradient_agrees_with_wide_central_differences(slide):
+    fb, theta = slide
+    fd = np.asarray(central_difference(fb, theta, [0.1, 0.1]))
+    sm = np.asarray(smoothed_gradient(fb, theta, jnp.array([0.02, 0.05]), 32, jax.random.PRNGKey(1)))
+    print(f"d score / d(mass, mu): central differences (eps 0.1) {fd}, smoothed {sm}")
+    assert fd[1] > 0.3  # more friction -> less slip -> better score
+    assert abs(sm[1] - fd[1]) < 0.25 * abs(fd[1])
+    # sliding is mass-independent: both estimates small next to the friction derivative
+    assert abs(fd[0]) < 0.2 * fd[1] and abs(sm[0]) < 0.3 * fd[1]
