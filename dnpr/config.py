@@ -91,6 +91,12 @@ class EnvConfig:
     """Friction cone: 'pyramidal' or 'elliptic'."""
     contact_timeconst: float = 0.02
     """Box/tray contact time constant [s]; sets stiffness 1/tc^2 (solref is negative)."""
+    plastic_speed: float = 0.2
+    """Box/tray relative speed [m/s] (+ 0.05 m x angular) under which a shallow contact is
+    critically damped: restitution acts on impacts, not on a resting box (which an
+    underdamped contact keeps rocking; BUILD_NOTES.md)."""
+    plastic_penetration: float = 0.002
+    """Penetration [m] under which a slow contact counts as resting (an impact's is cm)."""
     kp: tuple[float, ...] = (6000.0, 6000.0, 6000.0, 6000.0, 6000.0, 6000.0)
     """Joint PD stiffness [Nm/rad] (the authors' IsaacLab draft: 6000)."""
     kd: tuple[float, ...] = (250.0, 250.0, 250.0, 250.0, 250.0, 250.0)

@@ -92,9 +92,9 @@ def test_start_state_box_centred_and_at_rest_for_every_q5(env, step_batch):
     assert np.abs(s.data.qpos[:, :6] - s.info["q"]).max() < 1e-3
 
 
-@pytest.mark.xfail(strict=True, reason="known defect (BUILD_NOTES.md): an underdamped "
-                   "contact (high restitution) leaves a resting box rocking at 120 Hz")
 def test_bouncy_box_comes_to_rest(env, step_batch):
+    """An underdamped (high-e) contact alone kept a resting box rocking at ~1 rad/s; the
+    resting-contact damping (Scene.contact_regime) lets it settle."""
     s = _settle(env, step_batch, _start_params([0.5, 0.7, 0.9, 1.0]))
     assert np.abs(s.data.qvel[:, 6:]).max() < 0.05
 

@@ -103,6 +103,7 @@ class Scene:
         m = self.mj_model
         self.box_body = m.body("box").id
         self.box_geom = m.geom("box").id
+        self.tray_geom = m.geom("tray").id
         self.tray_site = m.site("tray_top").id
         self.tray_body = m.body("tray").id
         self.pair_box_tray = m.pair("box_tray").id  # MuJoCo sorts pairs: look it up
@@ -196,12 +197,33 @@ class Scene:
         """One 50 ms control step: eq. (1) targets at every physics sub-tick, PD, mjx.step."""
         q_ref, qd_ref = control.upsample(q, qd, qdd, self.cfg.ctrl_dt, self.cfg.substeps)
 
-        def sub(d, ref):
-            d = d.replace(ctrl=self.pd_ctrl(*ref))
-            return mjx.step(model, d), None
-
-        data, _ = jax.lax.scan(sub, data, (q_ref, qd_ref))
+        data, _ = jax.lax.scan(lambda d, ref: (self.substep(model, d, *ref), None), data,
+                               (q_ref, qd_ref))
         return data
+
+    def substep(self, model: mjx.Model, data: mjx.Data, q_ref, qd_ref) -> mjx.Data:
+        """One physics step tracking (q_ref, qd_ref), with the resting-contact damping."""
+        data = data.replace(ctrl=self.pd_ctrl(q_ref, qd_ref))
+        return mjx.step(self.contact_regime(model, data), data)
+
+    def contact_regime(self, model: mjx.Model, data: mjx.Data) -> mjx.Model:
+        """Critically damp the box/tray contact while the box rests on the tray.
+
+        Restitution is a property of impacts: a real box dropped 2 mm does not bounce. An
+        underdamped spring-damper contact keeps a resting box rocking forever, so while the
+        contact is shallow (< plastic_penetration) and slow (< plastic_speed) its damping
+        is the critical one of e = 0; impacts (cm of penetration, m/s) keep e's damping.
+        """
+        cfg, k = self.cfg, self.pair_box_tray
+        contact = data._impl.contact
+        on_tray = jnp.any(contact.geom == self.tray_geom, axis=-1)
+        penetration = jnp.max(jnp.where(on_tray, -contact.dist, -1.0))
+        rel = self.box_velocity(data) - self.tray_velocity(data)
+        speed = jnp.linalg.norm(rel[:3]) + 0.05 * jnp.linalg.norm(rel[3:])
+        resting = (speed < cfg.plastic_speed) & (penetration < cfg.plastic_penetration)
+        critical = restitution_to_solref(jnp.zeros(()), cfg.contact_timeconst)[1]
+        damping = jnp.where(resting, critical, model.pair_solref[k, 1])
+        return model.tree_replace({"pair_solref": model.pair_solref.at[k, 1].set(damping)})
 
     # --- readings ---
     def tray_pose(self, data):

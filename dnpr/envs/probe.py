@@ -21,7 +21,7 @@ def run_probe(scene: Scene, params: ObjectParams, qpos0, q_ref, qd_ref):
     data = mjx.kinematics(model, data)
 
     def sub(d, ref):
-        d = mjx.step(model, d.replace(ctrl=scene.pd_ctrl(*ref)))
+        d = scene.substep(model, d, *ref)
         p_o, R_o = scene.box_pose(d)
         p_t, R_t = scene.tray_pose(d)
         return d, (p_o, R_o, p_t, R_t, d._impl.contact.dist)
