@@ -17,6 +17,7 @@ from dnpr.planning import (  # noqa: F401
     simulate,
 )
 from dnpr.planning.sensitivity import sensitivity  # noqa: F401
+from dnpr.planning.sweep import sweep  # noqa: F401
 from dnpr.targets import TARGETS  # noqa: F401
 
 __version__ = "0.1.0"

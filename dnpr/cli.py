@@ -1,4 +1,4 @@
-"""Command line: ``python -m dnpr plan|eval|train|plot-curves|demo ...``."""
+"""Command line: ``python -m dnpr plan|replay|eval|train|plot-curves|demo ...``."""
 
 from __future__ import annotations
 
@@ -62,6 +62,7 @@ def plan(argv):
     ap.add_argument("--override-limits", action="store_true", help="export even over UR5e limits")
     ap.add_argument("--simulate", action="store_true", help="execute the plan open loop in MJX")
     ap.add_argument("--allow-extrapolation", action="store_true")
+    ap.add_argument("--html", default=None, help="simulate and save a replay (one HTML file)")
     args = ap.parse_args(argv)
 
     import numpy as np
@@ -84,11 +85,15 @@ def plan(argv):
             print(f"servoJ trajectory: {p.to_servoj_csv(args.csv, 500, args.override_limits)}")
         except dnpr.LimitError as e:
             sys.exit(f"dnpr plan: {e}")
-    if args.simulate:
+    if args.simulate or args.html:
         o = dnpr.simulate(p)
         print(f"simulated open loop: success={bool(o.success)}, final orientation error "
               f"{np.degrees(float(o.ori_error)):.1f} deg, d_p {float(o.distance):.3f} m, "
               f"dropped={bool(o.terminated)}")
+        if args.html:
+            from dnpr import viewer
+
+            print(f"replay: {viewer.save_html((p, o), args.html)}")
 
 
 def evaluate(argv):
@@ -107,13 +112,48 @@ def plot_curves(argv):
     print(pc(args.run_dir, args.out))
 
 
+def sweep(argv):
+    """Fig. 4: success against mass/friction/restitution errors and placement/COM offsets."""
+    ap = argparse.ArgumentParser(prog="dnpr sweep", description=sweep.__doc__)
+    ap.add_argument("--size", type=float, nargs=3, default=(0.1, 0.08, 0.06))
+    ap.add_argument("--mass", type=float, default=0.2)
+    ap.add_argument("--friction", type=float, default=0.5)
+    ap.add_argument("--restitution", type=float, default=0.25)
+    ap.add_argument("--targets", nargs="+", default=None, help="default: all six")
+    ap.add_argument("--points", type=int, default=7, help="error values per kind")
+    ap.add_argument("--policy", default=None)
+    ap.add_argument("--png", default="sweep.png")
+    args = ap.parse_args(argv)
+
+    import numpy as np
+
+    import dnpr
+    from dnpr.planning.sweep import DEFAULT_ERRORS, plot_sweep
+
+    obj = dnpr.ObjectModel(tuple(args.size), args.mass, args.friction, args.restitution)
+    names = args.targets or list(dnpr.TARGETS)
+    errors = {k: np.linspace(v[0], v[-1], args.points) for k, v in DEFAULT_ERRORS.items()}
+    t0 = time.perf_counter()
+    res = dnpr.sweep([obj], names, policy=args.policy, errors=errors)
+    for kind, r in res.items():
+        print(f"{kind:>12}: " + "  ".join(f"{e:+.3g}:{s:.2f}" for e, s in zip(r["errors"], r["success"])))
+    print(f"{time.perf_counter() - t0:.1f} s; plot: {plot_sweep(res, args.png, f'{obj} on {names}')}")
+
+
+def replay(argv):
+    from dnpr import viewer
+
+    viewer.main(argv)
+
+
 def train(argv):
     from dnpr import train as train_mod
 
     train_mod.main(argv)
 
 
-COMMANDS = {"plan": plan, "demo": demo, "train": train, "eval": evaluate, "plot-curves": plot_curves}
+COMMANDS = {"plan": plan, "replay": replay, "demo": demo, "train": train, "eval": evaluate,
+            "sweep": sweep, "plot-curves": plot_curves}
 
 
 def main(argv=None):

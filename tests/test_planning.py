@@ -144,3 +144,19 @@ def test_corrupt_checkpoint_is_named(tmp_path):
     (bad / "arrays.npz").write_bytes(b"garbage")
     with pytest.raises(PolicyLoadError, match="arrays.npz"):
         load_policy(str(bad))
+
+
+def test_sweep_cases_model_the_errors():
+    from dnpr.planning.sweep import _cases
+
+    truth = BOX.to_params(0)
+    model, true = _cases(truth, "mass", [-0.5, 0.0, 0.5])
+    np.testing.assert_allclose(model.mass, [0.1, 0.2, 0.3], rtol=1e-6)
+    np.testing.assert_allclose(true.mass, [0.2, 0.2, 0.2])
+    model, true = _cases(truth, "placement", [-0.02, 0.03])
+    np.testing.assert_allclose(true.placement[:, 0], [-0.02, 0.03])
+    np.testing.assert_allclose(model.placement, 0.0)  # the planner assumes a centred box
+    model, true = _cases(truth, "com", [0.01])
+    np.testing.assert_allclose(true.com_offset, [[0.01, 0.0, 0.0]])
+    with pytest.raises(ValueError, match="unknown sweep kind"):
+        _cases(truth, "colour", [0.1])
