@@ -128,7 +128,8 @@ def sweep(argv):
     import numpy as np
 
     import dnpr
-    from dnpr.planning.sweep import DEFAULT_ERRORS, plot_sweep
+    from dnpr.planning.sweep import DEFAULT_ERRORS
+    from dnpr.plots import plot_sweep
 
     obj = dnpr.ObjectModel(tuple(args.size), args.mass, args.friction, args.restitution)
     names = args.targets or list(dnpr.TARGETS)

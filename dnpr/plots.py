@@ -1,4 +1,5 @@
-"""Matplotlib figures (PNG): learning curves like the paper's Fig. 3."""
+"""Matplotlib figures (PNG): learning curves (the paper's Fig. 3) and sensitivity sweeps
+(Fig. 4). Plan and outcome plots are in ``dnpr.viewer``, which re-exports these."""
 
 from __future__ import annotations
 
@@ -49,3 +50,30 @@ def plot_curves(run_dir_or_csv: str, out: str | None = None) -> str:
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def plot_sweep(result, path, title=""):
+    """One panel per kind: success rate against the modelling error -> PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    units = {"mass": "relative error", "friction": "relative error",
+             "restitution": "relative error", "placement": "offset [m]", "com": "offset [m]"}
+    fig, axes = plt.subplots(1, len(result), figsize=(3.2 * len(result), 3.0), squeeze=False)
+    for ax, (kind, r) in zip(axes[0], result.items()):
+        ax.plot(r["errors"], r["success"], "o-")
+        ax.plot([0.0], [np.interp(0.0, r["errors"], r["success"])], "*", ms=14, color="gold",
+                label="ground truth")
+        ax.set_ylim(-0.05, 1.05)
+        ax.set_title(kind)
+        ax.set_xlabel(units.get(kind, "error"))
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("success rate")
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -56,7 +56,7 @@ import warnings
 
 import numpy as np
 
-from dnpr.plots import plot_curves  # noqa: F401  (re-exported: learning curves)
+from dnpr.plots import plot_curves, plot_sweep  # noqa: F401  (re-exported)
 
 ROOT = "dnpr"
 FLOOR_PATCH = 1.5  # side of the drawn floor square [m]
@@ -648,7 +648,7 @@ def main(argv=None) -> None:
 
 
 __all__ = ["replay", "save_html", "html", "start_visualizer", "close", "plot_joints",
-           "plot_orientation_error", "orientation_error", "plot_curves", "embedded_commands", "main"]
+           "plot_orientation_error", "orientation_error", "plot_curves", "plot_sweep", "embedded_commands", "main"]
 
 
 if __name__ == "__main__":
