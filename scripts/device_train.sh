@@ -3,7 +3,8 @@
 #   scripts/device_train.sh SECONDS [--bench] [--resume] [train overrides ...]
 # Installs the carried wheels, optionally benchmarks the env, trains for at most SECONDS
 # (SIGINT at the limit: the driver saves a checkpoint and exports the policy), and tars the
-# run directory into $OUT. Resume reads runs/gpu from a tarball in .device_in/ if present.
+# run directory into $OUT. --resume unpacks runs/gpu from .device_in/gpu_run.tgz: copy the
+# previous call's $OUT/gpu_run.tgz there and name both .whl and .device_in in the run's carry.
 set -uo pipefail
 secs=$1; shift
 python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
