@@ -16,7 +16,7 @@ ppo:
   learning_rate: 0.001
   lr_schedule: adaptive
   kl_threshold: 0.008
-  max_lr: 0.003  # the adaptive schedule climbs to max_lr in the first update; 1e-2 is too hot here
+  max_lr: 0.003  # as in the one stable run (the NaN run at 1e-2 had another cause: BUILD_NOTES)
   gamma: 0.99
   gae_lambda: 0.95
   horizon: 32
