@@ -90,8 +90,10 @@ def stack_params(objects: Sequence[ObjectModel], targets: Sequence[int], q5=0.0)
     """Many objects and targets -> one ObjectParams with a leading batch axis."""
     if len(objects) != len(targets):
         raise ValueError(f"got {len(objects)} objects but {len(targets)} targets")
-    q5 = np.broadcast_to(np.asarray(q5, np.float32), (len(objects),))
-    return make_params(
+    q5 = np.broadcast_to(np.asarray(q5, np.float32), (len(objects),)).copy()
+    # numpy leaves: jit moves them to the device in one go (a jnp.asarray per field cost
+    # a third of a single plan's latency)
+    return ObjectParams(
         size=np.array([o.size for o in objects], np.float32),
         mass=np.array([o.mass for o in objects], np.float32),
         friction=np.array([o.friction for o in objects], np.float32),
