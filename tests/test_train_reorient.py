@@ -1,0 +1,40 @@
+"""A smoke training on the real MJX env: no NaN, a checkpoint with real MJX state (zero-size
+arrays included) that restores and resumes, and a policy export that loads."""
+
+import csv
+import math
+import os
+
+import jax
+import numpy as np
+
+from dnpr.agents.policy import load_policy
+from dnpr.config import load_config
+from dnpr.train import run
+
+SMOKE = os.path.join(os.path.dirname(__file__), "..", "configs", "smoke.yaml")
+OVERRIDES = ["num_envs=4", "ppo.horizon=4", "ppo.num_minibatches=2", "ppo.num_epochs=1",
+             "updates_per_chunk=2", "checkpoint_every=2", "ppo.actor_hidden=[32]",
+             "ppo.critic_hidden=[32]"]
+
+
+def test_smoke_training_on_the_real_env(env, tmp_path):
+    run_dir = str(tmp_path / "run")
+    cfg = load_config(SMOKE, OVERRIDES + ["num_updates=2"])
+    first = run(cfg, env, run_dir, progress=False)
+    assert first["update"] == 2
+    cfg4 = load_config(SMOKE, OVERRIDES + ["num_updates=4"])
+    out = run(cfg4, env, run_dir, resume=run_dir, progress=False)
+    assert out["update"] == 4
+    with open(os.path.join(run_dir, "metrics.csv")) as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["update"]) for r in rows] == [1, 2, 3, 4]
+    for r in rows:
+        for k in ("loss", "reward", "approx_kl", "env/ori", "env/distance", "reg_scale"):
+            assert math.isfinite(float(r[k])), (k, r[k])
+    assert sorted(os.listdir(os.path.join(run_dir, "checkpoints"))) == ["2", "4"]
+    policy, saved = load_policy(os.path.join(run_dir, "policy"))
+    assert saved.num_envs == 4
+    a = policy.mean_action(np.zeros(29, np.float32))
+    assert a.shape == (6,) and np.all(np.isfinite(a))
+    assert np.all(np.isfinite(jax.tree.leaves(out["train_state"].params)[0]))
