@@ -53,6 +53,20 @@ def resting_offset(R_obj, size, normal):
     return 0.5 * jnp.sum(jnp.abs(normal @ R_obj) * size, -1)
 
 
+def success_measures(rc, params: ObjectParams, R_obj, p_obj, p_ee, R_ee):
+    """The paper's success test: (r_Ori, d_p, alpha) with alpha = r_Ori > th and d_p < th.
+
+    d_p is the distance of the box centre from where it would rest, centred, on the tray
+    in its current orientation (tray top + half-extent along the tray normal).
+    """
+    R_goal = jnp.asarray(targets.TARGET_ROTATION)[params.target]
+    r_ori = orientation_reward(R_obj, R_goal)
+    normal = R_ee[:, 2]
+    d_p = jnp.linalg.norm(p_obj - (p_ee + normal * resting_offset(R_obj, params.size, normal)))
+    alpha = (r_ori > rc.ori_threshold) & (d_p < rc.dist_threshold)
+    return r_ori, d_p, alpha
+
+
 class ReorientEnv:
     """UR5e + tray throws and catches a randomized cuboid to a target orientation."""
 
@@ -128,14 +142,10 @@ class ReorientEnv:
     def reward_terms(self, params, R_o, R_prev, p_o, p_ee, R_ee, q, qd, a, a_prev):
         """Raw Table III terms (unweighted) and the success measures, as a dict of scalars."""
         rc = self.cfg.reward
-        R_goal = jnp.asarray(targets.TARGET_ROTATION)[params.target]
         U = jnp.asarray(targets.TARGET_AXIS)[params.target]
-        r_ori = orientation_reward(R_o, R_goal)
+        r_ori, d_p, alpha = success_measures(rc, params, R_o, p_o, p_ee, R_ee)
+        alpha = alpha.astype(jnp.float32)
         dist_xy = jnp.linalg.norm((p_o - p_ee)[:2])
-        # d_p: distance of the box centre from where it would rest, centred, on the tray
-        p_rest = p_ee + R_ee[:, 2] * resting_offset(R_o, params.size, R_ee[:, 2])
-        d_p = jnp.linalg.norm(p_o - p_rest)
-        alpha = ((r_ori > rc.ori_threshold) & (d_p < rc.dist_threshold)).astype(jnp.float32)
         k_ori = kernel(3.0 - r_ori, rc.kernel_a, rc.kernel_b)
         k_pos = kernel(dist_xy, rc.kernel_a, rc.kernel_b)
         succ = alpha * k_ori * k_pos

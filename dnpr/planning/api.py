@@ -45,6 +45,20 @@ def _env(env_cfg):
     return make(env_cfg)
 
 
+def resolve_policy(policy):
+    """The ``policy`` argument of the planning API -> (Policy, env it was trained in).
+
+    None: the shipped checkpoint; a str: a policy export directory; a (Policy, TrainConfig)
+    pair as ``load_policy`` returns; a bare Policy: with the default env.
+    """
+    if policy is None or isinstance(policy, str):
+        policy, cfg = load_policy(policy)
+        return policy, _env(cfg.env)
+    if isinstance(policy, tuple):
+        return policy[0], _env(policy[1].env)
+    return policy, _env(None)
+
+
 @dataclasses.dataclass
 class Plan:
     """A 20 Hz plan: qdd [T, 6] held over each 50 ms step, and q, qd [T+1, 6] at the knots."""
@@ -112,10 +126,6 @@ class Plan:
                 f"{np.round(peak_qd, 2).tolist()} rad/s")
 
 
-def _params(objects, target_ids, q5):
-    return stack_params(objects, target_ids, q5)
-
-
 def plan(object, target, policy=None, q5: float = 0.0, allow_extrapolation: bool = False,
          steps: int | None = None):
     """Plan offline for one object (returns a Plan) or a list of objects (a list of Plans).
@@ -132,16 +142,11 @@ def plan(object, target, policy=None, q5: float = 0.0, allow_extrapolation: bool
     if len(tgts) != len(objects):
         raise ValueError(f"got {len(objects)} objects but {len(tgts)} targets")
     ids = [targets.target_index(t) for t in tgts]
-    if policy is None or isinstance(policy, str):
-        policy, cfg = load_policy(policy)
-        env_cfg = cfg.env
-    else:
-        policy, env_cfg = (policy[0], policy[1].env) if isinstance(policy, tuple) else (policy, None)
-    env = _env(env_cfg) if env_cfg is not None else _env(None)
+    policy, env = resolve_policy(policy)
     for o in objects:
         o.check_range(env.cfg.randomization, allow_extrapolation)
     T = env.cfg.episode_length if steps is None else int(steps)
-    params = _params(objects, ids, q5)
+    params = stack_params(objects, ids, q5)
     qdd, q, qd = jax.device_get(compiled_planner(env, T, True)(policy, params))
     plans = [Plan(np.asarray(qdd[i]), np.asarray(q[i]), np.asarray(qd[i]), objects[i],
                   targets.TARGET_LIST[ids[i]].name, float(params.q5[i]), env.cfg.ctrl_dt)

@@ -17,26 +17,21 @@ import jax
 import numpy as np
 
 from dnpr import targets
-from dnpr.envs import make, sample_params
-from dnpr.planning.api import load_policy
-from dnpr.planning.planner import plan_params
-from dnpr.planning.simulate import simulate_params
+from dnpr.envs import sample_params
+from dnpr.planning.api import load_policy, resolve_policy
+from dnpr.planning.simulate import plan_and_simulate
 
 
 def evaluate(policy, train_cfg, n: int, seed: int, batch: int = 1024, sampled: bool = False):
     """Success per target (over n objects) for mean-action (or sampled) plans -> dict."""
-    env = make(train_cfg.env)
+    _, env = resolve_policy((policy, train_cfg))
 
     @jax.jit
     def run(key):
         k_obj, k_act = jax.random.split(key)
         params = jax.vmap(lambda k: sample_params(k, env.cfg))(jax.random.split(k_obj, batch))
-        if sampled:
-            qdd, q, qd = jax.vmap(lambda p, k: plan_params(policy, env, p, key=k))(
-                params, jax.random.split(k_act, batch))
-        else:
-            qdd, q, qd = jax.vmap(lambda p: plan_params(policy, env, p))(params)
-        out = jax.vmap(lambda p, a, b, c: simulate_params(env, p, a, b, c))(params, qdd, q, qd)
+        keys = jax.random.split(k_act, batch) if sampled else None
+        out = plan_and_simulate(policy, env, params, params, keys)
         return params.target, out.success, out.terminated, out.ori_error, out.distance
 
     cols = [[] for _ in range(5)]

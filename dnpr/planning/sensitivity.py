@@ -86,15 +86,11 @@ def sensitivity(object, target, policy=None, q5: float = 0.0, method: str = "smo
     "method": method}``. method: "smoothed" (default; Gaussian smoothing with per-parameter
     std ``scale`` and ``samples`` antithetic pairs) or "ad" (raw forward-mode AD).
     """
-    from dnpr.planning.api import _env, load_policy
+    from dnpr.planning.api import resolve_policy
 
     if method not in ("smoothed", "ad"):
         raise ValueError(f"method must be 'smoothed' or 'ad', got {method!r}")
-    if policy is None or isinstance(policy, str):
-        policy, cfg = load_policy(policy)
-    else:
-        policy, cfg = policy
-    env = _env(cfg.env)
+    policy, env = resolve_policy(policy)
     object.check_range(env.cfg.randomization)
     params = object.to_params(targets.target_index(target), q5)
     T = env.cfg.episode_length if steps is None else int(steps)

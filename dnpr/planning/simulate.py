@@ -10,9 +10,8 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from dnpr import targets
 from dnpr.envs.physics import ObjectParams
-from dnpr.envs.reorient import ReorientEnv, orientation_reward, resting_offset
+from dnpr.envs.reorient import ReorientEnv, success_measures
 
 REST_SPEED = 0.25  # m/s: box speed relative to the tray below which it counts as resting
 
@@ -60,14 +59,10 @@ def simulate_params(env: ReorientEnv, true: ObjectParams, qdd, q, qd) -> Outcome
     d_end, traj = jax.lax.scan(body, data0, knots)
     traj = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), read(data0), traj)
     box_pos, box_rot, tray_pos, tray_rot, q_sim = traj
-    R_goal = jnp.asarray(targets.TARGET_ROTATION)[true.target]
-    r_ori = orientation_reward(box_rot[-1], R_goal)
-    normal = tray_rot[-1][:, 2]
-    p_rest = tray_pos[-1] + normal * resting_offset(box_rot[-1], true.size, normal)
-    dist = jnp.linalg.norm(box_pos[-1] - p_rest)
+    r_ori, dist, alpha = success_measures(rc, true, box_rot[-1], box_pos[-1], tray_pos[-1],
+                                          tray_rot[-1])
     v_rel = scene.box_velocity(d_end)[:3] - scene.tray_velocity(d_end)[:3]
-    resting = jnp.linalg.norm(v_rel) < REST_SPEED
-    success = (r_ori > rc.ori_threshold) & (dist < rc.dist_threshold) & resting
+    success = alpha & (jnp.linalg.norm(v_rel) < REST_SPEED)
     terminated = jnp.any(jnp.abs(box_pos[:, 2] - tray_pos[:, 2]) > env.cfg.drop_height)
     cos = jnp.clip((r_ori - 1.0) / 2.0, -1.0, 1.0)
     return Outcome(
@@ -82,3 +77,18 @@ def simulate_params(env: ReorientEnv, true: ObjectParams, qdd, q, qd) -> Outcome
         q=q_sim,
         terminated=terminated,
     )
+
+
+def plan_and_simulate(policy, env: ReorientEnv, model: ObjectParams, true: ObjectParams,
+                      keys=None) -> Outcome:
+    """Batched deployment mode: plan for ``model`` [B], execute each plan on ``true`` [B].
+
+    ``keys`` [B]: sample the policy's actions instead of taking its mean.
+    """
+    from dnpr.planning.planner import plan_params
+
+    if keys is None:
+        qdd, q, qd = jax.vmap(lambda p: plan_params(policy, env, p))(model)
+    else:
+        qdd, q, qd = jax.vmap(lambda p, k: plan_params(policy, env, p, key=k))(model, keys)
+    return jax.vmap(lambda p, a, b, c: simulate_params(env, p, a, b, c))(true, qdd, q, qd)

@@ -17,8 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dnpr import targets
-from dnpr.planning.planner import plan_params
-from dnpr.planning.simulate import simulate_params
+from dnpr.planning.simulate import plan_and_simulate
 
 DEFAULT_ERRORS = {
     "mass": np.linspace(-0.6, 0.6, 7),
@@ -55,13 +54,9 @@ def sweep(objects, target_names, policy=None, errors: dict | None = None, q5: fl
 
     Returns {kind: {"errors": [E], "success": [E] (mean over objects and targets)}}.
     """
-    from dnpr.planning.api import _env, load_policy
+    from dnpr.planning.api import resolve_policy
 
-    if policy is None or isinstance(policy, str):
-        policy, cfg = load_policy(policy)
-    else:
-        policy, cfg = policy
-    env = _env(cfg.env)
+    policy, env = resolve_policy(policy)
     errors = errors or DEFAULT_ERRORS
     models, trues, index = [], [], []
     for kind, errs in errors.items():
@@ -75,11 +70,7 @@ def sweep(objects, target_names, policy=None, errors: dict | None = None, q5: fl
     cat = lambda xs: jax.tree.map(lambda *a: jnp.concatenate(a), *xs)
     model, true = cat(models), cat(trues)
 
-    @jax.jit
-    def run(model, true):
-        qdd, q, qd = jax.vmap(lambda p: plan_params(policy, env, p))(model)
-        return jax.vmap(lambda p, a, b, c: simulate_params(env, p, a, b, c))(true, qdd, q, qd).success
-
+    run = jax.jit(lambda m, t: plan_and_simulate(policy, env, m, t).success)
     success = np.asarray(jax.device_get(run(model, true)), float)
     out, start = {}, 0
     for kind, errs in errors.items():
