@@ -53,8 +53,10 @@ def evaluate(policy, train_cfg, n: int, seed: int, batch: int = 1024, sampled: b
         "per_target": per,
         "success_mean_over_targets": float(np.nanmean([v["success"] for v in per.values()])),
         "drop_rate": float(term.mean()),
-        "median_ori_error_deg": float(np.degrees(np.median(ori))),
-        "median_distance_m": float(np.median(dist)),
+        # a run whose physics diverged (non-finite box state) counts as a failure above
+        "diverged": int(np.sum(~np.isfinite(ori) | ~np.isfinite(dist))),
+        "median_ori_error_deg": float(np.degrees(np.nanmedian(ori))),
+        "median_distance_m": float(np.nanmedian(dist)),
     }
 
 
@@ -78,6 +80,8 @@ def main(argv=None):
         print(f"{name:>10} {a['n']:>6} {a['success']:>14.3f} {b['success']:>17.3f} {a['drops']:>7.3f}")
     print(f"{'average':>10} {args.n:>6} {res[0]['success_mean_over_targets']:>14.3f} "
           f"{res[1]['success_mean_over_targets']:>17.3f} {res[0]['drop_rate']:>7.3f}")
+    print(f"diverged simulations (counted as failures): {res[0]['diverged']} mean, "
+          f"{res[1]['diverged']} sampled")
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"mean": res[0], "sampled": res[1]}, f, indent=1)
