@@ -156,8 +156,9 @@ class Scene:
                 "body_inertia": model.body_inertia.at[b].set(inertia),
                 "body_ipos": model.body_ipos.at[b].set(p.com_offset),
                 "body_invweight0": model.body_invweight0.at[b].set(invweight),
+                # as MuJoCo's own setConst: 1/m for the 3 translations, mean(1/I) for rotations
                 "dof_invweight0": model.dof_invweight0.at[self.box_dof].set(
-                    jnp.concatenate([jnp.full(3, 1.0 / p.mass), 1.0 / inertia])
+                    jnp.repeat(invweight, 3)
                 ),
                 "pair_friction": model.pair_friction.at[k].set(friction),
                 "pair_solref": model.pair_solref.at[k].set(solref),
