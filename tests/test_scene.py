@@ -67,3 +67,20 @@ def test_no_arm_pose_brings_the_tray_within_a_metre_of_the_floor():
         lowest = min(lowest, d.site_xpos[scene.tray_site][2] - np.hypot(ur5e.TRAY_LENGTH, ur5e.TRAY_WIDTH) / 2)
     box_on_floor = ur5e.FLOOR_Z + 0.15 / 2
     assert lowest - box_on_floor > 1.0, (lowest, box_on_floor)
+
+
+def test_randomized_box_fields_match_what_mujoco_compiles():
+    """apply_params writes inertia and inverse weights as MuJoCo's compiler would."""
+    from dnpr.envs.physics import make_params
+
+    scene = get_scene(EnvConfig())
+    size, mass = np.array([0.139, 0.053, 0.088]), 0.18
+    m = scene.apply_params(scene.model, make_params(size, mass, 0.5, 0.3))
+    xml = (f'<mujoco><worldbody><body><freejoint/><geom type="box" size="{size[0] / 2} '
+           f'{size[1] / 2} {size[2] / 2}" mass="{mass}"/></body></worldbody></mujoco>')
+    ref = mujoco.MjModel.from_xml_string(xml)
+    b = scene.box_body
+    np.testing.assert_allclose(m.body_inertia[b], ref.body_inertia[1], rtol=1e-5)
+    np.testing.assert_allclose(m.body_invweight0[b], ref.body_invweight0[1], rtol=1e-5)
+    np.testing.assert_allclose(m.dof_invweight0[scene.box_dof], ref.dof_invweight0, rtol=1e-5)
+    np.testing.assert_allclose(m.geom_rbound[scene.box_geom], ref.geom_rbound[0], rtol=1e-5)
