@@ -84,3 +84,5 @@ def test_randomized_box_fields_match_what_mujoco_compiles():
     np.testing.assert_allclose(m.body_invweight0[b], ref.body_invweight0[1], rtol=1e-5)
     np.testing.assert_allclose(m.dof_invweight0[scene.box_dof], ref.dof_invweight0, rtol=1e-5)
     np.testing.assert_allclose(m.geom_rbound[scene.box_geom], ref.geom_rbound[0], rtol=1e-5)
+    np.testing.assert_allclose(m.body_subtreemass[b], mass, rtol=1e-6)
+    np.testing.assert_allclose(m.body_subtreemass[0], np.sum(m.body_mass), rtol=1e-6)

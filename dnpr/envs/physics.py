@@ -153,6 +153,9 @@ class Scene:
                 "geom_size": model.geom_size.at[g].set(half),
                 "geom_rbound": model.geom_rbound.at[g].set(jnp.linalg.norm(half)),
                 "body_mass": model.body_mass.at[b].set(p.mass),
+                # the box is a tree of its own: its subtree is itself; the world holds all
+                "body_subtreemass": model.body_subtreemass.at[b].set(p.mass).at[0].add(
+                    p.mass - model.body_mass[b]),
                 "body_inertia": model.body_inertia.at[b].set(inertia),
                 "body_ipos": model.body_ipos.at[b].set(p.com_offset),
                 "body_invweight0": model.body_invweight0.at[b].set(invweight),
