@@ -27,7 +27,7 @@ import numpy as np
 
 from dnpr import targets
 from dnpr.envs.physics import ObjectParams
-from dnpr.planning.planner import plan_params
+from dnpr.planning.planner import compiled_planner, plan_params
 from dnpr.planning.simulate import simulate_params
 
 PARAM_NAMES = ("mass", "friction")
@@ -96,7 +96,7 @@ def sensitivity(object, target, policy=None, q5: float = 0.0, method: str = "smo
     T = env.cfg.episode_length if steps is None else int(steps)
     fns = _compiled(env, T)
     theta = jnp.array([object.mass, object.friction], jnp.float32)
-    qdd, q, qd = jax.jit(lambda p: plan_params(policy, env, p, T))(params)
+    qdd, q, qd = compiled_planner(env, T, False)(policy, params)
     score = float(fns["physics"](params, qdd, q, qd, theta))
     if method == "ad":
         g_rep = fns["replanning_ad"](policy, params, params, theta)

@@ -6,6 +6,8 @@ rate exactly as in training (``Scene.step``); nothing is fed back to the plan.
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 from flax import struct
@@ -92,3 +94,9 @@ def plan_and_simulate(policy, env: ReorientEnv, model: ObjectParams, true: Objec
     else:
         qdd, q, qd = jax.vmap(lambda p, k: plan_params(policy, env, p, key=k))(model, keys)
     return jax.vmap(lambda p, a, b, c: simulate_params(env, p, a, b, c))(true, qdd, q, qd)
+
+
+@functools.lru_cache(maxsize=8)
+def compiled_plan_and_simulate(env: ReorientEnv):
+    """One jitted ``plan_and_simulate`` (mean actions) per env; jit caches per batch shape."""
+    return jax.jit(lambda policy, model, true: plan_and_simulate(policy, env, model, true))

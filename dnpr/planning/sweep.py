@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dnpr import targets
-from dnpr.planning.simulate import plan_and_simulate
+from dnpr.planning.simulate import compiled_plan_and_simulate
 
 DEFAULT_ERRORS = {
     "mass": np.linspace(-0.6, 0.6, 7),
@@ -70,8 +70,8 @@ def sweep(objects, target_names, policy=None, errors: dict | None = None, q5: fl
     cat = lambda xs: jax.tree.map(lambda *a: jnp.concatenate(a), *xs)
     model, true = cat(models), cat(trues)
 
-    run = jax.jit(lambda m, t: plan_and_simulate(policy, env, m, t).success)
-    success = np.asarray(jax.device_get(run(model, true)), float)
+    outcome = compiled_plan_and_simulate(env)(policy, model, true)
+    success = np.asarray(jax.device_get(outcome.success), float)
     out, start = {}, 0
     for kind, errs in errors.items():
         n = len(errs) * len(objects) * len(target_names)
