@@ -1,5 +1,5 @@
 """Planner latency: cold start (import + load + first plan, in a fresh process), single-plan
-latency after compile, and batched throughput.
+latency after compile, and batched throughput, and one sensitivity call.
 
   python benchmarks/plan_latency.py [--batch 1024 16384]
 """
@@ -50,10 +50,17 @@ def main():
         for _ in range(5):
             jax.block_until_ready(fn(policy, params))
         rows.append((n, n * 5 / (time.perf_counter() - t0)))
+    dnpr.sensitivity(box, "pitch-180")  # compile
+    t0 = time.perf_counter()
+    for _ in range(3):
+        dnpr.sensitivity(box, "pitch-180")
+    sens = (time.perf_counter() - t0) / 3
     print(f"device: {jax.devices()[0].device_kind}")
     print(f"cold start (fresh process: import + load + first plan): {cold_total:.2f} s "
           f"(inside Python: {cold_inner:.2f} s)")
     print(f"single plan after compile (dnpr.plan, 100 steps): {single * 1e3:.2f} ms")
+    print(f"one dnpr.sensitivity call after compile (smoothed, 16 pairs, both ways): "
+          f"{sens:.2f} s")
     print(f"{'batch':>8} {'plans/s':>12}")
     for n, r in rows:
         print(f"{n:>8} {r:>12,.0f}")

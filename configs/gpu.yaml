@@ -17,8 +17,8 @@ ppo:
   lr_schedule: adaptive
   kl_threshold: 0.008
   max_lr: 0.003  # as in the one stable run (the NaN run at 1e-2 had another cause: BUILD_NOTES)
-  gamma: 0.99
+  gamma: 0.995  # the authors' draft; 100-step episodes
   gae_lambda: 0.95
   horizon: 32
   num_epochs: 5
-  num_minibatches: 4
+  num_minibatches: 8  # 32768 per minibatch, 40 gradient steps per update

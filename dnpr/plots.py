@@ -8,11 +8,12 @@ import os
 
 import numpy as np
 
-CURVES = (
-    ("env/is_success", "success rate (fraction of steps)"),
-    ("episode_length", "episode length [steps]"),
-    ("env/ori_similarity", "rotation cosine similarity"),
-    ("env/distance", "relative position error d_p [m]"),
+CURVES = (  # (columns, legend labels, title) per panel
+    (("episode_success", "env/is_success"), ("episodes ending in success", "steps in success"),
+     "success rate"),
+    (("episode_length",), None, "episode length [steps]"),
+    (("env/ori_similarity",), None, "rotation cosine similarity"),
+    (("env/distance",), None, "relative position error d_p [m]"),
 )
 
 
@@ -39,10 +40,13 @@ def plot_curves(run_dir_or_csv: str, out: str | None = None) -> str:
     m = read_metrics(path)
     x = m["env_steps"] / 1e6
     fig, axes = plt.subplots(1, len(CURVES), figsize=(4 * len(CURVES), 3.2))
-    for ax, (key, label) in zip(axes, CURVES):
-        if key in m:
-            ax.plot(x, m[key], lw=1.2)
-        ax.set_title(label, fontsize=10)
+    for ax, (keys, labels, title) in zip(axes, CURVES):
+        for i, key in enumerate(keys):
+            if key in m:
+                ax.plot(x, m[key], lw=1.2, label=labels[i] if labels else None)
+        if labels:
+            ax.legend(fontsize=8)
+        ax.set_title(title, fontsize=10)
         ax.set_xlabel("env steps [M]")
         ax.grid(alpha=0.3)
     fig.tight_layout()

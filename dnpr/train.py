@@ -9,6 +9,14 @@
     metrics.csv      one row per PPO update
     checkpoints/     orbax CheckpointManager: {state: full TrainState, config: dict}
     policy/          slim export for deployment (dnpr.agents.policy.load_policy)
+
+Several hosts: one process per host, each driving its local devices, joined by
+``jax.distributed`` (``--coordinator HOST:PORT --num-processes N --process-id I``, or
+``--distributed`` to let JAX read Slurm / Open MPI / Kubernetes settings). The mesh then
+spans every process's devices and the env batch is sharded over all of them; every process
+runs the same loop and writes its shards of the checkpoints (so ``checkpoints/`` must be on a
+filesystem all hosts share), while config.yaml, metrics.csv, the progress bar and the policy
+export come from process 0 only.
 """
 
 from __future__ import annotations
@@ -28,7 +36,8 @@ from dnpr.agents.policy import save_policy
 from dnpr.agents.ppo import TrainFns, TrainState, make_train
 from dnpr.config import ConfigError, TrainConfig, load_config, to_dict
 
-__all__ = ["TrainState", "make_train", "run", "main", "restore_checkpoint"]
+__all__ = ["TrainState", "make_train", "run", "main", "restore_checkpoint",
+           "check_distributed_flags", "init_distributed"]
 
 RESUMABLE_FIELDS = ("num_updates", "updates_per_chunk", "checkpoint_every", "name")
 """Config fields a resumed run may change; any other difference is refused."""
@@ -72,8 +81,10 @@ def _from_saveable(tree, abstract):
         raise ValueError("checkpoint structure does not match the train state")
 
     def conv(x, a):
-        if _is_empty(a):
-            return jax.device_put(np.zeros(a.shape, a.dtype), a.sharding)
+        if _is_empty(a):  # (from a callback: also right for a mesh over several processes)
+            return jax.make_array_from_callback(
+                a.shape, a.sharding, lambda idx: np.zeros(a.shape, a.dtype)[idx]
+            )
         if not _is_key(a):
             return x
         return jax.random.wrap_key_data(x, impl=getattr(a.dtype, "_impl", None))
@@ -158,6 +169,78 @@ def _save(mngr: ocp.CheckpointManager, ts: TrainState, cfg: TrainConfig) -> None
 
 
 # ---------------------------------------------------------------------------------------
+# Several processes (jax.distributed).
+
+def check_distributed_flags(coordinator: str | None, num_processes: int | None,
+                            process_id: int | None, auto: bool = False) -> bool:
+    """Validate the multi-process flags; True if this run is distributed.
+
+    Without ``auto`` (``--distributed``) it is all three of --coordinator, --num-processes,
+    --process-id or none; with it, any of them given override what JAX detects. Raises
+    ValueError naming the flag at fault."""
+    given = {"--coordinator": coordinator, "--num-processes": num_processes,
+             "--process-id": process_id}
+    if not auto and any(v is not None for v in given.values()):
+        missing = [k for k, v in given.items() if v is None]
+        if missing:
+            raise ValueError(
+                f"{', '.join(missing)}: required with "
+                f"{', '.join(k for k in given if k not in missing)} (give --coordinator "
+                "HOST:PORT, --num-processes N and --process-id I together, or --distributed "
+                "to let JAX detect them)"
+            )
+    if coordinator is not None:
+        host, sep, port = coordinator.rpartition(":")
+        if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+            raise ValueError(f"--coordinator: expected HOST:PORT (port 1-65535), got "
+                             f"{coordinator!r}")
+    if num_processes is not None and num_processes < 1:
+        raise ValueError(f"--num-processes: must be at least 1, got {num_processes}")
+    if process_id is not None:
+        if process_id < 0:
+            raise ValueError(f"--process-id: must be at least 0, got {process_id}")
+        if num_processes is not None and process_id >= num_processes:
+            raise ValueError(f"--process-id: must be below --num-processes {num_processes} "
+                             f"(0..{num_processes - 1}), got {process_id}")
+    return auto or coordinator is not None
+
+
+def init_distributed(coordinator: str | None = None, num_processes: int | None = None,
+                     process_id: int | None = None, auto: bool = False) -> bool:
+    """``jax.distributed.initialize`` from the CLI flags (see ``check_distributed_flags``).
+
+    Returns False (and does nothing) for a single-process run. Must run before anything
+    uses JAX (this process's backend must not exist yet). CPU processes exchange data
+    through gloo (``jax_cpu_collectives_implementation``, unless set otherwise already); GPU
+    ones through NCCL. With explicit flags the cluster auto-detection is off, so under
+    Slurm/Open MPI each process still sees all its host's devices (JAX_LOCAL_DEVICE_IDS, if
+    set, restricts them)."""
+    if not check_distributed_flags(coordinator, num_processes, process_id, auto):
+        return False
+    from jax._src import xla_bridge
+
+    if xla_bridge.backends_are_initialized():
+        raise RuntimeError(
+            "jax.distributed.initialize must run before any JAX computation, but this "
+            "process already started a JAX backend (something used JAX before dnpr train "
+            "parsed its flags)"
+        )
+    if jax.config.jax_cpu_collectives_implementation is None:
+        jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    kwargs = {} if auto else {"cluster_detection_method": "deactivate"}
+    try:
+        jax.distributed.initialize(coordinator_address=coordinator,
+                                   num_processes=num_processes, process_id=process_id,
+                                   **kwargs)
+    except ValueError as e:  # only --distributed leaves JAX something to find
+        raise ValueError(
+            f"--distributed: JAX could not detect the cluster ({e}); give --coordinator, "
+            "--num-processes and --process-id"
+        ) from e
+    return True
+
+
+# ---------------------------------------------------------------------------------------
 # Driver.
 
 class _CsvLog:
@@ -185,8 +268,8 @@ class _CsvLog:
 
 def _postfix(row: dict, steps_per_s: float) -> dict:
     post = {"steps/s": f"{steps_per_s:.3g}"}
-    if "env/is_success" in row:  # fraction of env steps in the success state
-        post["success"] = f"{row['env/is_success']:.3f}"
+    if "episode_success" in row:  # episodes that time out in the success state
+        post["success"] = f"{row['episode_success']:.3f}"
     post["ep_len"] = f"{row['episode_length']:.1f}"
     post["R"] = f"{row['reward']:.3g}"
     return post
@@ -203,23 +286,29 @@ def run(
     """Train ``cfg.num_updates`` updates (continuing a checkpoint from ``resume``).
 
     Returns ``{"metrics": last update's row, "update", "env_steps", "wall_time",
-    "train_state", "run_dir"}``."""
+    "train_state", "run_dir"}``.
+
+    Under ``jax.distributed`` every process calls this with the same arguments (``run_dir``
+    on a shared filesystem); only process 0 writes config.yaml, metrics.csv, the policy
+    export and shows progress, all processes take part in the checkpoints."""
     from tqdm.auto import tqdm
 
     fns = make_train(cfg, env, mesh)
+    main = jax.process_index() == 0
     os.makedirs(run_dir, exist_ok=True)
-    with open(os.path.join(run_dir, "config.yaml"), "w") as f:
-        yaml.safe_dump(to_dict(cfg), f, sort_keys=False)
+    if main:
+        with open(os.path.join(run_dir, "config.yaml"), "w") as f:
+            yaml.safe_dump(to_dict(cfg), f, sort_keys=False)
 
     ts = restore_checkpoint(resume, cfg, fns) if resume else fns.init(jax.random.PRNGKey(cfg.seed))
     update = int(ts.update)
     if update > cfg.num_updates:
         raise ConfigError(f"num_updates: {cfg.num_updates} is below the checkpoint's {update}")
-    log = _CsvLog(os.path.join(run_dir, "metrics.csv"), append=resume is not None)
+    log = _CsvLog(os.path.join(run_dir, "metrics.csv"), append=resume is not None) if main else None
     mngr = _manager(os.path.join(run_dir, "checkpoints"), cfg)
     steps_per_update = cfg.num_envs * cfg.ppo.horizon
-    bar = tqdm(total=cfg.num_updates, initial=update, disable=not progress, unit="upd",
-               dynamic_ncols=True)
+    bar = tqdm(total=cfg.num_updates, initial=update, disable=not (progress and main),
+               unit="upd", dynamic_ncols=True)
     t0, last_row, saved, interrupted = time.time(), {}, None, False
     try:
         try:
@@ -227,7 +316,7 @@ def run(
                 n = min(cfg.updates_per_chunk, cfg.num_updates - update)
                 tic = time.time()
                 new_ts, metrics = fns.chunk(n)(ts)
-                metrics = jax.device_get(metrics)  # waits for the chunk
+                metrics = jax.device_get(metrics)  # waits for the chunk (replicated)
                 ts, toc = new_ts, time.time()  # only a finished chunk replaces the state
                 rows = []
                 for i in range(n):
@@ -235,7 +324,8 @@ def run(
                     row = {k: float(np.asarray(v)[i]) for k, v in metrics.items()}
                     row.update(update=u, env_steps=u * steps_per_update, wall_time=toc - t0)
                     rows.append(row)
-                log.write(rows)
+                if log is not None:
+                    log.write(rows)
                 last_row = rows[-1]
                 prev, update = update, update + n
                 if update // cfg.checkpoint_every > prev // cfg.checkpoint_every:
@@ -245,13 +335,18 @@ def run(
                 bar.set_postfix(_postfix(last_row, n * steps_per_update / max(toc - tic, 1e-9)))
         except KeyboardInterrupt:  # a run stopped by hand keeps its progress
             interrupted = True
-        if saved != update and update not in mngr.all_steps():
+        # (all_steps is the manager's cached list, the same on every process). Interrupted
+        # processes of a distributed run may stand at different points, so a save there,
+        # a collective, could hang: they keep the last periodic checkpoint instead.
+        if (saved != update and update not in mngr.all_steps()
+                and not (interrupted and jax.process_count() > 1)):
             _save(mngr, ts, cfg)
         mngr.wait_until_finished()
     finally:
         bar.close()
         mngr.close()
-    save_policy(os.path.join(run_dir, "policy"), fns.policy(ts), cfg)
+    if main:
+        save_policy(os.path.join(run_dir, "policy"), fns.policy(ts), cfg)
     if interrupted:
         raise KeyboardInterrupt
     return {
@@ -265,9 +360,10 @@ def run(
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """CLI: ``train --config PATH [--resume DIR] [--run-dir DIR] [--env toy] [key=value ...]``.
+    """CLI: ``train --config PATH [--resume DIR] [--run-dir DIR] [--env toy] [key=value ...]``
+    ``[--coordinator HOST:PORT --num-processes N --process-id I | --distributed]``.
 
-    Returns 0 (an exit status) after printing a one-line summary."""
+    Returns 0 (an exit status) after printing a one-line summary (on process 0)."""
     argv = list(argv) if argv is not None else None
     if argv and argv[0] == "train":  # accept being handed the subcommand too
         argv = argv[1:]
@@ -278,8 +374,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--env", default="reorient", choices=("reorient", "toy"),
                         help="'toy' trains the PointMass task (demos, tests)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    dist = parser.add_argument_group(
+        "several hosts (jax.distributed: one process per host, same command and run dir)")
+    dist.add_argument("--coordinator", default=None, metavar="HOST:PORT",
+                      help="address of process 0, where the JAX coordinator listens")
+    dist.add_argument("--num-processes", type=int, default=None, metavar="N",
+                      help="number of processes (hosts) in the run")
+    dist.add_argument("--process-id", type=int, default=None, metavar="I",
+                      help="this process's index, 0..N-1 (0 writes logs and exports)")
+    dist.add_argument("--distributed", action="store_true",
+                      help="call jax.distributed.initialize() and let JAX detect the "
+                           "cluster (Slurm, Open MPI, Kubernetes, JAX_COORDINATOR_ADDRESS); "
+                           "flags given above override what it detects")
     parser.add_argument("overrides", nargs="*", help="dotted key=value config overrides")
     args = parser.parse_args(argv)
+    try:  # before anything touches JAX
+        init_distributed(args.coordinator, args.num_processes, args.process_id,
+                         auto=args.distributed)
+    except ValueError as e:
+        parser.error(str(e))
 
     cfg = load_config(args.config, args.overrides)
     if args.env == "toy":
@@ -294,8 +407,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = run(cfg, env, run_dir, resume=args.resume, progress=not args.no_progress)
     m = out["metrics"]
     summary = ", ".join(f"{k}={m[k]:.4g}" for k in ("reward", "episode_return") if k in m)
-    print(f"done: {out['update']} updates, {out['env_steps']} env steps, "
-          f"{out['wall_time']:.1f} s -> {run_dir} ({summary})")
+    if jax.process_index() == 0:
+        print(f"done: {out['update']} updates, {out['env_steps']} env steps, "
+              f"{out['wall_time']:.1f} s -> {run_dir} ({summary})")
     return 0
 
 

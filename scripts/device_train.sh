@@ -30,7 +30,7 @@ timeout -s INT "$secs" python3 -m dnpr train --config configs/gpu.yaml --run-dir
 python3 - <<'PY' | tee "$OUT/train_tail.txt"
 import csv
 rows = list(csv.DictReader(open("runs/gpu/metrics.csv")))
-keys = ["update", "env_steps", "wall_time", "env/is_success", "episode_length", "env/ori_similarity",
+keys = ["update", "env_steps", "wall_time", "episode_success", "env/is_success", "env/rot", "episode_length", "env/ori_similarity",
         "env/distance", "reward", "approx_kl", "lr", "explained_variance", "terminated_rate"]
 print(" ".join(f"{k.split('/')[-1]:>12}" for k in keys))
 for r in rows[:: max(1, len(rows) // 25)] + rows[-1:]:

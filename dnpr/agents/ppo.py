@@ -283,6 +283,10 @@ def _build(cfg: TrainConfig, env, mesh: Mesh) -> TrainFns:
         metrics.update(
             {f"env/{k}": jnp.mean(v.astype(jnp.float32)) for k, v in traj.metrics.items()}
         )
+        if "is_success" in traj.metrics:
+            # the paper's success rate: episodes that end (time out) in the success condition
+            ok = traj.done * (1.0 - traj.terminated) * traj.metrics["is_success"]
+            metrics["episode_success"] = mean_or_nan(jnp.sum(ok.astype(jnp.float32)))
         metrics.update(
             lr=opt.lr,
             reward=jnp.mean(traj.reward),
