@@ -38,17 +38,21 @@ TARGET_EULER = np.array([t.euler for t in TARGET_LIST], np.float32)  # [6, 3]
 TARGET_AXIS = np.array([t.axis for t in TARGET_LIST], np.float32)  # [6, 3]
 
 
-def euler_to_matrix(rpy):
-    """Roll-pitch-yaw [..., 3] -> rotation matrix [..., 3, 3], R = Rz(yaw) Ry(pitch) Rx(roll)."""
+def euler_to_matrix(rpy, xp=jnp):
+    """Roll-pitch-yaw [..., 3] -> rotation matrix [..., 3, 3], R = Rz(yaw) Ry(pitch) Rx(roll).
+
+    ``xp``: the array module (``numpy`` for host-side constants)."""
     r, p, y = rpy[..., 0], rpy[..., 1], rpy[..., 2]
-    cr, sr, cp, sp, cy, sy = jnp.cos(r), jnp.sin(r), jnp.cos(p), jnp.sin(p), jnp.cos(y), jnp.sin(y)
-    row0 = jnp.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], -1)
-    row1 = jnp.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], -1)
-    row2 = jnp.stack([-sp, cp * sr, cp * cr], -1)
-    return jnp.stack([row0, row1, row2], -2)
+    cr, sr, cp, sp, cy, sy = xp.cos(r), xp.sin(r), xp.cos(p), xp.sin(p), xp.cos(y), xp.sin(y)
+    row0 = xp.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], -1)
+    row1 = xp.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], -1)
+    row2 = xp.stack([-sp, cp * sr, cp * cr], -1)
+    return xp.stack([row0, row1, row2], -2)
 
 
-TARGET_ROTATION = np.asarray(euler_to_matrix(jnp.asarray(TARGET_EULER)))  # [6, 3, 3]
+# In numpy (float32, the same bits as the jnp version on CPU): importing dnpr must not start
+# a JAX backend, or ``jax.distributed.initialize`` (dnpr train --coordinator) would refuse.
+TARGET_ROTATION = euler_to_matrix(TARGET_EULER, np)  # [6, 3, 3]
 
 
 def target_index(target) -> int:

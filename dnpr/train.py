@@ -294,9 +294,9 @@ def run(
     from tqdm.auto import tqdm
 
     fns = make_train(cfg, env, mesh)
-    main = jax.process_index() == 0
+    is_main = jax.process_index() == 0  # process 0 of a jax.distributed run
     os.makedirs(run_dir, exist_ok=True)
-    if main:
+    if is_main:
         with open(os.path.join(run_dir, "config.yaml"), "w") as f:
             yaml.safe_dump(to_dict(cfg), f, sort_keys=False)
 
@@ -304,10 +304,12 @@ def run(
     update = int(ts.update)
     if update > cfg.num_updates:
         raise ConfigError(f"num_updates: {cfg.num_updates} is below the checkpoint's {update}")
-    log = _CsvLog(os.path.join(run_dir, "metrics.csv"), append=resume is not None) if main else None
+    log = None
+    if is_main:
+        log = _CsvLog(os.path.join(run_dir, "metrics.csv"), append=resume is not None)
     mngr = _manager(os.path.join(run_dir, "checkpoints"), cfg)
     steps_per_update = cfg.num_envs * cfg.ppo.horizon
-    bar = tqdm(total=cfg.num_updates, initial=update, disable=not (progress and main),
+    bar = tqdm(total=cfg.num_updates, initial=update, disable=not (progress and is_main),
                unit="upd", dynamic_ncols=True)
     t0, last_row, saved, interrupted = time.time(), {}, None, False
     try:
@@ -345,7 +347,7 @@ def run(
     finally:
         bar.close()
         mngr.close()
-    if main:
+    if is_main:
         save_policy(os.path.join(run_dir, "policy"), fns.policy(ts), cfg)
     if interrupted:
         raise KeyboardInterrupt
@@ -384,10 +386,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                       help="this process's index, 0..N-1 (0 writes logs and exports)")
     dist.add_argument("--distributed", action="store_true",
                       help="call jax.distributed.initialize() and let JAX detect the "
-                           "cluster (Slurm, Open MPI, Kubernetes, JAX_COORDINATOR_ADDRESS); "
-                           "flags given above override what it detects")
+                           "cluster (Slurm, Open MPI, Kubernetes; the address also from "
+                           "JAX_COORDINATOR_ADDRESS); flags given above override what it "
+                           "detects")
     parser.add_argument("overrides", nargs="*", help="dotted key=value config overrides")
-    args = parser.parse_args(argv)
+    args = parser.parse_intermixed_args(argv)  # overrides may come anywhere
     try:  # before anything touches JAX
         init_distributed(args.coordinator, args.num_processes, args.process_id,
                          auto=args.distributed)
