@@ -397,7 +397,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as e:
         parser.error(str(e))
 
-    cfg = load_config(args.config, args.overrides)
+    try:
+        cfg = load_config(args.config, args.overrides)
+    except ConfigError as e:
+        parser.error(f"{args.config or 'default config'}: {e}")
     if args.env == "toy":
         from dnpr.envs.toy import PointMass
 
