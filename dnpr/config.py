@@ -185,6 +185,9 @@ class TrainConfig:
     """Save env states in checkpoints (exact resume); off for big GPU runs (~12 KB per env)."""
     reg_success_scale: bool = True
     """Scale regularization penalties by the running mean success reward (paper III-A-4)."""
+    reg_scale_min: float = 0.0
+    """Floor of that scale (0: the paper). A departure for runs where the unregularized arm
+    flails until it flings the box away (BUILD_NOTES.md, session 2's GPU run)."""
     env: EnvConfig = EnvConfig()
     ppo: PPOConfig = PPOConfig()
 
@@ -289,6 +292,8 @@ def validate(cfg: TrainConfig, num_devices: int = 1) -> TrainConfig:
         )
     if cfg.ppo.lr_schedule not in ("adaptive", "fixed", "linear"):
         raise ConfigError(f"ppo.lr_schedule: unknown schedule '{cfg.ppo.lr_schedule}'")
+    if not 0.0 <= cfg.reg_scale_min <= 1.0:
+        raise ConfigError(f"reg_scale_min: {cfg.reg_scale_min} is not within [0, 1]")
     if cfg.num_updates % cfg.updates_per_chunk:
         raise ConfigError(
             f"updates_per_chunk: {cfg.updates_per_chunk} does not divide "

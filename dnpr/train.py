@@ -39,7 +39,7 @@ from dnpr.config import ConfigError, TrainConfig, load_config, to_dict
 __all__ = ["TrainState", "make_train", "run", "main", "restore_checkpoint",
            "check_distributed_flags", "init_distributed"]
 
-RESUMABLE_FIELDS = ("num_updates", "updates_per_chunk", "checkpoint_every", "name")
+RESUMABLE_FIELDS = ("num_updates", "updates_per_chunk", "checkpoint_every", "name", "reg_scale_min")
 """Config fields a resumed run may change; any other difference is refused."""
 
 
@@ -75,12 +75,17 @@ def _abstract_saveable(abstract):
 
 def _from_saveable(tree, abstract):
     """Inverse of ``_to_saveable`` given the abstract target (same structure, None holes)."""
-    flat_a, treedef = jax.tree.flatten(abstract)
-    flat_t = jax.tree.leaves(tree, is_leaf=lambda x: x is None)
+    # None in the abstract state: a part left out of checkpoints (env states); None in the
+    # restored tree: that part, or a zero-size array's hole
+    is_none = lambda x: x is None
+    flat_a, treedef = jax.tree.flatten(abstract, is_leaf=is_none)
+    flat_t = jax.tree.leaves(tree, is_leaf=is_none)
     if len(flat_a) != len(flat_t):
         raise ValueError("checkpoint structure does not match the train state")
 
     def conv(x, a):
+        if a is None:
+            return None
         if _is_empty(a):  # (from a callback: also right for a mesh over several processes)
             return jax.make_array_from_callback(
                 a.shape, a.sharding, lambda idx: np.zeros(a.shape, a.dtype)[idx]
@@ -111,10 +116,12 @@ def _flatten(d: dict, prefix: str = "") -> dict:
 def check_resume_config(saved: dict, cfg: TrainConfig, source: str) -> None:
     """Raise ConfigError naming the first field (other than RESUMABLE_FIELDS) that differs."""
     old, new = _flatten(saved), _flatten(to_dict(cfg))
+    # a field added after the checkpoint was written: it trained with that field's default
+    defaults = _flatten(to_dict(TrainConfig()))
     for name in sorted(set(old) | set(new)):
         if name in RESUMABLE_FIELDS:
             continue
-        a, b = old.get(name, "<absent>"), new.get(name, "<absent>")
+        a, b = old.get(name, defaults.get(name, "<absent>")), new.get(name, "<absent>")
         if a != b:
             raise ConfigError(
                 f"{name}: cannot resume from {source}: checkpoint has {a!r}, config has {b!r} "

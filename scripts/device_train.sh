@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # One chunk of GPU training on the lent device machine (see BUILD_NOTES.md for each call).
-#   scripts/device_train.sh SECONDS [--bench] [--resume] [train overrides ...]
+#   scripts/device_train.sh SECONDS [--bench] [--resume | --from-shipped] [train overrides ...]
 # Installs the carried wheels, optionally benchmarks the env, trains for at most SECONDS
 # (SIGINT at the limit: the driver saves a checkpoint and exports the policy), and tars the
 # run directory into $OUT. --resume unpacks runs/gpu from .device_in/gpu_run.tgz: copy the
 # previous call's $OUT/gpu_run.tgz there and name both .whl and .device_in in the run's carry.
+# --from-shipped continues the train state committed in checkpoints/reorient/train_state.
 set -uo pipefail
 secs=$1; shift
 python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
@@ -16,6 +17,9 @@ while [ $# -gt 0 ]; do
   case "$1" in
     --bench) bench=1; shift ;;
     --resume) resume=(--resume runs/gpu); tar xzf .device_in/gpu_run.tgz; shift ;;
+    --from-shipped) resume=(--resume runs/gpu); mkdir -p runs/gpu/checkpoints
+      cp -r checkpoints/reorient/train_state/* runs/gpu/checkpoints/
+      cp checkpoints/reorient/metrics.csv runs/gpu/; shift ;;
     *) break ;;
   esac
 done

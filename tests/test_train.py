@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from dnpr.agents.policy import load_policy
-from dnpr.config import ConfigError, from_dict, validate
+from dnpr.config import ConfigError, from_dict, to_dict, validate
 from dnpr.envs.toy import PointMass
-from dnpr.train import main, make_train, run
+from dnpr.train import check_resume_config, main, make_train, restore_checkpoint, run
 
 TINY = {
     "num_envs": 8,
@@ -76,6 +76,30 @@ def test_run_outputs(resumed_runs):
     # The resumed run appended to nothing (fresh dir) but wrote its own rows 3..4.
     with open(root / "resumed" / "metrics.csv") as f:
         assert [int(r["update"]) for r in csv.DictReader(f)] == [3, 4]
+
+
+def test_resume_without_env_states(tmp_path):
+    """checkpoint_env_state=false (the GPU runs): the learner state comes back exactly, the
+    episodes restart from fresh envs, and training continues."""
+    env = PointMass()
+    cfg2 = tiny_cfg(num_updates=2, checkpoint_env_state=False)
+    first = run(cfg2, env, str(tmp_path / "a"), progress=False)
+    cfg4 = tiny_cfg(num_updates=4, checkpoint_env_state=False)
+    fns = make_train(cfg4, env)
+    ts = restore_checkpoint(str(tmp_path / "a"), cfg4, fns)
+    chex.assert_trees_all_close(ts.params, first["train_state"].params)
+    chex.assert_trees_all_close(ts.opt_state, first["train_state"].opt_state)
+    assert int(ts.update) == 2
+    out = run(cfg4, env, str(tmp_path / "a"), resume=str(tmp_path / "a"), progress=False)
+    assert out["update"] == 4 and np.isfinite(out["metrics"]["loss"])
+
+
+def test_resume_accepts_a_field_added_later_at_its_default():
+    saved = to_dict(tiny_cfg())
+    del saved["reg_success_scale"]  # as a checkpoint from before the field existed
+    check_resume_config(saved, tiny_cfg(), "old")
+    with pytest.raises(ConfigError, match="reg_success_scale"):
+        check_resume_config(saved, tiny_cfg(reg_success_scale=False), "old")
 
 
 def test_resume_refuses_changed_config(resumed_runs):
@@ -185,6 +209,19 @@ def test_reg_scale_is_last_rollout_mean_of_reg_signal():
     np.testing.assert_allclose(seen[0], ts0.reg_scale, rtol=1e-6)
     np.testing.assert_allclose(seen[1], sig[0], rtol=1e-5)  # update 2 used update 1's mean
     np.testing.assert_allclose(ts.reg_scale, sig[1], rtol=1e-5)
+
+
+def test_reg_scale_floor():
+    env = _RegPointMass()
+    fns = make_train(tiny_cfg(num_updates=2, reg_success_scale=True, reg_scale_min=0.9), env)
+    ts0 = fns.init(jax.random.PRNGKey(0))
+    ts, m = fns.train_chunk(ts0)
+    sig = m["env/reg_signal"]
+    assert float(sig[1]) < 0.9, "the toy signal must lie under the floor for this test"
+    np.testing.assert_allclose(ts.reg_scale, 0.9, rtol=1e-6)
+    np.testing.assert_allclose(m["env/seen_reg_scale"], 0.9, rtol=1e-6)
+    with pytest.raises(ConfigError, match="reg_scale_min"):
+        tiny_cfg(reg_scale_min=1.5)
 
 
 def test_reg_scale_is_one_without_reg_signal(resumed_runs):

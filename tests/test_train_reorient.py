@@ -38,3 +38,21 @@ def test_smoke_training_on_the_real_env(env, tmp_path):
     a = policy.mean_action(np.zeros(29, np.float32))
     assert a.shape == (6,) and np.all(np.isfinite(a))
     assert np.all(np.isfinite(jax.tree.leaves(out["train_state"].params)[0]))
+
+
+def test_shipped_gpu_checkpoint_restores_on_cpu(tmp_path):
+    """The train state committed beside the shipped policy (written on a GPU, without env
+    states) restores here with its config, so a later GPU run can continue it."""
+    from dnpr.envs import make
+    from dnpr.planning.api import SHIPPED_POLICY
+    from dnpr.train import make_train, restore_checkpoint
+
+    cfg = load_config(os.path.join(SHIPPED_POLICY, "config.yaml"))
+    os.symlink(os.path.abspath(os.path.join(SHIPPED_POLICY, "train_state")),
+               tmp_path / "checkpoints")
+    fns = make_train(cfg, make(cfg.env))
+    ts = restore_checkpoint(str(tmp_path), cfg, fns)
+    policy, _ = load_policy(SHIPPED_POLICY)
+    assert int(ts.update) == 510
+    np.testing.assert_allclose(jax.tree.leaves(ts.params.actor)[0],
+                               jax.tree.leaves(policy.actor_params)[0], rtol=1e-6)

@@ -79,9 +79,7 @@ def test_replay_starts_its_own_server_without_blocking(plan, outcome):
                                    outcome.box_rot[k], atol=1e-4)
     m = viewer._model()
     site = m.site("tray_top")
-    # (outcome.tray_pos is read from mjx.step's kinematics, one 1/120 s tick before the
-    # integrated outcome.q: a few mm apart while the arm moves, equal at rest)
-    for k, tol in ((0, 1e-5), (n // 3, 5e-3), (n, 5e-3)):
+    for k, tol in ((0, 1e-5), (n // 3, 1e-5), (n, 1e-5)):
         R = _quat_xyzw_to_mat(tracks["tray"]["quaternion"][3 * k])
         p = tracks["tray"]["position"][3 * k] + R @ m.site_pos[site.id]
         np.testing.assert_allclose(p, outcome.tray_pos[k], atol=tol)

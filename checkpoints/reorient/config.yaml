@@ -17,6 +17,8 @@ env:
   ls_iterations: 6
   cone: pyramidal
   contact_timeconst: 0.02
+  plastic_speed: 0.2
+  plastic_penetration: 0.002
   kp:
   - 6000.0
   - 6000.0
@@ -79,7 +81,7 @@ ppo:
   kl_threshold: 0.008
   min_lr: 1.0e-06
   max_lr: 0.003
-  gamma: 0.99
+  gamma: 0.995
   gae_lambda: 0.95
   clip_eps: 0.2
   value_coef: 2.0
@@ -89,6 +91,6 @@ ppo:
   max_grad_norm: 1.0
   horizon: 32
   num_epochs: 5
-  num_minibatches: 4
+  num_minibatches: 8
   normalize_advantages: true
   normalize_values: true

@@ -162,6 +162,7 @@ def _build(cfg: TrainConfig, env, mesh: Mesh) -> TrainFns:
         # Start reg_scale from the env's own signal at reset (0 until it succeeds).
         has_reg = cfg.reg_success_scale and "reg_signal" in env_state.metrics
         reg = jnp.mean(env_state.metrics["reg_signal"]) if has_reg else jnp.ones(())
+        reg = jnp.maximum(reg, cfg.reg_scale_min)
         return TrainState(
             params=params,
             opt_state=_set_lr(tx.init(params), ppo.learning_rate),
@@ -277,6 +278,7 @@ def _build(cfg: TrainConfig, env, mesh: Mesh) -> TrainFns:
 
         has_reg = cfg.reg_success_scale and "reg_signal" in traj.metrics
         reg = jnp.mean(traj.metrics["reg_signal"]) if has_reg else jnp.ones(())
+        reg = jnp.maximum(reg, cfg.reg_scale_min)
         n_done = jnp.sum(traj.done)
         mean_or_nan = lambda total: jnp.where(n_done > 0, total / jnp.maximum(n_done, 1.0), jnp.nan)
         metrics = {k: jnp.mean(v) for k, v in loss_metrics.items()}

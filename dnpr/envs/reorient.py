@@ -136,6 +136,7 @@ class ReorientEnv:
     metric_names = (
         "live", "ori", "rot", "pos", "success", "joint_pos", "joint_vel", "action",
         "action_rate", "is_success", "ori_similarity", "distance", "reg_signal",
+        "dropped", "out_of_range", "diverged",
     )
     _reg_terms = ("joint_pos", "joint_vel", "action", "action_rate")
 
@@ -216,6 +217,10 @@ class ReorientEnv:
         sanitize = lambda x: jnp.where(finite, x, 0.0)
         reward = sanitize(reward)
         terms = jax.tree.map(sanitize, terms)
+        # why episodes end (fractions of steps in the trainer's metrics)
+        terms["dropped"] = (dropped & finite).astype(jnp.float32)
+        terms["out_of_range"] = (out_of_range & finite).astype(jnp.float32)
+        terms["diverged"] = (~finite).astype(jnp.float32)
         obs = jax.tree.map(sanitize, self._obs(data, step, a, params, q, qd))
 
         key, k_reset = jax.random.split(info["key"])

@@ -11,6 +11,7 @@ import functools
 import jax
 import jax.numpy as jnp
 from flax import struct
+from mujoco import mjx
 
 from dnpr.envs.physics import ObjectParams
 from dnpr.envs.reorient import ReorientEnv, success_measures
@@ -49,6 +50,9 @@ def simulate_params(env: ReorientEnv, true: ObjectParams, qdd, q, qd) -> Outcome
     data0 = scene.initial_data(model, true)
 
     def read(d):
+        # poses of the current qpos: mjx.step leaves the kinematics of the one before the
+        # last integration (1/120 s behind), which the drawn arm (q) would not match
+        d = mjx.kinematics(model, d)
         p_o, R_o = scene.box_pose(d)
         p_t, R_t = scene.tray_pose(d)
         return p_o, R_o, p_t, R_t, d.qpos[:6]
