@@ -251,13 +251,17 @@ def init_distributed(coordinator: str | None = None, num_processes: int | None =
 # Driver.
 
 class _CsvLog:
-    """Appends one row per update; keeps an existing file's header when resuming."""
+    """Appends one row per update. Resuming, it continues an existing file: the wall time
+    goes on from its last row, and columns new to this run are added to its header."""
 
     def __init__(self, path: str, append: bool):
-        self.path, self.fields = path, None
+        self.path, self.fields, self.wall_offset = path, None, 0.0
         if append and os.path.isfile(path) and os.path.getsize(path) > 0:
             with open(path, newline="") as f:
-                self.fields = next(csv.reader(f), None)
+                rows = list(csv.DictReader(f))
+                self.fields = list(rows[0].keys()) if rows else None
+            if rows and rows[-1].get("wall_time"):
+                self.wall_offset = float(rows[-1]["wall_time"])
         else:
             open(path, "w").close()
 
@@ -268,6 +272,15 @@ class _CsvLog:
             )
             with open(self.path, "w", newline="") as f:
                 csv.writer(f).writerow(self.fields)
+        new = sorted(set(rows[0]) - set(self.fields))
+        if new:  # rewrite the file under the wider header (old rows get empty cells)
+            with open(self.path, newline="") as f:
+                old = list(csv.DictReader(f))
+            self.fields = self.fields + new
+            with open(self.path, "w", newline="") as f:
+                w = csv.DictWriter(f, self.fields, restval="")
+                w.writeheader()
+                w.writerows(old)
         with open(self.path, "a", newline="") as f:
             w = csv.DictWriter(f, self.fields, restval="", extrasaction="ignore")
             w.writerows(rows)
@@ -331,7 +344,8 @@ def run(
                 for i in range(n):
                     u = update + i + 1
                     row = {k: float(np.asarray(v)[i]) for k, v in metrics.items()}
-                    row.update(update=u, env_steps=u * steps_per_update, wall_time=toc - t0)
+                    row.update(update=u, env_steps=u * steps_per_update,
+                               wall_time=toc - t0 + (log.wall_offset if log else 0.0))
                     rows.append(row)
                 if log is not None:
                     log.write(rows)

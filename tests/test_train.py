@@ -94,6 +94,23 @@ def test_resume_without_env_states(tmp_path):
     assert out["update"] == 4 and np.isfinite(out["metrics"]["loss"])
 
 
+def test_csv_log_continues_an_older_file(tmp_path):
+    from dnpr.train import _CsvLog
+
+    path = str(tmp_path / "metrics.csv")
+    with open(path, "w") as f:
+        f.write("update,env_steps,wall_time,loss\n1,8,10.0,0.5\n2,16,20.0,0.4\n")
+    log = _CsvLog(path, append=True)
+    assert log.wall_offset == 20.0
+    log.write([{"update": 3, "env_steps": 24, "wall_time": 25.0, "loss": 0.3,
+                "episode_success": 0.1}])
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    assert [r["update"] for r in rows] == ["1", "2", "3"]
+    assert rows[0]["episode_success"] == "" and rows[2]["episode_success"] == "0.1"
+    assert rows[1]["loss"] == "0.4"
+
+
 def test_resume_accepts_a_field_added_later_at_its_default():
     saved = to_dict(tiny_cfg())
     del saved["reg_success_scale"]  # as a checkpoint from before the field existed
