@@ -19,5 +19,6 @@ from dnpr.planning import (  # noqa: F401
 from dnpr.planning.sensitivity import sensitivity  # noqa: F401
 from dnpr.planning.sweep import sweep  # noqa: F401
 from dnpr.targets import TARGETS  # noqa: F401
+from dnpr import sysid  # noqa: F401,E402  (system identification; ~20 ms on import)
 
 __version__ = "0.1.0"

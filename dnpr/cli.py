@@ -153,8 +153,15 @@ def train(argv):
     train_mod.main(argv)
 
 
+def sysid(argv):
+    """System identification: gains from a tracking log, box friction from a slide."""
+    from dnpr.sysid.cli import main as sysid_main
+
+    return sysid_main(argv)
+
+
 COMMANDS = {"plan": plan, "replay": replay, "demo": demo, "train": train, "eval": evaluate,
-            "sweep": sweep, "plot-curves": plot_curves}
+            "sweep": sweep, "plot-curves": plot_curves, "sysid": sysid}
 
 
 def main(argv=None):
