@@ -206,8 +206,8 @@ class ReorientEnv:
         reward = self.total_reward(terms, reg_scale)
         finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
         dropped = jnp.abs(p_ee[2] - p_o[2]) > cfg.drop_height
-        # the arm model has no joint-limit constraints: a plan that leaves the UR5e's ranges
-        # ends the episode instead, so every trained plan stays executable
+        # the planned q (the PD targets) has no limits, only the simulated joints do: a plan
+        # that leaves the UR5e's ranges ends the episode, so every trained plan stays executable
         out_of_range = jnp.any(q < self._q_lo) | jnp.any(q > self._q_hi)
         terminated = (dropped | out_of_range | ~finite).astype(jnp.float32)
         truncated = (step >= cfg.episode_length).astype(jnp.float32) * (1.0 - terminated)
