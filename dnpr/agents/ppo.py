@@ -153,16 +153,21 @@ def _build(cfg: TrainConfig, env, mesh: Mesh) -> TrainFns:
     v_reset = jax.vmap(env.reset)
     v_step = jax.vmap(env.step, in_axes=(0, 0, None))
 
+    def reg_scale_of(metrics) -> jax.Array:
+        """The regularization scale from a batch of env metrics: the mean ``reg_signal``
+        (paper III-A-4) floored at ``reg_scale_min``; 1 without the signal or the option."""
+        if not (cfg.reg_success_scale and "reg_signal" in metrics):
+            return jnp.ones((), jnp.float32)
+        reg = jnp.maximum(jnp.mean(metrics["reg_signal"]), cfg.reg_scale_min)
+        return jnp.asarray(reg, jnp.float32)
+
     def init(key: jax.Array) -> TrainState:
         if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
             key = jax.random.key_data(key)
         k_net, k_env, k_train = jax.random.split(key, 3)
         params = networks.init(k_net)
         env_state = shard(v_reset(jax.random.split(k_env, B)))
-        # Start reg_scale from the env's own signal at reset (0 until it succeeds).
-        has_reg = cfg.reg_success_scale and "reg_signal" in env_state.metrics
-        reg = jnp.mean(env_state.metrics["reg_signal"]) if has_reg else jnp.ones(())
-        reg = jnp.maximum(reg, cfg.reg_scale_min)
+        # Start reg_scale from the env's own signal at reset (0, or the floor, until it succeeds).
         return TrainState(
             params=params,
             opt_state=_set_lr(tx.init(params), ppo.learning_rate),
@@ -174,7 +179,7 @@ def _build(cfg: TrainConfig, env, mesh: Mesh) -> TrainFns:
             episode_return=shard(jnp.zeros((B,), jnp.float32)),
             key=k_train,
             update=jnp.zeros((), jnp.int32),
-            reg_scale=jnp.asarray(reg, jnp.float32),
+            reg_scale=reg_scale_of(env_state.metrics),
             lr=jnp.asarray(ppo.learning_rate, jnp.float32),
         )
 
@@ -276,9 +281,6 @@ def _build(cfg: TrainConfig, env, mesh: Mesh) -> TrainFns:
             jax.random.split(k_epochs, ppo.num_epochs),
         )
 
-        has_reg = cfg.reg_success_scale and "reg_signal" in traj.metrics
-        reg = jnp.mean(traj.metrics["reg_signal"]) if has_reg else jnp.ones(())
-        reg = jnp.maximum(reg, cfg.reg_scale_min)
         n_done = jnp.sum(traj.done)
         mean_or_nan = lambda total: jnp.where(n_done > 0, total / jnp.maximum(n_done, 1.0), jnp.nan)
         metrics = {k: jnp.mean(v) for k, v in loss_metrics.items()}
@@ -314,7 +316,7 @@ def _build(cfg: TrainConfig, env, mesh: Mesh) -> TrainFns:
             episode_return=carry.episode_return,
             key=key,
             update=ts.update + 1,
-            reg_scale=jnp.asarray(reg, jnp.float32),
+            reg_scale=reg_scale_of(traj.metrics),
             lr=opt.lr,
         )
         return new, metrics

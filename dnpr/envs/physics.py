@@ -187,15 +187,8 @@ class Scene:
         return mjx.kinematics(model, data)
 
     def pd_ctrl(self, q_ref, qd_ref):
-        """Actuator input for PD tracking of (q_ref, qd_ref).
-
-        The general actuators apply kp*ctrl - kp*q - kd*qd, so ctrl = q_ref + kd/kp qd_ref
-        gives tau = kp (q_ref - q) + kd (qd_ref - qd); the -kd*qd part is integrated
-        implicitly (implicitfast), which keeps the stiff gains stable at 120 Hz.
-        """
-        kp = jnp.asarray(self.cfg.kp)
-        kd = jnp.asarray(self.cfg.kd)
-        return q_ref + kd / kp * qd_ref
+        """Actuator input for PD tracking of (q_ref, qd_ref) with the config's gains."""
+        return pd_ctrl(q_ref, qd_ref, self.cfg.kp, self.cfg.kd)
 
     def step(self, model: mjx.Model, data: mjx.Data, q, qd, qdd) -> mjx.Data:
         """One 50 ms control step: eq. (1) targets at every physics sub-tick, PD, mjx.step."""
@@ -246,6 +239,16 @@ class Scene:
     def box_velocity(self, data):
         """Box linear [3] (centre, world) and angular [3] (world) velocity."""
         return jnp.concatenate([data.qvel[6:9], data.xmat[self.box_body].reshape(3, 3) @ data.qvel[9:12]])
+
+
+def pd_ctrl(q_ref, qd_ref, kp, kd):
+    """Actuator input for PD tracking of (q_ref, qd_ref) with gains kp, kd [6] (traceable).
+
+    The general actuators apply kp*ctrl - kp*q - kd*qd, so ctrl = q_ref + kd/kp qd_ref
+    gives tau = kp (q_ref - q) + kd (qd_ref - qd); the -kd*qd part is integrated
+    implicitly (implicitfast), which keeps the stiff gains stable at 120 Hz.
+    """
+    return q_ref + jnp.asarray(kd) / jnp.asarray(kp) * qd_ref
 
 
 @functools.lru_cache(maxsize=8)

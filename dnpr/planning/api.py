@@ -86,12 +86,8 @@ class Plan:
 
     def to_servoj_csv(self, path: str, hz: float = 500, override_limits: bool = False) -> str:
         """Write the servoJ trajectory; refuse (LimitError) a plan over a UR5e limit."""
-        t, q, qd, qdd = self.resample(hz)
-        problems = export.check_limits(t, q, qd, qdd, self.object.size, self.object.mass)
-        if problems and not override_limits:
-            raise export.LimitError("plan exceeds UR5e limits: " + "; ".join(problems[:6]))
-        export.write_servoj_csv(path, t, q, qd, hz)
-        return path
+        return export.export_servoj(path, *self.resample(hz), self.object.size,
+                                    self.object.mass, hz, override_limits, "plan")
 
     def save(self, path: str) -> str:
         o = self.object

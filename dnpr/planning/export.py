@@ -65,6 +65,18 @@ def check_limits(t, q, qd, qdd, size, mass, cfg: EnvConfig | None = None,
     return problems
 
 
+def export_servoj(path, t, q, qd, qdd, size, mass, hz, override_limits: bool = False,
+                  what: str = "plan") -> str:
+    """Check a trajectory with a box (size, mass) on the tray against the UR5e limits,
+    refuse it (LimitError naming the first problems) unless ``override_limits``, and write
+    its servoJ CSV."""
+    problems = check_limits(t, q, qd, qdd, size, mass)
+    if problems and not override_limits:
+        raise LimitError(f"{what} exceeds UR5e limits: " + "; ".join(problems[:6]))
+    write_servoj_csv(path, t, q, qd, hz)
+    return path
+
+
 def write_servoj_csv(path, t, q, qd, hz):
     """One row per tick: t, q1..q6, qd1..qd6; servoJ parameters in the '#' header."""
     header = (

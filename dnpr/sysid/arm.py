@@ -8,14 +8,13 @@ constraint rows MJX skips its solver loop, so reverse-mode AD works through this
 
 Gains enter the ``general`` actuators as scene_mjcf writes them: gainprm[0] = kp,
 biasprm[1] = -kp, biasprm[2] = -kd (force = kp ctrl - kp q - kd qd); the control is
-``Scene.pd_ctrl``'s, ctrl = q_ref + kd/kp qd_ref. Both are per-env arrays, so a population
-of gains is one vmapped simulation.
+``physics.pd_ctrl``'s (the scene's), ctrl = q_ref + kd/kp qd_ref. Both are per-env arrays,
+so a population of gains is one vmapped simulation.
 """
 
 from __future__ import annotations
 
 import functools
-import types
 
 import jax
 import jax.numpy as jnp
@@ -24,15 +23,10 @@ import numpy as np
 from mujoco import mjx
 
 from dnpr.config import EnvConfig
-from dnpr.envs import physics, ur5e
+from dnpr.envs import ur5e
+from dnpr.envs.physics import pd_ctrl  # the scene's formula, with traced gains
 from dnpr.sysid.motions import Excitation
 from dnpr.sysid.logs import TrackingLog
-
-
-def pd_ctrl(q_ref, qd_ref, kp, kd):
-    """``Scene.pd_ctrl`` with traced gains (the one formula, called with the given gains)."""
-    gains = types.SimpleNamespace(cfg=types.SimpleNamespace(kp=kp, kd=kd))
-    return physics.Scene.pd_ctrl(gains, q_ref, qd_ref)
 
 
 def set_gains(model: mjx.Model, kp, kd) -> mjx.Model:

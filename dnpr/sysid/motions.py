@@ -103,12 +103,8 @@ class Excitation:
 
     def to_servoj_csv(self, path: str, hz: float = 500, override_limits: bool = False) -> str:
         """Write the servoJ trajectory; refuse (LimitError) one over a UR5e limit."""
-        t, q, qd, qdd = self.resample(hz)
-        problems = export.check_limits(t, q, qd, qdd, LOAD_SIZE, 0.0)
-        if problems and not override_limits:
-            raise export.LimitError("excitation exceeds UR5e limits: " + "; ".join(problems[:6]))
-        export.write_servoj_csv(path, t, q, qd, hz)
-        return path
+        return export.export_servoj(path, *self.resample(hz), LOAD_SIZE, 0.0, hz,
+                                    override_limits, "excitation")
 
 
 def excitation(duration: float = 10.0, q0=None, frequencies=DEFAULT_FREQUENCIES,
@@ -164,12 +160,8 @@ class Motion:
     def to_servoj_csv(self, path: str, size, mass: float, hz: float = 500,
                       override_limits: bool = False) -> str:
         """servoJ CSV of the motion with the box (size, mass) on the tray; limit-checked."""
-        t, q, qd, qdd = self.resample(hz)
-        problems = export.check_limits(t, q, qd, qdd, size, mass)
-        if problems and not override_limits:
-            raise export.LimitError("motion exceeds UR5e limits: " + "; ".join(problems[:6]))
-        export.write_servoj_csv(path, t, q, qd, hz)
-        return path
+        return export.export_servoj(path, *self.resample(hz), size, mass, hz,
+                                    override_limits, "motion")
 
 
 def motion_from_qdd(qdd, q5: float = 0.0, cfg: EnvConfig | None = None) -> Motion:
