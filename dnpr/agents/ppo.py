@@ -285,12 +285,22 @@ def _build(cfg: TrainConfig, env, mesh: Mesh) -> TrainFns:
         mean_or_nan = lambda total: jnp.where(n_done > 0, total / jnp.maximum(n_done, 1.0), jnp.nan)
         metrics = {k: jnp.mean(v) for k, v in loss_metrics.items()}
         metrics.update(
-            {f"env/{k}": jnp.mean(v.astype(jnp.float32)) for k, v in traj.metrics.items()}
+            {f"env/{k}": jnp.mean(v.astype(jnp.float32)) for k, v in traj.metrics.items()
+             if k != "group"}
         )
         if "is_success" in traj.metrics:
             # the paper's success rate: episodes that end (time out) in the success condition
             ok = traj.done * (1.0 - traj.terminated) * traj.metrics["is_success"]
             metrics["episode_success"] = mean_or_nan(jnp.sum(ok.astype(jnp.float32)))
+            # per episode group (the env's targets): success and length of the episodes that
+            # ended in this update, NaN where none of the group ended
+            groups = getattr(env, "episode_groups", ()) if "group" in traj.metrics else ()
+            for i, name in enumerate(groups):
+                m = traj.done * (traj.metrics["group"] == i)
+                n = jnp.sum(m)
+                per = lambda x: jnp.where(n > 0, jnp.sum(x * m) / jnp.maximum(n, 1.0), jnp.nan)
+                metrics[f"success/{name}"] = per(ok.astype(jnp.float32))
+                metrics[f"length/{name}"] = per(traj.episode_length.astype(jnp.float32))
         metrics.update(
             lr=opt.lr,
             reward=jnp.mean(traj.reward),

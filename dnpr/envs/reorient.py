@@ -136,8 +136,10 @@ class ReorientEnv:
     metric_names = (
         "live", "ori", "rot", "pos", "success", "joint_pos", "joint_vel", "action",
         "action_rate", "is_success", "ori_similarity", "distance", "reg_signal",
-        "dropped", "out_of_range", "diverged",
+        "dropped", "out_of_range", "diverged", "group",
     )
+    episode_groups = tuple(t.name for t in targets.TARGET_LIST)
+    """The trainer reports success and episode length per target (metric ``group``)."""
     _reg_terms = ("joint_pos", "joint_vel", "action", "action_rate")
 
     def reward_terms(self, params, R_o, R_prev, p_o, p_ee, R_ee, q, qd, a, a_prev):
@@ -221,6 +223,7 @@ class ReorientEnv:
         terms["dropped"] = (dropped & finite).astype(jnp.float32)
         terms["out_of_range"] = (out_of_range & finite).astype(jnp.float32)
         terms["diverged"] = (~finite).astype(jnp.float32)
+        terms["group"] = params.target.astype(jnp.float32)
         obs = jax.tree.map(sanitize, self._obs(data, step, a, params, q, qd))
 
         key, k_reset = jax.random.split(info["key"])
