@@ -17,6 +17,21 @@ CURVES = (  # (columns, legend labels, title) per panel
 )
 
 
+PER_TARGET = "success/"
+SMOOTH = 10
+
+
+def _running_mean(v: np.ndarray, n: int) -> np.ndarray:
+    """Trailing mean over the last n finite values (an update where no episode of a target
+    ended logs NaN)."""
+    ok = np.isfinite(v)
+    c = np.cumsum(np.where(ok, v, 0.0))
+    k = np.cumsum(ok)
+    lag = lambda a: np.concatenate([np.zeros(n), a[:-n]]) if len(a) > n else np.zeros_like(a)
+    cnt = k - lag(k)
+    return np.where(cnt > 0, (c - lag(c)) / np.maximum(cnt, 1), np.nan)
+
+
 def read_metrics(path: str) -> dict[str, np.ndarray]:
     """metrics.csv of a training run -> column name -> float array."""
     with open(path) as f:
@@ -39,8 +54,14 @@ def plot_curves(run_dir_or_csv: str, out: str | None = None) -> str:
         path = os.path.join(path, "metrics.csv")
     m = read_metrics(path)
     x = m["env_steps"] / 1e6
-    fig, axes = plt.subplots(1, len(CURVES), figsize=(4 * len(CURVES), 3.2))
-    for ax, (keys, labels, title) in zip(axes, CURVES):
+    panels = list(CURVES)
+    per_target = sorted(k for k in m if k.startswith(PER_TARGET))
+    if per_target:  # runs since session 3 log episode success per target
+        m.update({k: _running_mean(m[k], SMOOTH) for k in per_target})
+        panels.append((tuple(per_target), tuple(k[len(PER_TARGET):] for k in per_target),
+                       f"episode success per target ({SMOOTH}-update mean)"))
+    fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.2))
+    for ax, (keys, labels, title) in zip(axes, panels):
         for i, key in enumerate(keys):
             if key in m:
                 ax.plot(x, m[key], lw=1.2, label=labels[i] if labels else None)

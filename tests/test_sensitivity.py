@@ -19,6 +19,7 @@ from dnpr.envs import make_params
 from dnpr.planning.sensitivity import central_difference, physics_score, smoothed_gradient
 
 T = 10
+BATCH = 64  # 32 antithetic pairs of the smoothed estimate
 
 
 @pytest.fixture(scope="module")
@@ -31,8 +32,13 @@ def slide(env):
         q.append(a)
         qd.append(b)
     p = make_params((0.1, 0.1, 0.06), 0.2, 0.3, 0.0)
-    f = lambda th: physics_score(env, p, qdd, jnp.stack(q), jnp.stack(qd), th)
-    return jax.jit(jax.vmap(f)), jnp.array([0.2, 0.3])
+    f = jax.jit(jax.vmap(lambda th: physics_score(env, p, qdd, jnp.stack(q), jnp.stack(qd), th)))
+
+    def f_batch(th):  # every call padded to one batch shape: one CPU compile, not two
+        n = th.shape[0]
+        return f(jnp.concatenate([th, jnp.broadcast_to(th[:1], (BATCH - n, th.shape[1]))]))[:n]
+
+    return f_batch, jnp.array([0.2, 0.3])
 
 
 def test_smoothed_gradient_agrees_with_wide_central_differences(slide):

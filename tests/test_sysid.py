@@ -172,7 +172,7 @@ def test_cli_gains(gains_case, tmp_path, capsys):
 
 
 # ------------------------------------------------------------------ objects
-HIDDEN_FRICTION = (0.15, 0.45, 0.9)
+HIDDEN_FRICTION = (0.15, 0.9)  # (0.45 too until session 3: ~85 s of the suite)
 
 
 @pytest.fixture(scope="module")

@@ -32,6 +32,18 @@ def test_smoke_training_on_the_real_env(env, tmp_path):
     for r in rows:
         for k in ("loss", "reward", "approx_kl", "env/ori", "env/distance", "reg_scale"):
             assert math.isfinite(float(r[k])), (k, r[k])
+    # per-target episode success and length: a fraction / a length, NaN where none ended
+    from dnpr import plots, targets
+
+    for name in targets.TARGETS:
+        for r in rows:
+            s, n = float(r[f"success/{name}"]), float(r[f"length/{name}"])
+            assert math.isnan(s) or 0.0 <= s <= 1.0, (name, s)
+            assert math.isnan(n) == math.isnan(s) and (math.isnan(n) or 1 <= n <= 16), (name, n)
+    assert "env/group" not in rows[0]
+    png = plots.plot_curves(run_dir)
+    with open(png, "rb") as f:
+        assert f.read(8) == b"\x89PNG\r\n\x1a\n"
     assert sorted(os.listdir(os.path.join(run_dir, "checkpoints"))) == ["2", "4"]
     policy, saved = load_policy(os.path.join(run_dir, "policy"))
     assert saved.num_envs == 4

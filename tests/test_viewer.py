@@ -191,6 +191,10 @@ def test_plots_write_pngs(plan, outcome, tmp_path):
     from dnpr import plots
 
     assert viewer.plot_curves is plots.plot_curves  # learning curves: re-exported, not copied
+    # per-target curves are smoothed over the last n updates, skipping updates with no episode
+    v = np.array([1.0, np.nan, 3.0, 5.0, np.nan, 7.0])
+    np.testing.assert_allclose(plots._running_mean(v, 2), [1, 1, 3, 4, 5, 7])
+    assert np.isnan(plots._running_mean(np.array([np.nan, 2.0]), 1)[0])
 
 
 def test_main_writes_the_replay_of_a_saved_plan(plan, outcome, tmp_path, capsys):
