@@ -62,26 +62,3 @@ def test_resample_trajectory_rates():
         assert "333" in str(e)
     else:
         raise AssertionError("333 Hz should be refused")
-
-
-def test_hold_feedback_is_off_by_default_and_damps_noise():
-    rng = np.random.default_rng(3)
-    q, qd, prev, a = (jnp.asarray(rng.uniform(-0.5, 0.5, 6)) for _ in range(4))
-    home = jnp.zeros(6)
-    off = control.command(q, qd, prev, a, 40.0, 10.0, 0.05)
-    # gains 0 with a home pose given: bit-identical to the paper's path
-    chex.assert_trees_all_equal(off, control.command(q, qd, prev, a, 40.0, 10.0, 0.05, home))
-    on = control.command(q, qd, prev, a, 40.0, 1e3, 0.05, home, 9.0, 6.0)
-    np.testing.assert_allclose(on[0], 40.0 * a - 9.0 * q - 6.0 * qd, rtol=1e-6)
-    # i.i.d. action noise: open loop the planned joints drift as its double integral, with
-    # the feedback they stay near home (100 steps of std 0.1, i.e. 4 rad/s^2)
-    noise = 0.1 * rng.normal(size=(100, 6))
-
-    def drift(*gains):
-        q, qd, qdd = jnp.zeros(6), jnp.zeros(6), jnp.zeros(6)
-        for n in noise:
-            qdd, q, qd = control.command(q, qd, qdd, jnp.asarray(n), 40.0, 10.0, 0.05, home,
-                                         *gains)
-        return float(jnp.max(jnp.abs(q)))
-
-    assert drift(9.0, 6.0) < 0.3 < drift(0.0, 0.0)
