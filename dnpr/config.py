@@ -82,6 +82,14 @@ class EnvConfig:
     """Joint acceleration [rad/s^2] of a unit action."""
     max_jerk_step: float = 10.0
     """Largest change of joint acceleration per policy step [rad/s^2] (paper: 10)."""
+    hold_kp: float = 0.0
+    """Feedback toward home added to the requested acceleration [1/s^2], on the planner's
+    own q estimate (0: the paper; ``dnpr.control.command``)."""
+    hold_kd: float = 0.0
+    """Damping of the planned joint velocity in the same feedback [1/s] (0: the paper)."""
+    action_delta: float = 0.0
+    """0: the action is the normalized acceleration (the paper). > 0: the action changes the
+    normalized acceleration by this gain per step (the authors' draft: 0.2)."""
     solver_iterations: int = 6
     """MJX Newton iterations (capped: a batched while-loop waits for its slowest env; 4 lets
     a box on a tilted tray slide where friction should hold it, 6 matches 20)."""
@@ -277,6 +285,11 @@ def validate(cfg: TrainConfig, num_devices: int = 1) -> TrainConfig:
         raise ConfigError("env.randomization: friction >= 0 and restitution within [0, 1]")
     if cfg.env.substeps < 1 or cfg.env.episode_length < 1:
         raise ConfigError("env.substeps and env.episode_length must be >= 1")
+    if not (cfg.env.hold_kp >= 0 and cfg.env.hold_kd >= 0):
+        raise ConfigError(f"env.hold_kp/hold_kd must be >= 0, got {cfg.env.hold_kp}, "
+                          f"{cfg.env.hold_kd}")
+    if not 0.0 <= cfg.env.action_delta <= 1.0:
+        raise ConfigError(f"env.action_delta must be within [0, 1], got {cfg.env.action_delta}")
     if len(cfg.env.kp) != 6 or len(cfg.env.kd) != 6:
         raise ConfigError("env.kp and env.kd need 6 values, one per joint")
     if cfg.env.cone not in ("pyramidal", "elliptic"):

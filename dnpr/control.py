@@ -40,14 +40,28 @@ def integrate(q, qd, qdd, dt):
     return q + qd * dt + 0.5 * qdd * dt**2, qd + qdd * dt
 
 
-def command(q, qd, qdd_prev, action, action_scale, max_jerk_step, dt):
+def command(q, qd, qdd_prev, action, action_scale, max_jerk_step, dt, q_home=None,
+            hold_kp=0.0, hold_kd=0.0, action_delta=0.0):
     """Normalized action [..., 6] in [-1, 1] -> (qdd, q_next, qd_next) under eq. (1).
 
     The action is the requested acceleration over ``action_scale``; the change from the
     previous acceleration is clipped (jerk limit), then the acceleration is reduced where
-    it would push a joint past the UR5e speed limit.
+    it would push a joint past the UR5e speed limit. With ``hold_kp``/``hold_kd`` > 0 (an
+    option, off in the paper) the request also gets -hold_kp (q - q_home) - hold_kd qd: a
+    feedback on the planner's own estimates (no sensor), so zero-mean exploration noise
+    stays near home instead of drifting as its double integral. With ``action_delta`` > 0
+    (the authors' draft, 0.2; off in the paper) the action is the change of the normalized
+    acceleration instead: request = clip(qdd_prev / action_scale + action_delta * action,
+    -1, 1) * action_scale, so a zero action keeps the previous acceleration.
     """
-    qdd = clip_jerk(jnp.clip(action, -1.0, 1.0) * action_scale, qdd_prev, max_jerk_step)
+    if action_delta:  # static: off is the paper's path
+        a = qdd_prev / action_scale + action_delta * jnp.clip(action, -1.0, 1.0)
+        request = jnp.clip(a, -1.0, 1.0) * action_scale
+    else:
+        request = jnp.clip(action, -1.0, 1.0) * action_scale
+    if q_home is not None and (hold_kp or hold_kd):  # static: off is the paper's path
+        request = request - hold_kp * (q - q_home) - hold_kd * qd
+    qdd = clip_jerk(request, qdd_prev, max_jerk_step)
     qdd = limit_speed(qdd, qd, dt)
     q_next, qd_next = integrate(q, qd, qdd, dt)
     return qdd, q_next, qd_next

@@ -5,17 +5,22 @@ Gaussian normalized accelerations of std exp(init_log_std). This runs them in th
 (Table I objects, PRNGKey(seed)) and prints the mean length of the first episode and its
 return at reg_scale 0 (the paper's start) and 0.25 (a floor), per target.
 
-  python scripts/exploration_noise.py --sigmas 0 0.2 --envs 48
+  python scripts/exploration_noise.py --sigmas 0 0.2 --envs 48 [--hold KP KD]
+
+--hold sets env.hold_kp/hold_kd (the feedback toward home of ``dnpr.control.command``).
 """
 
 import argparse
 import time
+
+import dataclasses
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from dnpr import targets
+from dnpr.config import EnvConfig
 from dnpr.envs import make
 
 
@@ -43,8 +48,9 @@ def main():
     ap.add_argument("--sigmas", type=float, nargs="+", default=[0.0, 0.05, 0.1, 0.2])
     ap.add_argument("--envs", type=int, default=48)
     ap.add_argument("--seed", type=int, default=3)
+    ap.add_argument("--hold", type=float, nargs=2, default=(0.0, 0.0), metavar=("KP", "KD"))
     args = ap.parse_args()
-    env = make()
+    env = make(dataclasses.replace(EnvConfig(), hold_kp=args.hold[0], hold_kd=args.hold[1]))
     steps = env.cfg.episode_length
     f = jax.jit(lambda sigma, key: first_episode(env, sigma, key, args.envs, steps))
     for sigma in args.sigmas:

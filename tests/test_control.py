@@ -62,3 +62,39 @@ def test_resample_trajectory_rates():
         assert "333" in str(e)
     else:
         raise AssertionError("333 Hz should be refused")
+
+
+def test_hold_feedback_is_off_by_default_and_damps_noise():
+    rng = np.random.default_rng(3)
+    q, qd, prev, a = (jnp.asarray(rng.uniform(-0.5, 0.5, 6)) for _ in range(4))
+    home = jnp.zeros(6)
+    off = control.command(q, qd, prev, a, 40.0, 10.0, 0.05)
+    # gains 0 with a home pose given: bit-identical to the paper's path
+    chex.assert_trees_all_equal(off, control.command(q, qd, prev, a, 40.0, 10.0, 0.05, home))
+    on = control.command(q, qd, prev, a, 40.0, 1e3, 0.05, home, 9.0, 6.0)
+    np.testing.assert_allclose(on[0], 40.0 * a - 9.0 * q - 6.0 * qd, rtol=1e-6)
+    # i.i.d. action noise: open loop the planned joints drift as its double integral, with
+    # the feedback they stay near home (100 steps of std 0.1, i.e. 4 rad/s^2)
+    noise = 0.1 * rng.normal(size=(100, 6))
+
+    def drift(*gains):
+        q, qd, qdd = jnp.zeros(6), jnp.zeros(6), jnp.zeros(6)
+        for n in noise:
+            qdd, q, qd = control.command(q, qd, qdd, jnp.asarray(n), 40.0, 10.0, 0.05, home,
+                                         *gains)
+        return float(jnp.max(jnp.abs(q)))
+
+    assert drift(9.0, 6.0) < 0.3 < drift(0.0, 0.0)
+
+
+def test_delta_action_accumulates_the_acceleration():
+    # the authors' draft: the action changes the normalized acceleration by 0.2 per unit
+    prev = jnp.array([0.0, 20.0, -40.0, 39.0, 0.0, 0.0])
+    a = jnp.array([1.0, -1.0, -1.0, 1.0, 0.0, 3.0])
+    qdd, _, _ = control.command(jnp.zeros(6), jnp.zeros(6), prev, a, 40.0, 10.0, 0.05,
+                                action_delta=0.2)
+    # +8, -8, clipped at -40, clipped at +40, zero keeps the previous, the action is clipped
+    np.testing.assert_allclose(qdd, [8.0, 12.0, -40.0, 40.0, 0.0, 8.0], rtol=1e-6)
+    # off (0) is the paper's path: the action is the acceleration, its change jerk-clipped
+    qdd, _, _ = control.command(jnp.zeros(6), jnp.zeros(6), prev, a, 40.0, 10.0, 0.05)
+    np.testing.assert_allclose(qdd, [10.0, 10.0, -40.0, 40.0, -0.0, 10.0], rtol=1e-6)

@@ -147,6 +147,10 @@ def test_bad_sizes_raise():
         validate(tiny_cfg(num_updates=2), num_devices=3)
     with pytest.raises(ConfigError, match="num_minibatches"):
         tiny_cfg(num_updates=2, ppo={**TINY["ppo"], "num_minibatches": 7})
+    with pytest.raises(ConfigError, match="env.hold_kp/hold_kd must be >= 0"):
+        tiny_cfg(num_updates=2, env={"hold_kd": -1.0})
+    with pytest.raises(ConfigError, match="env.action_delta must be within"):
+        tiny_cfg(num_updates=2, env={"action_delta": 2.0})
 
 
 _TWO_DEVICES = textwrap.dedent("""

@@ -132,6 +132,15 @@ class ReorientEnv:
         k_params, k_state = jax.random.split(key)
         return self.reset_with(physics.sample_params(k_params, self.cfg), k_state)
 
+    # ------------------------------------------------------------------ action
+    def command(self, params: ObjectParams, q, qd, qdd_prev, action):
+        """The action -> (qdd, q, qd) of eq. (1) under this env's settings: one function for
+        the env and the planner."""
+        c = self.cfg
+        return control.command(q, qd, qdd_prev, action, c.action_scale, c.max_jerk_step,
+                               c.ctrl_dt, self.scene.home_q(params.q5), c.hold_kp, c.hold_kd,
+                               c.action_delta)
+
     # ------------------------------------------------------------------ reward
     metric_names = (
         "live", "ori", "rot", "pos", "success", "joint_pos", "joint_vel", "action",
@@ -194,10 +203,7 @@ class ReorientEnv:
         params = info["params"]
         model = self.model_for(params)
         a_prev = info["qdd"] / cfg.action_scale
-        qdd, q, qd = control.command(
-            info["q"], info["qd"], info["qdd"], action, cfg.action_scale, cfg.max_jerk_step,
-            cfg.ctrl_dt,
-        )
+        qdd, q, qd = self.command(params, info["q"], info["qd"], info["qdd"], action)
         _, R_prev = self.scene.box_pose(state.data)
         data = self.scene.step(model, state.data, info["q"], info["qd"], qdd)
         step = info["step"] + 1

@@ -1,6 +1,7 @@
 """Offline motion planning (paper III-B-2): the actor rolls itself out with ``lax.scan``,
 recursively updating its own joint position/velocity estimates with eq. (1) — the env's
-own observation function and integrator, imported, not copied. No simulator is involved.
+own observation function and action step (``env.command``), called, not copied. No
+simulator is involved.
 """
 
 from __future__ import annotations
@@ -10,7 +11,6 @@ import functools
 import jax
 import jax.numpy as jnp
 
-from dnpr import control
 from dnpr.envs.physics import ObjectParams
 from dnpr.envs.reorient import ReorientEnv
 
@@ -35,8 +35,7 @@ def plan_params(policy, env: ReorientEnv, params: ObjectParams, steps: int | Non
         q, qd, qdd_prev = carry
         obs = env.actor_obs(step, qdd_prev / cfg.action_scale, params, q, qd)
         action = policy.mean_action(obs) if key is None else policy.sample_action(k, obs)
-        qdd, q, qd = control.command(q, qd, qdd_prev, action, cfg.action_scale,
-                                     cfg.max_jerk_step, cfg.ctrl_dt)
+        qdd, q, qd = env.command(params, q, qd, qdd_prev, action)
         return (q, qd, qdd), (qdd, q, qd)
 
     _, (qdd, q, qd) = jax.lax.scan(body, (q0, zeros, zeros), (jnp.arange(T), keys))
