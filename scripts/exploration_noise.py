@@ -5,9 +5,10 @@ Gaussian normalized accelerations of std exp(init_log_std). This runs them in th
 (Table I objects, PRNGKey(seed)) and prints the mean length of the first episode and its
 return at reg_scale 0 (the paper's start) and 0.25 (a floor), per target.
 
-  python scripts/exploration_noise.py --sigmas 0 0.2 --envs 48 [--hold KP KD]
+  python scripts/exploration_noise.py --sigmas 0 0.2 --envs 48 [--hold KP KD] [--delta G]
 
---hold sets env.hold_kp/hold_kd (the feedback toward home of ``dnpr.control.command``).
+--hold sets env.hold_kp/hold_kd (the feedback toward home of ``dnpr.control.command``),
+--delta env.action_delta (the action changes the acceleration: the authors' draft, 0.2).
 """
 
 import argparse
@@ -49,8 +50,10 @@ def main():
     ap.add_argument("--envs", type=int, default=48)
     ap.add_argument("--seed", type=int, default=3)
     ap.add_argument("--hold", type=float, nargs=2, default=(0.0, 0.0), metavar=("KP", "KD"))
+    ap.add_argument("--delta", type=float, default=0.0)
     args = ap.parse_args()
-    env = make(dataclasses.replace(EnvConfig(), hold_kp=args.hold[0], hold_kd=args.hold[1]))
+    env = make(dataclasses.replace(EnvConfig(), hold_kp=args.hold[0], hold_kd=args.hold[1],
+                                   action_delta=args.delta))
     steps = env.cfg.episode_length
     f = jax.jit(lambda sigma, key: first_episode(env, sigma, key, args.envs, steps))
     for sigma in args.sigmas:
