@@ -23,8 +23,10 @@ def main():
     ap.add_argument("--config", default="configs/gpu.yaml")
     ap.add_argument("overrides", nargs="*")
     args = ap.parse_args()
-    rows = []
-    for n in args.envs:
+    print(f"device: {jax.devices()[0].device_kind} x{jax.device_count()}, config {args.config}")
+    print(f"{'envs':>8} {'raw env steps/s':>16} {'train steps/s':>14} {'learner overhead':>17}",
+          flush=True)
+    for n in args.envs:  # a row as soon as it is measured: a cut-off run keeps its rows
         cfg = load_config(args.config, [f"num_envs={n}", f"updates_per_chunk={args.updates}",
                                         f"num_updates={args.updates}", *args.overrides])
         env = make(cfg.env)
@@ -53,11 +55,8 @@ def main():
         ts, m = chunk(ts)
         jax.block_until_ready(m)
         train_sps = n * T * args.updates / (time.perf_counter() - t0)
-        rows.append((n, raw_sps, train_sps))
-    print(f"device: {jax.devices()[0].device_kind} x{jax.device_count()}, config {args.config}")
-    print(f"{'envs':>8} {'raw env steps/s':>16} {'train steps/s':>14} {'learner overhead':>17}")
-    for n, r, t in rows:
-        print(f"{n:>8} {r:>16,.0f} {t:>14,.0f} {100 * (r / t - 1):>16.0f}%")
+        r, t = raw_sps, train_sps
+        print(f"{n:>8} {r:>16,.0f} {t:>14,.0f} {100 * (r / t - 1):>16.0f}%", flush=True)
 
 
 if __name__ == "__main__":
