@@ -208,15 +208,20 @@ def test_main_writes_the_replay_of_a_saved_plan(plan, outcome, tmp_path, capsys)
     assert not (tmp_path / "x.html").exists()
 
 
-def _screenshot(html_path, png, budget_ms):
-    """Headless Chromium, software WebGL (SwiftShader), every network request refused."""
+def _screenshot(html_path, png, budget_ms=None, timeout_ms=None):
+    """Headless Chromium, software WebGL (SwiftShader), every network request refused.
+
+    ``budget_ms``: screenshot after that much virtual time (an animated page); ``timeout_ms``:
+    after that much real time (a still: a page without a running animation lets headless
+    virtual time hang, measured in session 4, while it renders in real time)."""
+    wait = f"--virtual-time-budget={budget_ms}" if timeout_ms is None else f"--timeout={timeout_ms}"
     with tempfile.TemporaryDirectory() as profile:
         cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
                "--enable-unsafe-swiftshader", "--disable-quic", "--no-first-run",
                "--disable-background-networking", "--disable-component-update", "--disable-sync",
                "--proxy-server=127.0.0.1:9", "--host-resolver-rules=MAP * ~NOTFOUND",
                f"--user-data-dir={profile}", f"--screenshot={png}", "--window-size=800,600",
-               f"--virtual-time-budget={budget_ms}", "file://" + os.path.abspath(html_path)]
+               wait, "file://" + os.path.abspath(html_path)]
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert os.path.exists(png), f"chromium wrote no screenshot:\n{r.stderr[-2000:]}"
     from PIL import Image
@@ -234,14 +239,22 @@ def _colours(img):
 
 @pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed (apt-get install chromium)")
 def test_saved_html_renders_the_scene_in_headless_chromium(plan, outcome, tmp_path):
-    # a bare plan: the box stays at its start pose, always in view
+    # the animated bare plan: which frame is on screen depends on how fast the page loaded
+    # (arm 5k-34k px over four screenshots, once the ghost hidden behind it)
     img = _screenshot(viewer.save_html(plan, str(tmp_path / "plan.html")), str(tmp_path / "a.png"), 200)
     bg = np.array(viewer.BACKGROUND) * 255
     assert np.sum(np.abs(img - bg).max(-1) < 8) > 0.5 * img.shape[0] * img.shape[1], "mostly background"
+    assert _colours(img)["blue"] > 2000
+    # the bare plan held at its first frame: translucent box on the tray, arm, target ghost
+    img = _screenshot(viewer.save_html(plan, str(tmp_path / "still.html"), until=0.0),
+                      str(tmp_path / "s.png"), timeout_ms=15000)
     c = _colours(img)
     assert c["orange"] > 300 and c["blue"] > 2000 and c["green"] > 300, c
-    # the simulated replay (the box may have left the view by the time of the screenshot)
-    img = _screenshot(viewer.save_html((plan, outcome), str(tmp_path / "sim.html")),
-                      str(tmp_path / "b.png"), 200)
+    # the simulated replay held at its first frame (until=0), so the frame on screen does not
+    # depend on how fast the page loaded (the animated page's does: arm 5k-34k px, box 0-3k
+    # px over four screenshots, and once the arm hid the ghost): the arm and the box, opaque
+    # now; the ghost (checked above) sits where the tray ends, here behind the box's start
+    img = _screenshot(viewer.save_html((plan, outcome), str(tmp_path / "sim.html"), until=0.0),
+                      str(tmp_path / "b.png"), timeout_ms=15000)
     c = _colours(img)
-    assert c["blue"] > 2000 and c["green"] > 300, c
+    assert c["orange"] > 2000 and c["blue"] > 2000, c
