@@ -55,8 +55,8 @@ def main():
         ts, m = chunk(ts)
         jax.block_until_ready(m)
         train_sps = n * T * args.updates / (time.perf_counter() - t0)
-        r, t = raw_sps, train_sps
-        print(f"{n:>8} {r:>16,.0f} {t:>14,.0f} {100 * (r / t - 1):>16.0f}%", flush=True)
+        print(f"{n:>8} {raw_sps:>16,.0f} {train_sps:>14,.0f} "
+              f"{100 * (raw_sps / train_sps - 1):>16.0f}%", flush=True)
 
 
 if __name__ == "__main__":

@@ -54,11 +54,10 @@ def command(q, qd, qdd_prev, action, action_scale, max_jerk_step, dt, q_home=Non
     acceleration instead: request = clip(qdd_prev / action_scale + action_delta * action,
     -1, 1) * action_scale, so a zero action keeps the previous acceleration.
     """
+    a = jnp.clip(action, -1.0, 1.0)
     if action_delta:  # static: off is the paper's path
-        a = qdd_prev / action_scale + action_delta * jnp.clip(action, -1.0, 1.0)
-        request = jnp.clip(a, -1.0, 1.0) * action_scale
-    else:
-        request = jnp.clip(action, -1.0, 1.0) * action_scale
+        a = jnp.clip(qdd_prev / action_scale + action_delta * a, -1.0, 1.0)
+    request = a * action_scale
     if q_home is not None and (hold_kp or hold_kd):  # static: off is the paper's path
         request = request - hold_kp * (q - q_home) - hold_kd * qd
     qdd = clip_jerk(request, qdd_prev, max_jerk_step)

@@ -12,9 +12,8 @@ return at reg_scale 0 (the paper's start) and 0.25 (a floor), per target.
 """
 
 import argparse
-import time
-
 import dataclasses
+import time
 
 import jax
 import jax.numpy as jnp
