@@ -1,0 +1,144 @@
+"""Is each target direction reachable at all under our MJX physics? Open-loop search.
+
+Independent of any policy: for one object, the cross-entropy method searches a smooth
+open-loop acceleration plan (K Gaussian bumps per joint over the first ``--active``
+steps, zero request after) that ends with the box resting on the tray in the target
+orientation. A candidate is a joint-velocity profile (the bumps; zero at the start and
+after the active steps, so the arm comes to rest); its accelerations track that profile on
+the plan's own estimates and go through the env's own action step (``env.command``:
+eq. (1), jerk and speed limits) and executed in MJX exactly as a plan is in deployment
+(``simulate_params``). Prints, per target and CEM iteration, the best and elite scores
+and the success of the best plan so far (the paper's success test at the last step, box
+at rest); with ``--save DIR`` the best plan per target goes to DIR/<target>.npz (q, qd,
+qdd at 20 Hz).
+
+  python scripts/feasibility.py --targets yaw-90 pitch-180 --population 48 --iterations 10
+
+Score of one rollout (in [0, 3]): over the last ``--hold-steps`` steps, the mean of
+  (r_Ori + 1) / 4 * (0.3 + 0.7 exp(-d_p / 0.1))   (orientation anywhere, more if caught)
+  + 2 * alpha                                      (the paper's success indicator)
+minus 1 if the plan leaves a UR5e joint range. A box held still scores 0.5 for the
+90-degree targets and 0 for the 180-degree ones.
+"""
+
+import argparse
+import os
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from dnpr import targets
+from dnpr.config import EnvConfig
+from dnpr.envs import physics, ur5e
+from dnpr.envs.reorient import ReorientEnv, success_measures
+from dnpr.planning.simulate import simulate_params
+
+
+def bumps(steps, active, k):
+    """[steps + 1, k] Gaussian velocity basis over knots 0..steps: zero at knot 0 and from
+    knot ``active`` on, centres spread in between."""
+    t = np.arange(steps + 1)[:, None]
+    c = np.linspace(2, active - 2, k)[None]
+    w = max((active - 4) / k, 1.0)
+    phi = np.exp(-0.5 * ((t - c) / w) ** 2)
+    phi[0] = 0.0
+    phi[active:] = 0.0
+    return jnp.asarray(phi, jnp.float32)
+
+
+def make_rollout(env, params, steps, active, k, hold_steps):
+    phi = bumps(steps, active, k)
+    rc = env.cfg.reward
+    lo = jnp.asarray(ur5e.JOINT_RANGE[:, 0], jnp.float32)
+    hi = jnp.asarray(ur5e.JOINT_RANGE[:, 1], jnp.float32)
+
+    def plan(theta):  # theta [6, k] rad/s -> (qdd [T, 6], q [T+1, 6], qd [T+1, 6])
+        qd_want = phi @ theta.T  # [T+1, 6]
+        q0 = env.scene.home_q(params.q5)
+        z = jnp.zeros(6)
+        scale = env.cfg.action_scale * env.cfg.ctrl_dt
+
+        def body(c, v_next):
+            q, qd, qdd_prev = c
+            qdd, q, qd = env.command(params, q, qd, qdd_prev, (v_next - qd) / scale)
+            return (q, qd, qdd), (qdd, q, qd)
+
+        _, (qdd, q, qd) = jax.lax.scan(body, (q0, z, z), qd_want[1:])
+        return qdd, jnp.concatenate([q0[None], q]), jnp.concatenate([z[None], qd])
+
+    def score(theta):
+        qdd, q, qd = plan(theta)
+        out = simulate_params(env, params, qdd, q, qd)
+        tail = slice(-hold_steps, None)
+        r_ori, d_p, alpha = jax.vmap(
+            lambda R, p, pt, Rt: success_measures(rc, params, R, p, pt, Rt)
+        )(out.box_rot[tail], out.box_pos[tail], out.tray_pos[tail], out.tray_rot[tail])
+        # the orientation counts wherever the box is (as r_Ori does in training), more near
+        # the tray: a throw that turns the box the right way scores before it is caught
+        smooth = (r_ori + 1.0) / 4.0 * (0.3 + 0.7 * jnp.exp(-d_p / 0.1))
+        bad = jnp.any(q < lo) | jnp.any(q > hi)
+        s = jnp.mean(smooth) + 2.0 * jnp.mean(alpha.astype(jnp.float32)) - bad
+        s = jnp.where(jnp.isfinite(s), s, -2.0)
+        return s, out.success & ~bad, out.ori_error, out.distance
+
+    return jax.jit(jax.vmap(score)), jax.jit(plan)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--targets", nargs="*", default=list(targets.TARGETS))
+    ap.add_argument("--size", nargs=3, type=float, default=[0.1, 0.1, 0.1])
+    ap.add_argument("--mass", type=float, default=0.275)
+    ap.add_argument("--friction", type=float, default=0.55)
+    ap.add_argument("--restitution", type=float, default=0.2)
+    ap.add_argument("--steps", type=int, default=40, help="plan length (20 Hz)")
+    ap.add_argument("--active", type=int, default=24, help="steps with a nonzero request")
+    ap.add_argument("--bumps", type=int, default=8)
+    ap.add_argument("--hold-steps", type=int, default=8)
+    ap.add_argument("--population", type=int, default=48)
+    ap.add_argument("--elites", type=int, default=6)
+    ap.add_argument("--iterations", type=int, default=10)
+    ap.add_argument("--init-std", type=float, default=1.0, help="rad/s")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--save", default=None, help="directory for the best plan per target")
+    args = ap.parse_args()
+
+    env = ReorientEnv(EnvConfig())
+    n, k = args.population, args.bumps
+    print(f"object size {args.size} m, mass {args.mass} kg, mu {args.friction}, "
+          f"e {args.restitution}; {args.steps} steps, CEM {args.iterations} x {n}")
+    for name in args.targets:
+        params = physics.make_params(args.size, args.mass, args.friction, args.restitution,
+                                     target=targets.target_index(name))
+        score, plan = make_rollout(env, params, args.steps, args.active, k, args.hold_steps)
+        key = jax.random.PRNGKey(args.seed)
+        mean, std = np.zeros((6, k), np.float32), np.full((6, k), args.init_std, np.float32)
+        best = (-np.inf, None, False, np.nan, np.nan)
+        t0 = time.time()
+        for it in range(args.iterations):
+            key, sub = jax.random.split(key)
+            theta = mean + std * np.asarray(jax.random.normal(sub, (n, 6, k)))
+            theta[0] = mean  # keep the current mean in the population
+            s, ok, err, dist = (np.asarray(x) for x in score(jnp.asarray(theta)))
+            order = np.argsort(-s)
+            el = theta[order[: args.elites]]
+            mean = 0.3 * mean + 0.7 * el.mean(0)
+            std = np.maximum(0.3 * std + 0.7 * el.std(0), 0.05)
+            i = order[0]
+            if s[i] > best[0]:
+                best = (float(s[i]), theta[i], bool(ok[i]), float(err[i]), float(dist[i]))
+            print(f"{name:>9} it {it + 1:2d}: best {s[i]:6.3f} elite {s[order[:args.elites]].mean():6.3f}"
+                  f"  successes {int(ok.sum()):2d}/{n}  best so far {best[0]:6.3f} "
+                  f"(success {best[2]}, ori error {np.degrees(best[3]):5.1f} deg, "
+                  f"d_p {best[4]:.3f} m)  {time.time() - t0:5.0f} s", flush=True)
+        if args.save:
+            os.makedirs(args.save, exist_ok=True)
+            qdd, q, qd = (np.asarray(x) for x in plan(jnp.asarray(best[1])))
+            np.savez(os.path.join(args.save, f"{name}.npz"), qdd=qdd, q=q, qd=qd,
+                     theta=best[1], score=best[0], success=best[2])
+
+
+if __name__ == "__main__":
+    main()
