@@ -117,6 +117,8 @@ def test_resume_accepts_a_field_added_later_at_its_default():
     check_resume_config(saved, tiny_cfg(), "old")
     with pytest.raises(ConfigError, match="reg_success_scale"):
         check_resume_config(saved, tiny_cfg(reg_success_scale=False), "old")
+    # the entropy bonus may change on resume (no array of the state depends on it)
+    check_resume_config(saved, tiny_cfg(ppo={**TINY["ppo"], "entropy_coef": 0.005}), "old")
 
 
 def test_resume_refuses_changed_config(resumed_runs):

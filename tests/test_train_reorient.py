@@ -65,6 +65,6 @@ def test_shipped_gpu_checkpoint_restores_on_cpu(tmp_path):
     fns = make_train(cfg, make(cfg.env))
     ts = restore_checkpoint(str(tmp_path), cfg, fns)
     policy, _ = load_policy(SHIPPED_POLICY)
-    assert int(ts.update) == 510
+    assert int(ts.update) == 140
     np.testing.assert_allclose(jax.tree.leaves(ts.params.actor)[0],
                                jax.tree.leaves(policy.actor_params)[0], rtol=1e-6)

@@ -7,12 +7,16 @@ checkpoint_every: 20
 keep_checkpoints: 2
 checkpoint_env_state: false
 reg_success_scale: true
+reg_scale_min: 0.25
 env:
   ctrl_dt: 0.05
   substeps: 6
   episode_length: 100
   action_scale: 40.0
   max_jerk_step: 10.0
+  hold_kp: 0.0
+  hold_kd: 0.0
+  action_delta: 0.0
   solver_iterations: 6
   ls_iterations: 6
   cone: pyramidal
@@ -75,7 +79,7 @@ ppo:
   - 256
   - 128
   activation: elu
-  init_log_std: 0.0
+  init_log_std: -2.3
   learning_rate: 0.001
   lr_schedule: adaptive
   kl_threshold: 0.008
