@@ -33,6 +33,7 @@ from dnpr import targets
 from dnpr.config import EnvConfig
 from dnpr.envs import physics, ur5e
 from dnpr.envs.reorient import ReorientEnv, success_measures
+from dnpr.planning.planner import rollout
 from dnpr.planning.simulate import simulate_params
 
 
@@ -55,18 +56,10 @@ def make_rollout(env, params, steps, active, k, hold_steps):
     hi = jnp.asarray(ur5e.JOINT_RANGE[:, 1], jnp.float32)
 
     def plan(theta):  # theta [6, k] rad/s -> (qdd [T, 6], q [T+1, 6], qd [T+1, 6])
-        qd_want = phi @ theta.T  # [T+1, 6]
-        q0 = env.scene.home_q(params.q5)
-        z = jnp.zeros(6)
         scale = env.cfg.action_scale * env.cfg.ctrl_dt
-
-        def body(c, v_next):
-            q, qd, qdd_prev = c
-            qdd, q, qd = env.command(params, q, qd, qdd_prev, (v_next - qd) / scale)
-            return (q, qd, qdd), (qdd, q, qd)
-
-        _, (qdd, q, qd) = jax.lax.scan(body, (q0, z, z), qd_want[1:])
-        return qdd, jnp.concatenate([q0[None], q]), jnp.concatenate([z[None], qd])
+        # track the wanted velocity of the next knot: the action that reaches it in one step
+        act = lambda q, qd, qdd_prev, v_next: (v_next - qd) / scale
+        return rollout(env, params, act, (phi @ theta.T)[1:])
 
     def score(theta):
         qdd, q, qd = plan(theta)

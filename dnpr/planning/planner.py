@@ -15,31 +15,43 @@ from dnpr.envs.physics import ObjectParams
 from dnpr.envs.reorient import ReorientEnv
 
 
+def rollout(env: ReorientEnv, params: ObjectParams, act, xs):
+    """Integrate a plan from home at rest: (qdd [T, 6], q [T+1, 6], qd [T+1, 6]) at 20 Hz.
+
+    ``act(q, qd, qdd_prev, x) -> action`` (normalized, as the policy's) is called once per
+    element ``x`` of ``xs`` (a ``lax.scan`` over its leading axis); each action goes through
+    ``env.command``, the env's own eq. (1) step. Row 0 of q, qd is the home pose at rest;
+    qdd[t] is held over (t, t+1] * 50 ms.
+    """
+    q0 = env.scene.home_q(params.q5)
+    zeros = jnp.zeros_like(q0)
+
+    def body(carry, x):
+        q, qd, qdd_prev = carry
+        qdd, q, qd = env.command(params, q, qd, qdd_prev, act(q, qd, qdd_prev, x))
+        return (q, qd, qdd), (qdd, q, qd)
+
+    _, (qdd, q, qd) = jax.lax.scan(body, (q0, zeros, zeros), xs)
+    return qdd, jnp.concatenate([q0[None], q]), jnp.concatenate([zeros[None], qd])
+
+
 def plan_params(policy, env: ReorientEnv, params: ObjectParams, steps: int | None = None,
                 key=None):
-    """Plan for one object: (qdd [T, 6], q [T+1, 6], qd [T+1, 6]) at 20 Hz.
+    """Plan for one object with the actor: ``rollout`` of its actions on its own estimates.
 
-    Row 0 of q, qd is the home pose at rest; qdd[t] is held over (t, t+1] * 50 ms. The mean
-    action is used unless a PRNG ``key`` is given (then actions are sampled, as in
+    The mean action is used unless a PRNG ``key`` is given (then actions are sampled, as in
     training). Pure and jittable; vmap it over ``params``, jvp/jacfwd it over model fields.
     """
     cfg = env.cfg
     T = cfg.episode_length if steps is None else steps
-    q0 = env.scene.home_q(params.q5)
-    zeros = jnp.zeros_like(q0)
-
     keys = jax.random.split(jax.random.PRNGKey(0) if key is None else key, T)
 
-    def body(carry, xs):
-        step, k = xs
-        q, qd, qdd_prev = carry
+    def act(q, qd, qdd_prev, x):
+        step, k = x
         obs = env.actor_obs(step, qdd_prev / cfg.action_scale, params, q, qd)
-        action = policy.mean_action(obs) if key is None else policy.sample_action(k, obs)
-        qdd, q, qd = env.command(params, q, qd, qdd_prev, action)
-        return (q, qd, qdd), (qdd, q, qd)
+        return policy.mean_action(obs) if key is None else policy.sample_action(k, obs)
 
-    _, (qdd, q, qd) = jax.lax.scan(body, (q0, zeros, zeros), (jnp.arange(T), keys))
-    return qdd, jnp.concatenate([q0[None], q]), jnp.concatenate([zeros[None], qd])
+    return rollout(env, params, act, (jnp.arange(T), keys))
 
 
 @functools.lru_cache(maxsize=16)
