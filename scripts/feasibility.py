@@ -9,8 +9,8 @@ the plan's own estimates and go through the env's own action step (``env.command
 eq. (1), jerk and speed limits) and executed in MJX exactly as a plan is in deployment
 (``simulate_params``). Prints, per target and CEM iteration, the best and elite scores
 and the success of the best plan so far (the paper's success test at the last step, box
-at rest); with ``--save DIR`` the best plan per target goes to DIR/<target>.npz (q, qd,
-qdd at 20 Hz).
+at rest); with ``--save DIR`` the best plan per target goes to DIR/<target>.npz as a dnpr
+plan (``python -m dnpr replay DIR/<target>.npz --html replay.html`` shows it).
 
   python scripts/feasibility.py --targets yaw-90 pitch-180 --population 48 --iterations 10
 
@@ -33,6 +33,8 @@ from dnpr import targets
 from dnpr.config import EnvConfig
 from dnpr.envs import physics, ur5e
 from dnpr.envs.reorient import ReorientEnv, success_measures
+from dnpr.planning.api import Plan
+from dnpr.planning.objects import ObjectModel
 from dnpr.planning.planner import rollout
 from dnpr.planning.simulate import simulate_params
 
@@ -86,6 +88,7 @@ def main():
     ap.add_argument("--mass", type=float, default=0.275)
     ap.add_argument("--friction", type=float, default=0.55)
     ap.add_argument("--restitution", type=float, default=0.2)
+    ap.add_argument("--q5", type=float, default=0.0, help="joint 5 at home [rad] (Table I)")
     ap.add_argument("--steps", type=int, default=40, help="plan length (20 Hz)")
     ap.add_argument("--active", type=int, default=24, help="steps with a nonzero request")
     ap.add_argument("--bumps", type=int, default=8)
@@ -101,10 +104,10 @@ def main():
     env = ReorientEnv(EnvConfig())
     n, k = args.population, args.bumps
     print(f"object size {args.size} m, mass {args.mass} kg, mu {args.friction}, "
-          f"e {args.restitution}; {args.steps} steps, CEM {args.iterations} x {n}")
+          f"e {args.restitution}, q5 {args.q5}; {args.steps} steps, CEM {args.iterations} x {n}")
     for name in args.targets:
         params = physics.make_params(args.size, args.mass, args.friction, args.restitution,
-                                     target=targets.target_index(name))
+                                     q5=args.q5, target=targets.target_index(name))
         score, plan = make_rollout(env, params, args.steps, args.active, k, args.hold_steps)
         key = jax.random.PRNGKey(args.seed)
         mean, std = np.zeros((6, k), np.float32), np.full((6, k), args.init_std, np.float32)
@@ -126,12 +129,11 @@ def main():
                   f"  successes {int(ok.sum()):2d}/{n}  best so far {best[0]:6.3f} "
                   f"(success {best[2]}, ori error {np.degrees(best[3]):5.1f} deg, "
                   f"d_p {best[4]:.3f} m)  {time.time() - t0:5.0f} s", flush=True)
-        if args.save:
+        if args.save:  # a dnpr plan: `python -m dnpr replay DIR/TARGET.npz --html ...`
             os.makedirs(args.save, exist_ok=True)
             qdd, q, qd = (np.asarray(x) for x in plan(jnp.asarray(best[1])))
-            np.savez(os.path.join(args.save, f"{name}.npz"), qdd=qdd, q=q, qd=qd,
-                     theta=best[1], score=best[0], success=best[2])
-
+            obj = ObjectModel(tuple(args.size), args.mass, args.friction, args.restitution)
+            Plan(qdd, q, qd, obj, name, args.q5).save(os.path.join(args.save, f"{name}.npz"))
 
 if __name__ == "__main__":
     main()

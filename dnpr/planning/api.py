@@ -119,7 +119,7 @@ class Plan:
         return (f"plan for {self.target}: {self.qdd.shape[0]} steps x {self.dt * 1000:.0f} ms = "
                 f"{self.duration:.2f} s; object size {self.object.size} m, mass {self.object.mass} kg, "
                 f"mu {self.object.friction}, e {self.object.restitution}; peak |qd| per joint "
-                f"{np.round(peak_qd, 2).tolist()} rad/s")
+                f"[{', '.join(f'{v:.2f}' for v in peak_qd)}] rad/s")
 
 
 def plan(object, target, policy=None, q5: float = 0.0, allow_extrapolation: bool = False,
