@@ -135,5 +135,6 @@ def main():
             obj = ObjectModel(tuple(args.size), args.mass, args.friction, args.restitution)
             Plan(qdd, q, qd, obj, name, args.q5).save(os.path.join(args.save, f"{name}.npz"))
 
+
 if __name__ == "__main__":
     main()
