@@ -31,7 +31,7 @@ import numpy as np
 
 from dnpr import targets
 from dnpr.config import EnvConfig
-from dnpr.envs import physics, ur5e
+from dnpr.envs import ur5e
 from dnpr.envs.reorient import ReorientEnv, success_measures
 from dnpr.planning.api import Plan
 from dnpr.planning.objects import ObjectModel
@@ -105,9 +105,9 @@ def main():
     n, k = args.population, args.bumps
     print(f"object size {args.size} m, mass {args.mass} kg, mu {args.friction}, "
           f"e {args.restitution}, q5 {args.q5}; {args.steps} steps, CEM {args.iterations} x {n}")
+    obj = ObjectModel(tuple(args.size), args.mass, args.friction, args.restitution)
     for name in args.targets:
-        params = physics.make_params(args.size, args.mass, args.friction, args.restitution,
-                                     q5=args.q5, target=targets.target_index(name))
+        params = obj.to_params(targets.target_index(name), args.q5)
         score, plan = make_rollout(env, params, args.steps, args.active, k, args.hold_steps)
         key = jax.random.PRNGKey(args.seed)
         mean, std = np.zeros((6, k), np.float32), np.full((6, k), args.init_std, np.float32)
@@ -132,7 +132,6 @@ def main():
         if args.save:  # a dnpr plan: `python -m dnpr replay DIR/TARGET.npz --html ...`
             os.makedirs(args.save, exist_ok=True)
             qdd, q, qd = (np.asarray(x) for x in plan(jnp.asarray(best[1])))
-            obj = ObjectModel(tuple(args.size), args.mass, args.friction, args.restitution)
             Plan(qdd, q, qd, obj, name, args.q5).save(os.path.join(args.save, f"{name}.npz"))
 
 
