@@ -133,6 +133,9 @@ class PPOConfig:
     """Hidden activation: 'elu', 'gelu', 'relu', 'tanh' or 'silu'."""
     init_log_std: float = 0.0
     """Initial state-independent log standard deviation of the actions."""
+    noise_rho: float = 0.0
+    """Step-to-step correlation of the exploration noise, in [0, 1): AR(1) noise
+    eps_t = rho eps_{t-1} + sqrt(1 - rho^2) xi_t (0: i.i.d., plain PPO; 0.9: ~10 steps)."""
     learning_rate: float = 1e-3
     """Initial Adam learning rate."""
     lr_schedule: str = "adaptive"
@@ -305,6 +308,8 @@ def validate(cfg: TrainConfig, num_devices: int = 1) -> TrainConfig:
         )
     if cfg.ppo.lr_schedule not in ("adaptive", "fixed", "linear"):
         raise ConfigError(f"ppo.lr_schedule: unknown schedule '{cfg.ppo.lr_schedule}'")
+    if not 0.0 <= cfg.ppo.noise_rho < 1.0:
+        raise ConfigError(f"ppo.noise_rho: {cfg.ppo.noise_rho} is not within [0, 1)")
     if not 0.0 <= cfg.reg_scale_min <= 1.0:
         raise ConfigError(f"reg_scale_min: {cfg.reg_scale_min} is not within [0, 1]")
     if cfg.num_updates % cfg.updates_per_chunk:

@@ -39,10 +39,10 @@ from dnpr.config import ConfigError, TrainConfig, load_config, to_dict
 __all__ = ["TrainState", "make_train", "run", "main", "restore_checkpoint",
            "check_distributed_flags", "init_distributed"]
 
-# loss and logging settings that change no array of the saved state (the entropy bonus: a
-# run whose action std collapsed can be continued with one)
+# loss, exploration and logging settings that change no array of the saved state (the
+# entropy bonus, correlated noise: a run whose action std collapsed can be continued with them)
 RESUMABLE_FIELDS = ("num_updates", "updates_per_chunk", "checkpoint_every", "name", "reg_scale_min",
-                    "ppo.entropy_coef")
+                    "ppo.entropy_coef", "ppo.noise_rho")
 """Config fields a resumed run may change; any other difference is refused."""
 
 

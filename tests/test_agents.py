@@ -12,7 +12,7 @@ import pytest
 from dnpr.agents import normalization as norm
 from dnpr.agents.gae import gae
 from dnpr.agents.losses import Batch, ppo_loss, ppo_loss_terms
-from dnpr.agents.networks import make_networks
+from dnpr.agents.networks import ar1_conditional, gaussian_log_prob, make_networks
 from dnpr.agents.policy import PolicyLoadError, load_policy, make_policy, save_policy
 from dnpr.config import PPOConfig, TrainConfig
 
@@ -110,6 +110,56 @@ def test_ppo_loss_by_hand():
     np.testing.assert_allclose(m_n["actor_loss"], surr_n.mean(), rtol=1e-4)
 
 
+def test_ar1_noise_conditional_is_the_rollouts_distribution():
+    """AR(1) exploration: the process is stationary N(0, 1) with lag-1 correlation rho, the
+    step's density given eps_{t-1} is that of its fresh draw, and the loss on such a batch
+    sees ratio 1 and KL 0 for the policy that collected it (rho 0: plain PPO exactly)."""
+    rho, T, n, A = 0.9, 400, 256, 2
+    mean = jnp.asarray([0.3, -0.2])
+    log_std = jnp.log(jnp.asarray([0.5, 0.1]))
+    xi = jax.random.normal(jax.random.PRNGKey(0), (T, n, A))
+    eps0 = jax.random.normal(jax.random.PRNGKey(1), (n, A))  # the stationary restart
+
+    def step(prev, x):
+        eps = rho * prev + np.sqrt(1 - rho**2) * x
+        a = mean + jnp.exp(log_std) * eps
+        m_c, ls_c = ar1_conditional(mean, jnp.broadcast_to(log_std, prev.shape), prev, rho)
+        return eps, (prev, a, gaussian_log_prob(a, m_c, ls_c), m_c, ls_c)
+
+    _, (prev, a, lp, m_c, ls_c) = jax.lax.scan(step, eps0, xi)
+    eps = prev[1:]  # eps_t for t >= 0 ... T-2
+    np.testing.assert_allclose(np.var(np.asarray(eps)), 1.0, rtol=0.05)
+    lag1 = np.mean(np.asarray(eps[1:] * eps[:-1])) / np.mean(np.asarray(eps**2))
+    np.testing.assert_allclose(lag1, rho, atol=0.02)
+    # density given eps_{t-1} = density of the fresh draw xi_t scaled by std sqrt(1 - rho^2)
+    ref = np.sum(-0.5 * np.asarray(xi) ** 2 - np.asarray(log_std) - 0.5 * np.log(1 - rho**2)
+                 - 0.5 * np.log(2 * np.pi), axis=-1)
+    np.testing.assert_allclose(lp, ref, rtol=1e-4, atol=1e-4)
+    assert ar1_conditional(mean, log_std, prev[0], 0.0) == (mean, log_std)
+
+    cfg = PPOConfig(noise_rho=rho, normalize_advantages=False)
+    N = T * n
+    flat = lambda x: x.reshape((N,) + x.shape[2:])  # noqa: E731
+    adv = jax.random.normal(jax.random.PRNGKey(2), (N,))
+    batch = Batch(
+        obs_actor=jnp.zeros((N, 1)), obs_critic=jnp.zeros((N, 1)), actions=flat(a),
+        log_probs=flat(lp), means=flat(m_c), log_stds=flat(ls_c), values=jnp.zeros(N),
+        returns=jnp.zeros(N), advantages=adv, noise_prev=flat(prev),
+    )
+    means, log_stds = jnp.broadcast_to(mean, (N, A)), jnp.broadcast_to(log_std, (N, A))
+    _, m = ppo_loss_terms(means, log_stds, jnp.zeros(N), batch, cfg)
+    np.testing.assert_allclose(m["actor_loss"], -np.mean(np.asarray(adv)), atol=1e-4)
+    np.testing.assert_allclose(m["approx_kl"], 0.0, atol=1e-6)
+    assert float(m["clip_fraction"]) == 0.0
+    # the entropy reported is the policy's own (marginal) one, not the conditional's
+    np.testing.assert_allclose(m["entropy"], np.sum(np.asarray(log_std)) + np.log(2 * np.pi * np.e),
+                               rtol=1e-5)
+    # read as i.i.d. noise (the offset ignored), the same batch is off-policy
+    _, m0 = ppo_loss_terms(means, log_stds, jnp.zeros(N), batch,
+                           dataclasses.replace(cfg, noise_rho=0.0))
+    assert float(m0["approx_kl"]) > 0.1 and float(m0["clip_fraction"]) > 0.3
+
+
 def test_ppo_loss_through_networks_and_grad():
     cfg = PPOConfig(actor_hidden=(8,), critic_hidden=(8,))
     nets = make_networks(cfg, {"actor": 3, "critic": 4}, 2)
@@ -134,6 +184,29 @@ def test_ppo_loss_through_networks_and_grad():
     np.testing.assert_allclose(loss, ref, rtol=1e-6)
     chex.assert_trees_all_equal_shapes(grads, params)
     assert all(bool(jnp.all(jnp.isfinite(g))) for g in jax.tree.leaves(grads))
+
+    # AR(1) noise: on steps that follow on, the loss recomputes eps_{t-1} from the previous
+    # observation and action under the params it differentiates; for the params that
+    # collected the batch that is the stored eps (ratio 1, KL 0).
+    rho = 0.9
+    cfg_r = dataclasses.replace(cfg, noise_rho=rho)
+    kr = jax.random.split(jax.random.PRNGKey(2), 3)
+    prev_obs = jax.random.normal(kr[0], (n, 3))
+    eps_prev = jax.random.normal(kr[1], (n, 2))
+    fresh = jnp.asarray([1.0, 0.0, 0.0, 1.0, 0.0, 0.0])
+    mean_p, log_std_p = nets.apply_actor(params.actor, prev_obs)
+    mean, log_std = nets.apply_actor(params.actor, batch.obs_actor)
+    m_c, ls_c = ar1_conditional(mean, log_std, eps_prev, rho)
+    actions = m_c + jnp.exp(ls_c) * jax.random.normal(kr[2], (n, 2))
+    batch_r = batch.replace(
+        actions=actions, log_probs=gaussian_log_prob(actions, m_c, ls_c), means=m_c,
+        log_stds=ls_c, noise_prev=jnp.where(fresh[:, None] > 0, eps_prev, 0.0),
+        noise_fresh=fresh, prev_obs_actor=prev_obs,
+        prev_actions=mean_p + jnp.exp(log_std_p) * eps_prev,
+    )
+    _, m = jax.jit(lambda p, b: ppo_loss(p, b, nets, cfg_r))(params, batch_r)
+    np.testing.assert_allclose(m["approx_kl"], 0.0, atol=1e-6)
+    assert float(m["clip_fraction"]) == 0.0
 
 
 # ----------------------------------------------------------------------------- normalizer

@@ -13,7 +13,9 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from dnpr.agents.networks import Networks, Params, gaussian_entropy, gaussian_kl, gaussian_log_prob
+from dnpr.agents.networks import (
+    Networks, Params, ar1_conditional, gaussian_entropy, gaussian_kl, gaussian_log_prob,
+)
 
 
 @struct.dataclass
@@ -27,6 +29,14 @@ class Batch:
     values [N]: V_old(s), normalized value units.
     returns [N]: GAE value targets, normalized value units.
     advantages [N]: GAE advantages (raw units; optionally normalized per minibatch here).
+    Under AR(1) exploration noise (``PPOConfig.noise_rho`` > 0; all None for i.i.d. noise):
+    noise_prev [N, A]: the noise eps_{t-1} the action followed; means/log_stds/log_probs are
+      those of the distribution given it (``ar1_conditional``).
+    noise_fresh [N]: 1 where eps_{t-1} was a restart draw (a constant of the loss), 0 where
+      it was the previous step's noise, which ``ppo_loss`` recomputes under the new policy
+      from prev_obs_actor [N, O_a] (normalized) and prev_actions [N, A]: the action
+      sequence's density is the product of these conditionals only so (holding the stored
+      eps_{t-1} fixed instead smears each step's gradient over the next ~1/(1 - rho) steps).
     """
 
     obs_actor: jax.Array
@@ -38,6 +48,10 @@ class Batch:
     values: jax.Array
     returns: jax.Array
     advantages: jax.Array
+    noise_prev: jax.Array | None = None
+    noise_fresh: jax.Array | None = None
+    prev_obs_actor: jax.Array | None = None
+    prev_actions: jax.Array | None = None
 
 
 def _explained_variance(pred: jax.Array, target: jax.Array) -> jax.Array:
@@ -57,7 +71,10 @@ def ppo_loss_terms(
     if cfg.normalize_advantages:
         adv = (adv - jnp.mean(adv)) / (jnp.std(adv) + 1e-8)
 
-    log_prob = gaussian_log_prob(batch.actions, mean, log_std)
+    # the new policy's distribution of the stored actions, given the noise they followed
+    rho = cfg.noise_rho if batch.noise_prev is not None else 0.0
+    mean_c, log_std_c = ar1_conditional(mean, log_std, batch.noise_prev, rho)
+    log_prob = gaussian_log_prob(batch.actions, mean_c, log_std_c)
     ratio = jnp.exp(log_prob - batch.log_probs)
     eps = cfg.clip_eps
     surrogate = jnp.maximum(-adv * ratio, -adv * jnp.clip(ratio, 1.0 - eps, 1.0 + eps))
@@ -80,7 +97,7 @@ def ppo_loss_terms(
         - cfg.entropy_coef * entropy
         + cfg.bounds_coef * bounds_loss
     )
-    kl = jnp.mean(gaussian_kl(batch.means, batch.log_stds, mean, log_std))
+    kl = jnp.mean(gaussian_kl(batch.means, batch.log_stds, mean_c, log_std_c))
     metrics = {
         "loss": loss,
         "actor_loss": actor_loss,
@@ -102,4 +119,10 @@ def ppo_loss(
     gradient is the data-parallel average."""
     mean, log_std = networks.apply_actor(params.actor, batch.obs_actor)
     values = networks.apply_critic(params.critic, batch.obs_critic)
+    if cfg.noise_rho > 0.0 and batch.prev_obs_actor is not None:
+        # eps_{t-1} = (a_{t-1} - mean(s_{t-1})) / std under these params, where it followed on
+        mean_p, log_std_p = networks.apply_actor(params.actor, batch.prev_obs_actor)
+        eps = (batch.prev_actions - mean_p) * jnp.exp(-log_std_p)
+        batch = batch.replace(noise_prev=jnp.where(batch.noise_fresh[:, None] > 0,
+                                                   batch.noise_prev, eps))
     return ppo_loss_terms(mean, log_std, values, batch, cfg)

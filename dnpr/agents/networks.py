@@ -143,6 +143,20 @@ def gaussian_entropy(log_std: jax.Array) -> jax.Array:
     return jnp.sum(log_std + 0.5 * (1.0 + _LOG_2PI), axis=-1)
 
 
+def ar1_conditional(
+    mean: jax.Array, log_std: jax.Array, noise_prev: jax.Array, rho: float
+) -> tuple[jax.Array, jax.Array]:
+    """The step's action distribution under AR(1) exploration noise, given the last noise.
+
+    The rollout acts a_t = mean_t + std_t eps_t with eps_t = rho eps_{t-1} + sqrt(1 - rho^2)
+    xi_t (xi_t ~ N(0, I), eps stationary N(0, I)); given eps_{t-1} (``noise_prev``), a_t is
+    N(mean_t + std_t rho eps_{t-1}, std_t^2 (1 - rho^2)). Returns that (mean, log_std);
+    rho = 0 returns the inputs (i.i.d. noise: plain PPO)."""
+    if rho == 0.0:
+        return mean, log_std
+    return mean + jnp.exp(log_std) * (rho * noise_prev), log_std + 0.5 * math.log1p(-rho * rho)
+
+
 def gaussian_kl(mean0, log_std0, mean1, log_std1) -> jax.Array:
     """KL(N0 || N1) of diagonal Gaussians, [..., A] -> [...] (RL-Games' policy_kl)."""
     var0, var1 = jnp.exp(2.0 * log_std0), jnp.exp(2.0 * log_std1)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from typing import Any, Callable, NamedTuple
 
 import jax
@@ -26,7 +27,9 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 from dnpr.agents import normalization as norm
 from dnpr.agents.gae import gae
 from dnpr.agents.losses import Batch, ppo_loss
-from dnpr.agents.networks import Networks, Params, gaussian_log_prob, make_networks
+from dnpr.agents.networks import (
+    Networks, Params, ar1_conditional, gaussian_log_prob, make_networks,
+)
 from dnpr.agents.policy import Policy, make_policy
 from dnpr.config import TrainConfig, validate
 
@@ -60,9 +63,10 @@ class Transition(NamedTuple):
     obs_actor: jax.Array
     obs_critic: jax.Array
     action: jax.Array
-    log_prob: jax.Array
-    mean: jax.Array
+    log_prob: jax.Array  # log-density of the action under (mean, log_std)
+    mean: jax.Array  # the behaviour distribution (given noise.eps under AR(1) noise)
     log_std: jax.Array
+    noise: Noise | None  # what the AR(1) noise of this step followed (None when i.i.d.)
     reward: jax.Array
     done: jax.Array
     terminated: jax.Array
@@ -72,10 +76,25 @@ class Transition(NamedTuple):
     metrics: dict
 
 
+class Noise(NamedTuple):
+    """AR(1) exploration noise going into a step, per env (``PPOConfig.noise_rho`` > 0).
+
+    eps [B, A]: eps_{t-1}, N(0, 1) per component; fresh [B]: 1 where eps_{t-1} is a restart
+    draw (rollout or episode start), 0 where it is the previous step's noise, in which case
+    prev_obs [B, O_a] (raw) and prev_action [B, A] are that step's, so the loss can
+    recompute eps_{t-1} = (a_{t-1} - mean(s_{t-1})) / std under the policy it optimizes."""
+
+    eps: jax.Array
+    fresh: jax.Array
+    prev_obs: jax.Array
+    prev_action: jax.Array
+
+
 class RolloutCarry(NamedTuple):
     env_state: Any
     episode_length: jax.Array
     episode_return: jax.Array
+    noise: Noise | None
 
 
 class OptCarry(NamedTuple):
@@ -183,12 +202,32 @@ def _build(cfg: TrainConfig, env, mesh: Mesh) -> TrainFns:
             lr=jnp.asarray(ppo.learning_rate, jnp.float32),
         )
 
+    rho = ppo.noise_rho
+
+    def fresh_noise(key) -> Noise:
+        """An AR(1) restart: a stationary draw eps_{-1} ~ N(0, 1), no previous step."""
+        return Noise(jax.random.normal(key, (B, env.action_size)), jnp.ones((B,), jnp.float32),
+                     jnp.zeros((B, networks.obs_size["actor"]), jnp.float32),
+                     jnp.zeros((B, env.action_size), jnp.float32))
+
     def rollout(ts: TrainState, key: jax.Array) -> tuple[RolloutCarry, Transition]:
+        """T steps of all envs. Exploration noise: i.i.d. N(0, 1) (rho 0), or AR(1) with
+        correlation rho, restarted from a fresh stationary draw at each rollout and episode
+        start (so it needs no place in the train state); rho 0 draws exactly as before."""
+
         def step(carry: RolloutCarry, k):
             obs = carry.env_state.obs
             obs_a = norm.normalize(ts.actor_stats, obs["actor"], clip=norm.OBS_CLIP)
             mean, log_std = networks.apply_actor(ts.params.actor, obs_a)
-            action = mean + jnp.exp(log_std) * jax.random.normal(k, mean.shape)
+            prev = carry.noise
+            if rho > 0.0:
+                k, k_restart = jax.random.split(k)
+                eps = rho * prev.eps + math.sqrt(1.0 - rho * rho) * jax.random.normal(
+                    k, mean.shape)
+                mean_b, log_std_b = ar1_conditional(mean, log_std, prev.eps, rho)
+            else:
+                eps, mean_b, log_std_b = jax.random.normal(k, mean.shape), mean, log_std
+            action = mean + jnp.exp(log_std) * eps
             nxt = shard(v_step(carry.env_state, action, ts.reg_scale))
             done = nxt.done.astype(jnp.float32)
             length = carry.episode_length + 1
@@ -197,9 +236,10 @@ def _build(cfg: TrainConfig, env, mesh: Mesh) -> TrainFns:
                 obs_actor=obs["actor"],
                 obs_critic=obs["critic"],
                 action=action,
-                log_prob=gaussian_log_prob(action, mean, log_std),
-                mean=mean,
-                log_std=log_std,
+                log_prob=gaussian_log_prob(action, mean_b, log_std_b),
+                mean=mean_b,
+                log_std=log_std_b,
+                noise=prev,
                 reward=nxt.reward.astype(jnp.float32),
                 done=done,
                 terminated=nxt.info["terminated"].astype(jnp.float32),
@@ -208,12 +248,23 @@ def _build(cfg: TrainConfig, env, mesh: Mesh) -> TrainFns:
                 episode_return=jnp.where(done > 0, ret, 0.0),
                 metrics=nxt.metrics,
             )
+            noise = None
+            if rho > 0.0:  # the next step follows this one, or restarts with its episode
+                cont = Noise(eps, jnp.zeros_like(done), obs["actor"], action)
+                noise = shard(jax.tree.map(
+                    lambda r, c: jnp.where(jnp.reshape(done, (-1,) + (1,) * (r.ndim - 1)) > 0,
+                                           r, c),
+                    fresh_noise(k_restart), cont))
             new = RolloutCarry(
-                nxt, jnp.where(done > 0, 0, length), jnp.where(done > 0, 0.0, ret)
+                nxt, jnp.where(done > 0, 0, length), jnp.where(done > 0, 0.0, ret), noise
             )
             return new, trans
 
-        carry = RolloutCarry(ts.env_state, ts.episode_length, ts.episode_return)
+        noise = None
+        if rho > 0.0:
+            key, k_noise = jax.random.split(key)
+            noise = shard(fresh_noise(k_noise))
+        carry = RolloutCarry(ts.env_state, ts.episode_length, ts.episode_return, noise)
         return jax.lax.scan(step, carry, jax.random.split(key, T))
 
     def value(ts: TrainState, obs_critic: jax.Array) -> jax.Array:
@@ -269,6 +320,11 @@ def _build(cfg: TrainConfig, env, mesh: Mesh) -> TrainFns:
             obs_critic=norm.normalize(ts.critic_stats, traj.obs_critic, clip=norm.OBS_CLIP),
             actions=traj.action, log_probs=traj.log_prob, means=traj.mean,
             log_stds=traj.log_std, values=to_n(values), returns=to_n(returns), advantages=adv,
+            **({} if traj.noise is None else dict(
+                noise_prev=traj.noise.eps, noise_fresh=traj.noise.fresh,
+                prev_obs_actor=norm.normalize(ts.actor_stats, traj.noise.prev_obs,
+                                              clip=norm.OBS_CLIP),
+                prev_actions=traj.noise.prev_action)),
         ))
         lr = ts.lr
         if ppo.lr_schedule == "linear":
