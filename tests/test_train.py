@@ -117,8 +117,24 @@ def test_resume_accepts_a_field_added_later_at_its_default():
     check_resume_config(saved, tiny_cfg(), "old")
     with pytest.raises(ConfigError, match="reg_success_scale"):
         check_resume_config(saved, tiny_cfg(reg_success_scale=False), "old")
-    # the entropy bonus may change on resume (no array of the state depends on it)
+    # the entropy bonus and the noise correlation may change on resume (no array of the
+    # state depends on them), as from a checkpoint written before noise_rho existed
     check_resume_config(saved, tiny_cfg(ppo={**TINY["ppo"], "entropy_coef": 0.005}), "old")
+    del saved["ppo"]["noise_rho"]
+    check_resume_config(saved, tiny_cfg(ppo={**TINY["ppo"], "noise_rho": 0.9}), "old")
+
+
+def test_resume_with_correlated_noise_matches_straight_run(tmp_path):
+    """AR(1) noise restarts each rollout from the train state's key, so it adds nothing to
+    the state and 2 + 2 resumed updates still equal 4 straight ones."""
+    env, ppo = PointMass(), {**TINY["ppo"], "noise_rho": 0.9}
+    straight = run(tiny_cfg(num_updates=4, ppo=ppo), env, str(tmp_path / "s"), progress=False)
+    run(tiny_cfg(num_updates=2, ppo=ppo), env, str(tmp_path / "f"), progress=False)
+    resumed = run(tiny_cfg(num_updates=4, ppo=ppo), env, str(tmp_path / "r"),
+                  resume=str(tmp_path / "f"), progress=False)
+    chex.assert_trees_all_close(resumed["train_state"], straight["train_state"],
+                                rtol=1e-5, atol=1e-6)
+    assert np.isfinite(straight["metrics"]["loss"])
 
 
 def test_resume_refuses_changed_config(resumed_runs):
