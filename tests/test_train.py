@@ -169,6 +169,8 @@ def test_bad_sizes_raise():
         tiny_cfg(num_updates=2, env={"hold_kd": -1.0})
     with pytest.raises(ConfigError, match="env.action_delta must be within"):
         tiny_cfg(num_updates=2, env={"action_delta": 2.0})
+    with pytest.raises(ConfigError, match=r"ppo.noise_rho: 1.0 is not within \[0, 1\)"):
+        tiny_cfg(num_updates=2, ppo={**TINY["ppo"], "noise_rho": 1.0})
 
 
 _TWO_DEVICES = textwrap.dedent("""
@@ -270,6 +272,7 @@ def test_reg_scale_is_one_without_reg_signal(resumed_runs):
 @pytest.mark.parametrize("override", [
     {"lr_schedule": "linear"}, {"lr_schedule": "fixed"},
     {"normalize_values": False, "normalize_advantages": False, "activation": "tanh"},
+    {"noise_rho": 0.5, "lr_schedule": "fixed"},
 ])
 def test_other_options_trace(override):
     """Every schedule/option combination traces (lowering only: no compile, fast)."""
