@@ -2,8 +2,9 @@
 
   python scripts/ar1_point_mass.py --rhos 0 0.5 0.9 --log-std 0 --seeds 0 1 [--updates 40]
 
-Same settings as tests/test_ppo_learning.py (64 envs x 32 steps per update); prints the
-learned return over 256 evaluation episodes (random policy ~ -64, learned i.i.d. ~ -11).
+The run of tests/test_ppo_learning.py (``point_mass_config``: 64 envs x 32 steps per
+update); prints the learned return over 256 evaluation episodes (random policy ~ -64,
+learned i.i.d. ~ -11).
 """
 
 import argparse
@@ -13,10 +14,9 @@ import sys
 import jax
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
-from test_ppo_learning import evaluate  # noqa: E402
+from test_ppo_learning import evaluate, point_mass_config  # noqa: E402
 
 from dnpr.agents.ppo import make_train  # noqa: E402
-from dnpr.config import load_config  # noqa: E402
 from dnpr.envs.toy import PointMass  # noqa: E402
 
 
@@ -30,12 +30,7 @@ def main():
     env = PointMass()
     for rho in args.rhos:
         for seed in args.seeds:
-            cfg = load_config(None, [
-                f"seed={seed}", f"ppo.noise_rho={rho}", f"ppo.init_log_std={args.log_std}",
-                "num_envs=64", f"num_updates={args.updates}", f"updates_per_chunk={args.updates}",
-                "ppo.horizon=32", "ppo.actor_hidden=[64,64]", "ppo.critic_hidden=[64,64]",
-                "ppo.gamma=0.95",
-            ])
+            cfg = point_mass_config(seed, rho, args.log_std, args.updates)
             fns = make_train(cfg, env)
             state, metrics = fns.train_chunk(fns.init(jax.random.PRNGKey(seed)))
             policy = fns.policy(state)

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dnpr import targets
+from dnpr.agents.networks import ar1_step
 from dnpr.config import EnvConfig
 from dnpr.envs import make
 
@@ -34,7 +35,7 @@ def first_episode(env, sigma, key, n_envs, steps, rho=0.0):
 
     def body(c, k):
         s, eps, alive, ret0, ret25, length = c
-        eps = rho * eps + np.sqrt(1.0 - rho**2) * jax.random.normal(k, (n_envs, 6))
+        eps = ar1_step(eps, jax.random.normal(k, (n_envs, 6)), rho)
         nxt = env.step_batch(s, sigma * eps, 0.0)
         r25 = jax.vmap(lambda t: env.total_reward(t, 0.25))(nxt.metrics)
         c = (nxt, eps, alive * (1 - nxt.done), ret0 + alive * nxt.reward,

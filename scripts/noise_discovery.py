@@ -18,6 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dnpr import targets
+from dnpr.agents.networks import ar1_step
 from dnpr.envs import sample_params
 from dnpr.planning.api import resolve_policy
 
@@ -45,7 +46,7 @@ def main():
 
         def body(c, k):
             s, eps, alive, reached, length = c
-            eps = rho * eps + jnp.sqrt(1.0 - rho * rho) * jax.random.normal(k, eps.shape)
+            eps = ar1_step(eps, jax.random.normal(k, eps.shape), rho)
             mean, _ = policy.distribution(s.obs["actor"])
             nxt = env.step_batch(s, mean + sigma * eps, 1.0)
             ok = nxt.metrics["is_success"] > 0

@@ -41,16 +41,23 @@ def evaluate(env, action_fn, key, num_episodes=256):
     return float(episode(key))
 
 
-# AR(1) noise of rho 0.9 at the default std 1 wanders the mass too far to learn from in 40
-# updates (-28, whether or not the loss recomputes eps_{t-1}); at std 0.37 it learns as i.i.d.
-@pytest.mark.parametrize("seed,rho,log_std", [(0, 0.0, 0.0), (0, 0.9, -1.0)])
-def test_ppo_learns_point_mass(seed, rho, log_std):
-    env = PointMass()
-    cfg = load_config(None, [
-        f"seed={seed}", f"ppo.noise_rho={rho}", f"ppo.init_log_std={log_std}", "num_envs=64", "num_updates=40", "updates_per_chunk=40",
+def point_mass_config(seed=0, rho=0.0, log_std=0.0, updates=40):
+    """The learning test's run (also scripts/ar1_point_mass.py): 64 envs x 32 steps."""
+    return load_config(None, [
+        f"seed={seed}", f"ppo.noise_rho={rho}", f"ppo.init_log_std={log_std}", "num_envs=64",
+        f"num_updates={updates}", f"updates_per_chunk={updates}",
         "ppo.horizon=32", "ppo.actor_hidden=[64,64]", "ppo.critic_hidden=[64,64]",
         "ppo.gamma=0.95",  # dense reward, 50-step episodes: a short horizon suffices
     ])
+
+
+# AR(1) noise of rho 0.9 at the default std 1 wanders the mass too far to learn from in 40
+# updates (-28 with the loss recomputing eps_{t-1}, -30 without); at std 0.37 it learns as
+# i.i.d. noise does.
+@pytest.mark.parametrize("seed,rho,log_std", [(0, 0.0, 0.0), (0, 0.9, -1.0)])
+def test_ppo_learns_point_mass(seed, rho, log_std):
+    env = PointMass()
+    cfg = point_mass_config(seed, rho, log_std)
     key = jax.random.PRNGKey(123)
     random_return = evaluate(
         env, lambda k, o: jax.random.uniform(k, (o.shape[0], env.action_size), minval=-1, maxval=1),

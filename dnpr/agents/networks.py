@@ -143,6 +143,12 @@ def gaussian_entropy(log_std: jax.Array) -> jax.Array:
     return jnp.sum(log_std + 0.5 * (1.0 + _LOG_2PI), axis=-1)
 
 
+def ar1_step(noise_prev: jax.Array, xi: jax.Array, rho) -> jax.Array:
+    """One step of AR(1) exploration noise: eps_t = rho eps_{t-1} + sqrt(1 - rho^2) xi_t
+    (xi_t ~ N(0, I)), stationary N(0, I) from a N(0, I) start; rho may be traced."""
+    return rho * noise_prev + (1.0 - rho * rho) ** 0.5 * xi
+
+
 def ar1_conditional(
     mean: jax.Array, log_std: jax.Array, noise_prev: jax.Array, rho: float
 ) -> tuple[jax.Array, jax.Array]:

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 from typing import Any, Callable, NamedTuple
 
 import jax
@@ -28,7 +27,7 @@ from dnpr.agents import normalization as norm
 from dnpr.agents.gae import gae
 from dnpr.agents.losses import Batch, ppo_loss
 from dnpr.agents.networks import (
-    Networks, Params, ar1_conditional, gaussian_log_prob, make_networks,
+    Networks, Params, ar1_conditional, ar1_step, gaussian_log_prob, make_networks,
 )
 from dnpr.agents.policy import Policy, make_policy
 from dnpr.config import TrainConfig, validate
@@ -222,8 +221,7 @@ def _build(cfg: TrainConfig, env, mesh: Mesh) -> TrainFns:
             prev = carry.noise
             if rho > 0.0:
                 k, k_restart = jax.random.split(k)
-                eps = rho * prev.eps + math.sqrt(1.0 - rho * rho) * jax.random.normal(
-                    k, mean.shape)
+                eps = ar1_step(prev.eps, jax.random.normal(k, mean.shape), rho)
                 mean_b, log_std_b = ar1_conditional(mean, log_std, prev.eps, rho)
             else:
                 eps, mean_b, log_std_b = jax.random.normal(k, mean.shape), mean, log_std
