@@ -17,6 +17,8 @@ T = 180  # physics steps (1.5 s)
 SIZE = (0.1, 0.1, 0.06)
 TILT = 0.35  # rad, tan = 0.365
 G = 9.81
+TUMBLE_SIZE, TUMBLE_MASS = (0.055, 0.086, 0.078), 0.16
+TUMBLE_SPINS = (20, 100)  # rad/s; a 180-degree flip in 0.3 s is ~10
 
 
 def _quat_of(R):
@@ -37,8 +39,9 @@ def _tray_frame(scene, q):
 
 
 def _scenarios(scene):
-    """(name, params, qpos0, q_ref [T,6], qd_ref [T,6]) for every case."""
+    """(name, params, qpos0, q_ref [T,6], qd_ref [T,6], qvel0 [12]) for every case."""
     out = []
+    rest = np.zeros(12)
     q_home = np.array(ur5e.Q_HOME)
     hold = np.tile(q_home, (T, 1)), np.zeros((T, 6))
 
@@ -51,17 +54,18 @@ def _scenarios(scene):
     # drop 5 cm onto the static tray
     for mass in (0.05, 0.5):
         prm, qpos = box_on(q_home, 0.05, mass, 0.5, 0.0)
-        out.append((f"drop_m{mass}", prm, qpos, *hold))
+        out.append((f"drop_m{mass}", prm, qpos, *hold, rest))
     # bounce: drop 20 cm with rising restitution
     for e in (0.0, 0.5, 0.9):
         prm, qpos = box_on(q_home, 0.20, 0.2, 0.5, e)
-        out.append((f"bounce_e{e}", prm, qpos, *hold))
+        out.append((f"bounce_e{e}", prm, qpos, *hold, rest))
     # tray tilted by TILT about its pointing axis (wrist 3), box at rest on it
     q_tilt = q_home.copy()
     q_tilt[5] = TILT
     for mu in (np.tan(TILT) - 0.1, np.tan(TILT) + 0.1):
         prm, qpos = box_on(q_tilt, 0.0, 0.2, mu, 0.0)
-        out.append((f"tilt_mu{mu:.2f}", prm, qpos, np.tile(q_tilt, (T, 1)), np.zeros((T, 6))))
+        out.append((f"tilt_mu{mu:.2f}", prm, qpos, np.tile(q_tilt, (T, 1)), np.zeros((T, 6)),
+                    rest))
     # tray accelerated horizontally by the shoulder pan: a = r * qdd for 0.15 s, then held
     p0, _ = _tray_frame(scene, q_home)
     radius = np.linalg.norm(p0[:2])
@@ -77,7 +81,15 @@ def _scenarios(scene):
             q_ref[:, 0] += 0.5 * qdd * ta**2 + qdd * 0.15 * (t - ta)
             qd_ref[:, 0] = qdd * ta
             prm, qpos = box_on(q_home, 0.0, mass, mu, 0.0)
-            out.append((f"accel_x{factor}_m{mass}", prm, qpos, q_ref, qd_ref))
+            out.append((f"accel_x{factor}_m{mass}", prm, qpos, q_ref, qd_ref, rest))
+    # free flight for the whole 1.5 s (tossed up 0.5 m above the tray, back there at the
+    # end), spinning near the intermediate axis of an uneven box
+    for w0 in TUMBLE_SPINS:
+        prm, qpos = box_on(q_home, 0.5, TUMBLE_MASS, 0.5, 0.2, size=TUMBLE_SIZE)
+        qvel = np.zeros(12)
+        qvel[8] = G * T * scene.cfg.physics_dt / 2
+        qvel[9:12] = w0 * np.array([0.1, 1.0, 0.1]) / np.linalg.norm([0.1, 1.0, 0.1])
+        out.append((f"tumble_w{w0}", prm, qpos, *hold, qvel))
     return out
 
 
@@ -87,11 +99,11 @@ def results():
     cases = _scenarios(scene)
     stack = lambda xs: jax.tree.map(lambda *a: jnp.stack([jnp.asarray(x, jnp.float32) for x in a]), *xs)
     params = stack([c[1] for c in cases])
-    args = [jnp.asarray(np.stack([c[i] for c in cases]), jnp.float32) for i in (2, 3, 4)]
-    probe = jax.jit(jax.vmap(lambda p, a, b, c: run_probe(scene, p, a, b, c)))
-    p_o, R_o, p_t, R_t, dist = jax.device_get(probe(params, *args))
-    return {c[0]: dict(p_o=p_o[i], R_o=R_o[i], p_t=p_t[i], R_t=R_t[i], dist=dist[i, :, :4])
-            for i, c in enumerate(cases)}
+    args = [jnp.asarray(np.stack([c[i] for c in cases]), jnp.float32) for i in (2, 3, 4, 5)]
+    probe = jax.jit(jax.vmap(lambda p, a, b, c, v: run_probe(scene, p, a, b, c, v)))
+    p_o, R_o, p_t, R_t, dist, vel = jax.device_get(probe(params, *args))
+    return {c[0]: dict(p_o=p_o[i], R_o=R_o[i], p_t=p_t[i], R_t=R_t[i], dist=dist[i, :, :4],
+                       vel=vel[i]) for i, c in enumerate(cases)}
 
 
 def _height_above_tray(r):
@@ -136,3 +148,21 @@ def test_tilted_tray_slides_iff_tan_exceeds_friction(results):
 def test_accelerating_tray_slides_above_mu_g_whatever_the_mass(results, mass):
     stick, slide = _slip(results[f"accel_x0.5_m{mass}"]), _slip(results[f"accel_x2.0_m{mass}"])
     assert stick < 1e-2 and slide > 0.05, (stick, slide)  # soft-friction creep < 1 cm
+
+
+@pytest.mark.parametrize("w0", TUMBLE_SPINS)
+def test_tumbling_box_keeps_its_energy_and_angular_momentum(results, w0):
+    # torque-free flight conserves both; MJX's explicit gyroscopic term alone gained 0.8%
+    # (20 rad/s) and x11.5 (100 rad/s) in these 1.5 s, then runs away to NaN (the spin after
+    # a drop onto the floor). With Scene's implicit correction it loses a little instead,
+    # as MuJoCo's C implicitfast does (measured: -0.7% and -3.6%).
+    r = results[f"tumble_w{w0}"]
+    size = np.asarray(TUMBLE_SIZE)
+    inertia = TUMBLE_MASS / 12 * (np.sum(size**2) - size**2)
+    w = r["vel"][:, 3:]
+    energy = 0.5 * np.sum(inertia * w**2, -1)
+    momentum = np.einsum("tij,tj->ti", r["R_o"], inertia * w)  # world frame
+    assert np.all(r["dist"] > 0.3)  # no contact all along
+    assert 0.94 < energy[-1] / energy[0] <= 1.0 + 1e-4, energy[-1] / energy[0]
+    assert np.all(energy <= energy[0] * (1.0 + 1e-4))
+    assert np.linalg.norm(momentum[-1] - momentum[0]) < 0.04 * np.linalg.norm(momentum[0])

@@ -24,6 +24,7 @@ from dnpr.envs import ur5e
 ARM_DOF = 6
 BOX_QPOS = slice(6, 13)  # box free joint: position (3), quaternion (4)
 BOX_QVEL = slice(6, 12)
+BOX_ANGULAR = slice(9, 12)  # its angular velocity, in the box's own frame
 
 
 @struct.dataclass
@@ -108,6 +109,8 @@ class Scene:
         self.tray_body = m.body("tray").id
         self.pair_box_tray = m.pair("box_tray").id  # MuJoCo sorts pairs: look it up
         self.box_dof = np.arange(6, 12)
+        if not np.allclose(m.body_iquat[self.box_body], [1, 0, 0, 0]):
+            raise AssertionError("the box's principal axes must be its body axes")
         # tray pose at home with q5 = 0, and the wrist-2 axis it turns about as q5 changes
         d = mujoco.MjData(m)
         d.qpos[:6] = ur5e.Q_HOME
@@ -199,8 +202,11 @@ class Scene:
         return data
 
     def substep(self, model: mjx.Model, data: mjx.Data, q_ref, qd_ref) -> mjx.Data:
-        """One physics step tracking (q_ref, qd_ref), with the resting-contact damping."""
-        data = data.replace(ctrl=self.pd_ctrl(q_ref, qd_ref))
+        """One physics step tracking (q_ref, qd_ref), with the resting-contact damping and
+        the box's gyroscopic term made implicit."""
+        data = data.replace(ctrl=self.pd_ctrl(q_ref, qd_ref),
+                            qfrc_applied=data.qfrc_applied.at[BOX_ANGULAR].set(
+                                gyroscopic_correction(model, data, self.box_body)))
         return mjx.step(self.contact_regime(model, data), data)
 
     def contact_regime(self, model: mjx.Model, data: mjx.Data) -> mjx.Model:
@@ -239,6 +245,33 @@ class Scene:
     def box_velocity(self, data):
         """Box linear [3] (centre, world) and angular [3] (world) velocity."""
         return jnp.concatenate([data.qvel[6:9], data.xmat[self.box_body].reshape(3, 3) @ data.qvel[9:12]])
+
+
+def _skew(v):
+    return jnp.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def gyroscopic_correction(model: mjx.Model, data: mjx.Data, body: int):
+    """Torque [3] (box frame) that turns MJX's explicit gyroscopic update into a linearized
+    backward-Euler one.
+
+    MJX's implicitfast integrates the free box's gyroscopic term -w x (I w) explicitly, which
+    gains energy at high spin (measured: x1.045 per second at 50 rad/s, x1.8 at 100 rad/s at
+    120 Hz; then the spin runs away to NaN, as after a drop onto the floor). MuJoCo's C
+    implicitfast treats it implicitly for standalone free bodies; this does the same by
+    solving (I + h D) dw = h f, f = -w x (I w), D = d(w x I w)/dw = [w]x I - [I w]x, and
+    applying I dw / h - f on the box's rotational dofs, so MJX's step I dw = h (f + torque)
+    lands on it. Contacts keep MJX's own treatment. Exact for the box's COM at its frame
+    origin; with a COM offset the rotational block alone is treated (the offsets in use are
+    a few cm).
+    """
+    inertia = model.body_inertia[body]
+    w = data.qvel[BOX_ANGULAR]
+    f = -jnp.cross(w, inertia * w)
+    h = model.opt.timestep
+    jac = _skew(w) * inertia[None, :] - _skew(inertia * w)
+    dw = jnp.linalg.solve(jnp.diag(inertia) + h * jac, f)
+    return inertia * dw - f
 
 
 def pd_ctrl(q_ref, qd_ref, kp, kd):
