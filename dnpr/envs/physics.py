@@ -259,9 +259,9 @@ def gyroscopic_correction(model: mjx.Model, data: mjx.Data, body: int):
     gains energy at high spin (measured: x1.045 per second at 50 rad/s, x1.8 at 100 rad/s at
     120 Hz; then the spin runs away to NaN, as after a drop onto the floor). MuJoCo's C
     implicitfast treats it implicitly for standalone free bodies; this does the same by
-    solving (I + h D) dw = h f, f = -w x (I w), D = d(w x I w)/dw = [w]x I - [I w]x, and
-    applying I dw / h - f on the box's rotational dofs, so MJX's step I dw = h (f + torque)
-    lands on it. Contacts keep MJX's own treatment. Exact for the box's COM at its frame
+    solving (I + h D) a = f, f = -w x (I w), D = d(w x I w)/dw = [w]x I - [I w]x, and
+    applying I a - f on the box's rotational dofs, so that MJX's explicit step
+    I dw = h (f + torque) gives dw = h a. Contacts keep MJX's own treatment. Exact for the box's COM at its frame
     origin; with a COM offset the rotational block alone is treated (the offsets in use are
     a few cm).
     """
@@ -270,8 +270,8 @@ def gyroscopic_correction(model: mjx.Model, data: mjx.Data, body: int):
     f = -jnp.cross(w, inertia * w)
     h = model.opt.timestep
     jac = _skew(w) * inertia[None, :] - _skew(inertia * w)
-    dw = jnp.linalg.solve(jnp.diag(inertia) + h * jac, f)
-    return inertia * dw - f
+    acc = jnp.linalg.solve(jnp.diag(inertia) + h * jac, f)
+    return inertia * acc - f
 
 
 def pd_ctrl(q_ref, qd_ref, kp, kd):
