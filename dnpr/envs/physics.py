@@ -251,7 +251,7 @@ def _skew(v):
     return jnp.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
-def gyroscopic_correction(model: mjx.Model, data: mjx.Data, body: int):
+def gyroscopic_correction(model: mjx.Model, data: mjx.Data, body: int, dofs=BOX_ANGULAR):
     """Torque [3] (box frame) that turns MJX's explicit gyroscopic update into a linearized
     backward-Euler one.
 
@@ -260,13 +260,14 @@ def gyroscopic_correction(model: mjx.Model, data: mjx.Data, body: int):
     120 Hz; then the spin runs away to NaN, as after a drop onto the floor). MuJoCo's C
     implicitfast treats it implicitly for standalone free bodies; this does the same by
     solving (I + h D) a = f, f = -w x (I w), D = d(w x I w)/dw = [w]x I - [I w]x, and
-    applying I a - f on the box's rotational dofs, so that MJX's explicit step
-    I dw = h (f + torque) gives dw = h a. Contacts keep MJX's own treatment. Exact for the box's COM at its frame
-    origin; with a COM offset the rotational block alone is treated (the offsets in use are
-    a few cm).
+    applying I a - f on the box's rotational dofs (``dofs``: its free joint's angular
+    velocity, in the body frame), so that MJX's explicit step I dw = h (f + torque) gives
+    dw = h a. Contacts keep MJX's own treatment. Exact for the box's COM at its frame
+    origin; with a COM offset the rotational block alone is treated (the offsets in use
+    are a few cm). ``scripts/gyroscopic_drift.py`` prints the figures above.
     """
     inertia = model.body_inertia[body]
-    w = data.qvel[BOX_ANGULAR]
+    w = data.qvel[dofs]
     f = -jnp.cross(w, inertia * w)
     h = model.opt.timestep
     jac = _skew(w) * inertia[None, :] - _skew(inertia * w)
