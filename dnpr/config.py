@@ -22,7 +22,7 @@ Range = tuple[float, float]
 
 @dataclasses.dataclass(frozen=True)
 class RandomizationConfig:
-    """Per-episode sampling ranges (paper Table I); all uniform."""
+    """Per-episode sampling ranges (paper Table I), each drawn uniformly."""
 
     size: Range = (0.05, 0.15)
     """Box width/length/height [m], each drawn independently."""
@@ -34,6 +34,10 @@ class RandomizationConfig:
     """Object/tray coefficient of restitution, mapped to MuJoCo solref."""
     q5: Range = (0.0, math.pi / 2)
     """Initial wrist-2 (fifth joint) angle [rad]: yaws the horizontal tray."""
+    target_weights: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
+    """Relative probability of each rotation direction, in ``dnpr.targets.TARGET_LIST``
+    order (pitch-90, pitch-180, roll-90, roll-180, yaw-90, yaw+90). The paper: uniform. A
+    training curriculum may favour unsolved directions; evaluation always draws uniformly."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -282,6 +286,11 @@ def validate(cfg: TrainConfig, num_devices: int = 1) -> TrainConfig:
         lo, hi = getattr(r, name)
         if not lo <= hi:
             raise ConfigError(f"env.randomization.{name}: range ({lo}, {hi}) is inverted")
+    w = r.target_weights
+    if len(w) != 6 or not all(math.isfinite(x) and x >= 0 for x in w) or sum(w) <= 0:
+        raise ConfigError(f"env.randomization.target_weights: {tuple(w)} must be 6 finite "
+                          "weights >= 0, not all 0 (pitch-90, pitch-180, roll-90, roll-180, "
+                          "yaw-90, yaw+90)")
     if r.size[0] <= 0 or r.mass[0] <= 0:
         raise ConfigError("env.randomization.size/mass must be positive")
     if r.friction[0] < 0 or not 0.0 <= r.restitution[0] <= r.restitution[1] <= 1.0:
@@ -318,6 +327,17 @@ def validate(cfg: TrainConfig, num_devices: int = 1) -> TrainConfig:
             f"num_updates {cfg.num_updates}"
         )
     return cfg
+
+
+def uniform_targets(env_cfg: EnvConfig) -> EnvConfig:
+    """The env as plans are made, simulated and evaluated in: every rotation direction
+    equally likely (a training curriculum's ``randomization.target_weights`` left out)."""
+    r = env_cfg.randomization
+    uniform = RandomizationConfig().target_weights
+    if tuple(r.target_weights) == uniform:
+        return env_cfg
+    return dataclasses.replace(
+        env_cfg, randomization=dataclasses.replace(r, target_weights=uniform))
 
 
 def from_dict(data: Mapping[str, Any], overrides: Sequence[str] = ()) -> TrainConfig:

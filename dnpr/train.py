@@ -39,10 +39,11 @@ from dnpr.config import ConfigError, TrainConfig, load_config, to_dict
 __all__ = ["TrainState", "make_train", "run", "main", "restore_checkpoint",
            "check_distributed_flags", "init_distributed"]
 
-# loss, exploration and logging settings that change no array of the saved state (the
-# entropy bonus, correlated noise: a run whose action std collapsed can be continued with them)
+# loss, exploration, curriculum and logging settings that change no array of the saved state
+# (the entropy bonus, correlated noise: a run whose action std collapsed can be continued with
+# them; target weights: a run that solved some directions can train the others more often)
 RESUMABLE_FIELDS = ("num_updates", "updates_per_chunk", "checkpoint_every", "name", "reg_scale_min",
-                    "ppo.entropy_coef", "ppo.noise_rho")
+                    "ppo.entropy_coef", "ppo.noise_rho", "env.randomization.target_weights")
 """Config fields a resumed run may change; any other difference is refused."""
 
 

@@ -109,6 +109,30 @@ def test_targets_table():
         targets.target_index("pitch+90")
 
 
+def test_target_weights_shape_the_draw_and_uniform_is_randint():
+    from dnpr.config import uniform_targets
+    from dnpr.envs import sample_params
+    from dnpr.planning.api import _env
+
+    keys = jax.random.split(jax.random.PRNGKey(3), 6000)
+    draw = lambda cfg: np.asarray(jax.vmap(lambda k: sample_params(k, cfg.env))(keys).target)
+    base = load_config(None)
+    # the paper's uniform draw is exactly randint on the params key's sixth split
+    randint = lambda k: jax.random.randint(jax.random.split(k, 6)[5], (), 0, 6)
+    want = np.asarray(jax.vmap(randint)(keys))
+    np.testing.assert_array_equal(draw(base), want)
+    w = (3.0, 1.0, 3.0, 1.0, 0.5, 0.0)
+    cfg = load_config(None, [f"env.randomization.target_weights={list(w)}"])
+    freq = np.bincount(draw(cfg), minlength=6) / len(keys)
+    np.testing.assert_allclose(freq, np.array(w) / sum(w), atol=0.02)
+    assert freq[5] == 0.0
+    # plans, simulations and evaluations draw from Table I whatever the curriculum was
+    assert uniform_targets(cfg.env) == base.env and _env(cfg.env).cfg == base.env
+    for bad in ("[1, 1, 1]", "[1, 1, 1, 1, 1, -1]", "[0, 0, 0, 0, 0, 0]", "[1, 1, 1, 1, 1, .nan]"):
+        with pytest.raises(ConfigError, match="target_weights"):
+            load_config(None, [f"env.randomization.target_weights={bad}"])
+
+
 def _rz(a):
     c, s = np.cos(a), np.sin(a)
     return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]], np.float32)

@@ -122,6 +122,9 @@ def test_resume_accepts_a_field_added_later_at_its_default():
     check_resume_config(saved, tiny_cfg(ppo={**TINY["ppo"], "entropy_coef": 0.005}), "old")
     del saved["ppo"]["noise_rho"]
     check_resume_config(saved, tiny_cfg(ppo={**TINY["ppo"], "noise_rho": 0.9}), "old")
+    # a curriculum over targets (no saved array depends on it)
+    curriculum = {"randomization": {"target_weights": [2, 2, 2, 2, 1, 1]}}
+    check_resume_config(saved, tiny_cfg(env=curriculum), "old")
 
 
 def test_resume_with_correlated_noise_matches_straight_run(tmp_path):

@@ -55,6 +55,16 @@ def make_params(size, mass, friction, restitution, q5=0.0, target=0, placement=(
                         jnp.asarray(target, jnp.int32), f(placement), f(com_offset))
 
 
+def sample_target(key, weights):
+    """A rotation direction (index into TARGET_LIST) with relative probabilities
+    ``weights`` (static); equal weights draw exactly as ``randint`` (the paper's uniform)."""
+    if len(set(weights)) == 1:
+        return jax.random.randint(key, (), 0, len(weights))
+    w = np.asarray(weights, np.float64)
+    logits = np.where(w > 0, np.log(np.maximum(w, 1e-300)), -np.inf).astype(np.float32)
+    return jax.random.categorical(key, jnp.asarray(logits)).astype(jnp.int32)
+
+
 def sample_params(key, cfg: EnvConfig) -> ObjectParams:
     """Draw one object and episode set-up from the Table I ranges of ``cfg``."""
     r = cfg.randomization
@@ -66,7 +76,7 @@ def sample_params(key, cfg: EnvConfig) -> ObjectParams:
         friction=u(k[2], r.friction),
         restitution=u(k[3], r.restitution),
         q5=u(k[4], r.q5),
-        target=jax.random.randint(k[5], (), 0, 6),
+        target=sample_target(k[5], r.target_weights),
         placement=jnp.zeros(2),
         com_offset=jnp.zeros(3),
     )

@@ -17,6 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dnpr import control, targets
+from dnpr.config import uniform_targets
 from dnpr.envs import make
 from dnpr.planning import export
 from dnpr.planning.objects import ObjectModel, stack_params
@@ -42,7 +43,9 @@ def load_policy(path: str | None = None):
 
 @functools.lru_cache(maxsize=4)
 def _env(env_cfg):
-    return make(env_cfg)
+    """The env a policy plans and is simulated in: its training env with the Table I
+    target draw (a curriculum's target weights only shaped training)."""
+    return make(uniform_targets(env_cfg))
 
 
 def resolve_policy(policy):
