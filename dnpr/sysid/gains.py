@@ -206,7 +206,9 @@ def refine(cfg: EnvConfig, p: Problem, theta0, iterations: int = 12, kp_range=KP
     sigma = [np.maximum(np.sqrt(np.mean(x**2, 0)), floor) for x in base_e]
     cost = lambda j, res: float(np.mean((res / sigma[j]) ** 2))
     lam, history = np.full(6, 1e-3), []
-    done = np.zeros(6, bool)  # converged (step < 0.1%) or given up (damping > 1e4)
+    # converged (a step under 0.1%, taken or not: a rejected step that small means the
+    # cost is at its minimum within the noise) or given up (damping > 1e4)
+    done = np.zeros(6, bool)
     for it in range(iterations):
         cand = theta.copy()
         for j in np.flatnonzero(~done):
@@ -228,7 +230,7 @@ def refine(cfg: EnvConfig, p: Problem, theta0, iterations: int = 12, kp_range=KP
                 done[j] = steps[idx[j]].max() < 1e-3
             else:
                 lam[j] *= 10
-                done[j] = lam[j] > 1e4
+                done[j] = lam[j] > 1e4 or steps[idx[j]].max() < 1e-3
         history.append({"iteration": it, "accepted": accepted,
                         "step": float(steps.max())})
         if progress:
