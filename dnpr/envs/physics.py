@@ -24,6 +24,7 @@ from dnpr.envs import ur5e
 ARM_DOF = 6
 BOX_QPOS = slice(6, 13)  # box free joint: position (3), quaternion (4)
 BOX_QVEL = slice(6, 12)
+BOX_LINEAR = slice(6, 9)  # its centre's linear velocity, in the world frame
 BOX_ANGULAR = slice(9, 12)  # its angular velocity, in the box's own frame
 
 
@@ -254,7 +255,8 @@ class Scene:
 
     def box_velocity(self, data):
         """Box linear [3] (centre, world) and angular [3] (world) velocity."""
-        return jnp.concatenate([data.qvel[6:9], data.xmat[self.box_body].reshape(3, 3) @ data.qvel[9:12]])
+        R = data.xmat[self.box_body].reshape(3, 3)
+        return jnp.concatenate([data.qvel[BOX_LINEAR], R @ data.qvel[BOX_ANGULAR]])
 
 
 def _skew(v):
