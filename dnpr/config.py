@@ -17,6 +17,8 @@ from typing import Any, Mapping, Sequence
 
 import yaml
 
+from dnpr import targets
+
 Range = tuple[float, float]
 
 
@@ -34,7 +36,7 @@ class RandomizationConfig:
     """Object/tray coefficient of restitution, mapped to MuJoCo solref."""
     q5: Range = (0.0, math.pi / 2)
     """Initial wrist-2 (fifth joint) angle [rad]: yaws the horizontal tray."""
-    target_weights: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
+    target_weights: tuple[float, ...] = (1.0,) * targets.NUM_TARGETS
     """Relative probability of each rotation direction, in ``dnpr.targets.TARGET_LIST``
     order (pitch-90, pitch-180, roll-90, roll-180, yaw-90, yaw+90). The paper: uniform. A
     training curriculum may favour unsolved directions; evaluation always draws uniformly."""
@@ -287,10 +289,11 @@ def validate(cfg: TrainConfig, num_devices: int = 1) -> TrainConfig:
         if not lo <= hi:
             raise ConfigError(f"env.randomization.{name}: range ({lo}, {hi}) is inverted")
     w = r.target_weights
-    if len(w) != 6 or not all(math.isfinite(x) and x >= 0 for x in w) or sum(w) <= 0:
-        raise ConfigError(f"env.randomization.target_weights: {tuple(w)} must be 6 finite "
-                          "weights >= 0, not all 0 (pitch-90, pitch-180, roll-90, roll-180, "
-                          "yaw-90, yaw+90)")
+    if (len(w) != targets.NUM_TARGETS or not all(math.isfinite(x) and x >= 0 for x in w)
+            or sum(w) <= 0):
+        raise ConfigError(f"env.randomization.target_weights: {tuple(w)} must be "
+                          f"{targets.NUM_TARGETS} finite weights >= 0, not all 0, one per "
+                          f"target in the order {', '.join(targets.TARGETS)}")
     if r.size[0] <= 0 or r.mass[0] <= 0:
         raise ConfigError("env.randomization.size/mass must be positive")
     if r.friction[0] < 0 or not 0.0 <= r.restitution[0] <= r.restitution[1] <= 1.0:
