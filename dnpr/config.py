@@ -332,9 +332,12 @@ def validate(cfg: TrainConfig, num_devices: int = 1) -> TrainConfig:
     return cfg
 
 
-def uniform_targets(env_cfg: EnvConfig) -> EnvConfig:
+def uniform_targets(env_cfg: EnvConfig | None) -> EnvConfig | None:
     """The env as plans are made, simulated and evaluated in: every rotation direction
-    equally likely (a training curriculum's ``randomization.target_weights`` left out)."""
+    equally likely (a training curriculum's ``randomization.target_weights`` left out).
+    None (the default env, as ``envs.make`` takes it) is returned as it is."""
+    if env_cfg is None:
+        return None
     r = env_cfg.randomization
     uniform = RandomizationConfig().target_weights
     if tuple(r.target_weights) == uniform:

@@ -128,6 +128,7 @@ def test_target_weights_shape_the_draw_and_uniform_is_randint():
     assert freq[5] == 0.0
     # plans, simulations and evaluations draw from Table I whatever the curriculum was
     assert uniform_targets(cfg.env) == base.env and _env(cfg.env).cfg == base.env
+    assert uniform_targets(None) is None and _env(None).cfg == base.env  # a bare Policy's env
     for bad in ("[1, 1, 1]", "[1, 1, 1, 1, 1, -1]", "[0, 0, 0, 0, 0, 0]", "[1, 1, 1, 1, 1, .nan]"):
         with pytest.raises(ConfigError, match="target_weights"):
             load_config(None, [f"env.randomization.target_weights={bad}"])
