@@ -1,9 +1,37 @@
-"""Shared, session-scoped env and compiled functions: MJX compiles slowly on a CPU."""
+"""Shared, session-scoped env and compiled functions: MJX compiles slowly on a CPU.
+
+One XLA compilation cache per test run (JAX's persistent cache, in a temporary folder
+the run removes at its end), shared by the pytest-xdist workers and the processes tests
+start (the notebook's kernel, the two-process run): a program that two of them need, the
+env's step or the planner, compiles once. Each run starts it empty, so a run's time still
+counts every distinct compile. A JAX_COMPILATION_CACHE_DIR already set is used as it is
+(and kept).
+"""
+
+import os
+import shutil
+import tempfile
 
 import jax
 import pytest
 
 from dnpr.envs import make
+
+_CACHE = "JAX_COMPILATION_CACHE_DIR"
+
+
+def pytest_configure(config):
+    if not hasattr(config, "workerinput") and _CACHE not in os.environ:
+        # the controller, before xdist starts its workers (they inherit the environment)
+        config._dnpr_jax_cache = os.environ[_CACHE] = tempfile.mkdtemp(prefix="dnpr-jax-")
+    jax.config.update("jax_compilation_cache_dir", os.environ[_CACHE])
+
+
+def pytest_unconfigure(config):
+    path = getattr(config, "_dnpr_jax_cache", None)
+    if path:
+        shutil.rmtree(path, ignore_errors=True)
+        os.environ.pop(_CACHE, None)
 
 
 @pytest.fixture(scope="session")
