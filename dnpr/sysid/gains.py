@@ -227,10 +227,9 @@ def refine(cfg: EnvConfig, p: Problem, theta0, iterations: int = 12, kp_range=KP
                 sigma[j] = np.maximum(np.sqrt(np.mean(new_e**2, 0)), floor)
                 lam[j] /= 3
                 accepted.append(int(j))
-                done[j] = steps[idx[j]].max() < 1e-3
             else:
                 lam[j] *= 10
-                done[j] = lam[j] > 1e4 or steps[idx[j]].max() < 1e-3
+            done[j] = steps[idx[j]].max() < 1e-3 or lam[j] > 1e4  # (an accept lowers lam)
         history.append({"iteration": it, "accepted": accepted,
                         "step": float(steps.max())})
         if progress:

@@ -24,7 +24,7 @@ from flax import struct
 
 from dnpr import control
 from dnpr.config import EnvConfig
-from dnpr.envs.physics import ObjectParams, get_scene
+from dnpr.envs.physics import BOX_QPOS, ObjectParams, get_scene
 from dnpr.planning.objects import ObjectModel
 from dnpr.sysid.observe import (BoxObservation, ObservationError, interpolate, interpolation,
                                 quat_to_mat)
@@ -68,7 +68,7 @@ def box_trajectory(cfg: EnvConfig, params: ObjectParams, q, qd, qdd):
     scene = get_scene(cfg)
     model = scene.apply_params(scene.model, params)
     d0 = scene.initial_data(model, params)
-    read = lambda d: d.qpos[6:13]  # the box's free joint: current, unlike xpos (a tick old)
+    read = lambda d: d.qpos[BOX_QPOS]  # the box's free joint: current, unlike xpos (a tick old)
 
     def ctrl_step(d, knot):
         q_ref, qd_ref = control.upsample(*knot, cfg.ctrl_dt, cfg.substeps)
