@@ -409,12 +409,13 @@ def _draw(vis, plan, outcome, fps, play, camera, until=None, box_size=None):
     # body poses per frame: mujoco's kinematics at the frame's joints; the box from its track
     import mujoco
 
+    from dnpr.envs.physics import ARM_DOF, BOX_QPOS
+
     data = mujoco.MjData(model)
     poses = np.zeros((len(t), model.nbody, 4, 4))
     for f in range(len(t)):
-        data.qpos[:6] = q[f]
-        data.qpos[6:9] = box_p[f]
-        data.qpos[9:13] = _quat_from_mat(box_R[f])
+        data.qpos[:ARM_DOF] = q[f]
+        data.qpos[BOX_QPOS] = np.concatenate([box_p[f], _quat_from_mat(box_R[f])])
         mujoco.mj_kinematics(model, data)
         poses[f, :, :3, :3] = np.asarray(data.xmat).reshape(-1, 3, 3)
         poses[f, :, :3, 3] = data.xpos
