@@ -7,7 +7,10 @@
 # previous call's $OUT/gpu_run.tgz there and name both .whl and .device_in in the run's carry.
 # --from-shipped continues the train state committed in checkpoints/reorient/train_state.
 # RUN=name (environment) uses runs/name and $OUT/name_run.tgz instead of gpu: two chunks of
-# different settings in one call.
+# different settings in one call. While it trains, the run directory is also tarred into
+# $OUT/name_run.tgz every SNAPSHOT_S seconds (default 60; the last complete snapshot
+# replaces the one before): a call cut off by its limit (a budget-shortened limit_s) still
+# brings back the latest saved checkpoint.
 set -uo pipefail
 run=${RUN:-gpu}
 secs=$1; shift
@@ -34,9 +37,16 @@ if [ $bench = 1 ]; then
   python3 benchmarks/env_throughput.py --envs 16384 --steps 20 env.solver_iterations=4 2>&1 \
     | grep -v warp | tee -a "$OUT/env_throughput.txt"
 fi
+snapshot() {  # complete archives only: write aside ($1), then rename over the last one
+  tar czf "$1" runs/$run 2>/dev/null && mv "$1" "$OUT/${run}_run.tgz"
+}
+( while sleep "${SNAPSHOT_S:-60}"; do snapshot "$OUT/${run}_run.part"; done ) &
+saver=$!
 timeout -k 60 -s INT "$secs" python3 -m dnpr train --config configs/gpu.yaml \
   --run-dir runs/$run "${resume[@]}" --no-progress "$@" 2>&1 | grep -v warp | tail -40 \
   > "$OUT/${run}_log.txt"
+pkill -P $saver 2>/dev/null; kill $saver 2>/dev/null; wait $saver 2>/dev/null
+rm -f "$OUT/${run}_run.part"
 tail -5 "$OUT/${run}_log.txt"
 RUN=$run python3 - <<'PY' | tee "$OUT/${run}_train_tail.txt"
 import csv, os
@@ -49,5 +59,5 @@ print(" ".join(f"{k.split('/')[-1]:>12}" for k in keys))
 for r in rows[:: max(1, len(rows) // 25)] + rows[-1:]:
     print(" ".join(f"{float(r[k]):12.4g}" if k in r and r[k] not in ("", "nan") else f"{'-':>12}" for k in keys))
 PY
-tar czf "$OUT/${run}_run.tgz" runs/$run
+snapshot "$OUT/${run}_run.final"
 ls -la "$OUT"
