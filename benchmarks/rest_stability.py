@@ -14,7 +14,7 @@ import numpy as np
 
 from dnpr.config import EnvConfig
 from dnpr.envs import ur5e
-from dnpr.envs.physics import get_scene, restitution_to_solref
+from dnpr.envs.physics import BOX_ANGULAR, BOX_QPOS, get_scene, restitution_to_solref
 
 SIZE = np.array([0.08, 0.12, 0.07])
 MASS = 0.2
@@ -37,14 +37,13 @@ def final_spin(cfg, e, q5=0.0, secs=1.0, tc=0.02, freeze_arm=False, damped_frict
     q[4] = q5
     d.qpos[:6], d.ctrl[:] = q, q
     mujoco.mj_kinematics(m, d)
-    d.qpos[6:9] = d.site_xpos[scene.tray_site] + [0, 0, SIZE[2] / 2]
-    d.qpos[9:13] = [1, 0, 0, 0]
+    d.qpos[BOX_QPOS] = np.r_[d.site_xpos[scene.tray_site] + [0, 0, SIZE[2] / 2], 1, 0, 0, 0]
     spins = []
     for _ in range(int(secs / m.opt.timestep)):
         mujoco.mj_step(m, d)
         if freeze_arm:
             d.qpos[:6], d.qvel[:6] = q, 0.0
-        spins.append(np.abs(d.qvel[9:]).max())
+        spins.append(np.abs(d.qvel[BOX_ANGULAR]).max())
     return max(spins[-10:])
 
 
