@@ -4,7 +4,8 @@
 # Installs the carried wheels, optionally benchmarks the env, trains for at most SECONDS
 # (SIGINT at the limit: the driver saves a checkpoint and exports the policy), and tars the
 # run directory into $OUT. --resume unpacks runs/gpu from .device_in/gpu_run.tgz: copy the
-# previous call's $OUT/gpu_run.tgz there and name both .whl and .device_in in the run's carry.
+# previous call's $OUT/gpu_run.tgz there and name both .whl and .device_in in the run's carry;
+# on a still-warm machine runs/gpu is still there (ignored outputs stay) and is used as it is.
 # --from-shipped continues the train state committed in checkpoints/reorient/train_state.
 # RUN=name (environment) uses runs/name and $OUT/name_run.tgz instead of gpu: two chunks of
 # different settings in one call. While it trains, the run directory is also tarred into
@@ -27,7 +28,8 @@ bench=0; resume=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --bench) bench=1; shift ;;
-    --resume) resume=(--resume runs/$run); tar xzf .device_in/${run}_run.tgz; shift ;;
+    --resume) resume=(--resume runs/$run)  # in place on a warm machine, else the carried tarball
+      [ -d runs/$run/checkpoints ] || tar xzf .device_in/${run}_run.tgz || exit 1; shift ;;
     --from-shipped) resume=(--resume runs/$run); mkdir -p runs/$run/checkpoints
       cp -r checkpoints/reorient/train_state/* runs/$run/checkpoints/
       cp checkpoints/reorient/metrics.csv runs/$run/; shift ;;
