@@ -14,11 +14,19 @@ plan (``python -m dnpr replay DIR/<target>.npz --html replay.html`` shows it).
 
   python scripts/feasibility.py --targets yaw-90 pitch-180 --population 48 --iterations 10
 
-Score of one rollout (in [0, 3]): over the last ``--hold-steps`` steps, the mean of
+Score of one rollout, ``--score reach`` (in [0, 3]): over the last ``--hold-steps``
+steps, the mean of
   (r_Ori + 1) / 4 * (0.3 + 0.7 exp(-d_p / 0.1))   (orientation anywhere, more if caught)
   + 2 * alpha                                      (the paper's success indicator)
 minus 1 if the plan leaves a UR5e joint range. A box held still scores 0.5 for the
-90-degree targets and 0 for the 180-degree ones.
+90-degree targets and 0 for the 180-degree ones. ``reach`` prefers a box flipped off the
+tray to a held one; ``--score catch`` (in [0, 3.5]) counts the landing as a factor, so a
+turn scores only if the box comes back onto the tray:
+  L * ((r_Ori,end + 1) / 2 + 0.5 max_t (r_Ori,t + 1) / 2) + 2 * alpha
+with L = mean over the last steps of exp(-d_p / 0.05) and the max over the steps where the
+box is within 0.5 m of its resting place on the tray (the turn in flight). A box held
+still or dropped scores 0 for a 180-degree target; a throw caught unturned scores 0 too,
+and each degree it turns in the air before the catch adds.
 """
 
 import argparse
@@ -51,7 +59,7 @@ def bumps(steps, active, k):
     return jnp.asarray(phi, jnp.float32)
 
 
-def make_rollout(env, params, steps, active, k, hold_steps):
+def make_rollout(env, params, steps, active, k, hold_steps, mode="reach"):
     phi = bumps(steps, active, k)
     rc = env.cfg.reward
     lo = jnp.asarray(ur5e.JOINT_RANGE[:, 0], jnp.float32)
@@ -66,15 +74,21 @@ def make_rollout(env, params, steps, active, k, hold_steps):
     def score(theta):
         qdd, q, qd = plan(theta)
         out = simulate_params(env, params, qdd, q, qd)
-        tail = slice(-hold_steps, None)
-        r_ori, d_p, alpha = jax.vmap(
+        r_all, d_all, a_all = jax.vmap(
             lambda R, p, pt, Rt: success_measures(rc, params, R, p, pt, Rt)
-        )(out.box_rot[tail], out.box_pos[tail], out.tray_pos[tail], out.tray_rot[tail])
-        # the orientation counts wherever the box is (as r_Ori does in training), more near
-        # the tray: a throw that turns the box the right way scores before it is caught
-        smooth = (r_ori + 1.0) / 4.0 * (0.3 + 0.7 * jnp.exp(-d_p / 0.1))
+        )(out.box_rot, out.box_pos, out.tray_pos, out.tray_rot)
+        r_ori, d_p, alpha = r_all[-hold_steps:], d_all[-hold_steps:], a_all[-hold_steps:]
+        if mode == "reach":
+            # the orientation counts wherever the box is (as r_Ori does in training), more
+            # near the tray: a throw that turns the box the right way scores before it is caught
+            smooth = jnp.mean((r_ori + 1.0) / 4.0 * (0.3 + 0.7 * jnp.exp(-d_p / 0.1)))
+        else:  # catch: the landing multiplies both the final turn and the turn in flight
+            land = jnp.mean(jnp.exp(-d_p / 0.05))
+            near = d_all < 0.5
+            flight = jnp.max(jnp.where(near, (r_all + 1.0) / 2.0, 0.0))
+            smooth = land * (jnp.mean((r_ori + 1.0) / 2.0) + 0.5 * flight)
         bad = jnp.any(q < lo) | jnp.any(q > hi)
-        s = jnp.mean(smooth) + 2.0 * jnp.mean(alpha.astype(jnp.float32)) - bad
+        s = smooth + 2.0 * jnp.mean(alpha.astype(jnp.float32)) - bad
         s = jnp.where(jnp.isfinite(s), s, -2.0)
         return s, out.success & ~bad, out.ori_error, out.distance
 
@@ -98,17 +112,21 @@ def main():
     ap.add_argument("--iterations", type=int, default=10)
     ap.add_argument("--init-std", type=float, default=1.0, help="rad/s")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--score", choices=("reach", "catch"), default="reach",
+                    help="reach: orientation anywhere; catch: only if it lands on the tray")
     ap.add_argument("--save", default=None, help="directory for the best plan per target")
     args = ap.parse_args()
 
     env = ReorientEnv(EnvConfig())
     n, k = args.population, args.bumps
     print(f"object size {args.size} m, mass {args.mass} kg, mu {args.friction}, "
-          f"e {args.restitution}, q5 {args.q5}; {args.steps} steps, CEM {args.iterations} x {n}")
+          f"e {args.restitution}, q5 {args.q5}; {args.steps} steps, CEM {args.iterations} x {n}, "
+          f"score {args.score}")
     obj = ObjectModel(tuple(args.size), args.mass, args.friction, args.restitution)
     for name in args.targets:
         params = obj.to_params(targets.target_index(name), args.q5)
-        score, plan = make_rollout(env, params, args.steps, args.active, k, args.hold_steps)
+        score, plan = make_rollout(env, params, args.steps, args.active, k, args.hold_steps,
+                                   args.score)
         key = jax.random.PRNGKey(args.seed)
         mean, std = np.zeros((6, k), np.float32), np.full((6, k), args.init_std, np.float32)
         best = (-np.inf, None, False, np.nan, np.nan)
