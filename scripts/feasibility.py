@@ -20,13 +20,26 @@ steps, the mean of
   + 2 * alpha                                      (the paper's success indicator)
 minus 1 if the plan leaves a UR5e joint range. A box held still scores 0.5 for the
 90-degree targets and 0 for the 180-degree ones. ``reach`` prefers a box flipped off the
-tray to a held one; ``--score catch`` (in [0, 3.5]) counts the landing as a factor, so a
-turn scores only if the box comes back onto the tray:
+tray to a held one; ``--score catch`` (in [0, 5]; r_Ori = trace(R^T R_goal) is in
+[-1, 3]) counts the landing as a factor, so a turn scores only if the box comes back onto
+the tray:
   L * ((r_Ori,end + 1) / 2 + 0.5 max_t (r_Ori,t + 1) / 2) + 2 * alpha
 with L = mean over the last steps of exp(-d_p / 0.05) and the max over the steps where the
 box is within 0.5 m of its resting place on the tray (the turn in flight). A box held
 still or dropped scores 0 for a 180-degree target; a throw caught unturned scores 0 too,
-and each degree it turns in the air before the catch adds.
+and each degree it turns in the air before the catch adds. ``--near`` sets the 0.5 m.
+``--score toss`` (in [0, 2]) is that largest turn near the tray alone, caught or not.
+
+A toss and its catch are hard to find at once; in stages (``--save``/``--init`` pass the
+best bump weights on, ``--free late`` keeps the first half of the bumps, the toss, fixed):
+
+  A="--targets roll-180 --size 0.15 0.15 0.05 --mass 0.1 --friction 1.0 --restitution 0
+     --steps 36 --active 20 --bumps 6 --iterations 15 --near 0.3"
+  python scripts/feasibility.py $A --score toss --init-std 1.2 --seed 0 --save /tmp/s1
+  python scripts/feasibility.py $A --score catch --init /tmp/s1 --free late --init-std 1.2 \
+      --seed 1 --save /tmp/s2
+  python scripts/feasibility.py $A --score catch --init /tmp/s2 --init-std 0.5 --seed 2 \
+      --save /tmp/s3
 """
 
 import argparse
@@ -59,7 +72,7 @@ def bumps(steps, active, k):
     return jnp.asarray(phi, jnp.float32)
 
 
-def make_rollout(env, params, steps, active, k, hold_steps, mode="reach"):
+def make_rollout(env, params, steps, active, k, hold_steps, mode="reach", near=0.5):
     phi = bumps(steps, active, k)
     rc = env.cfg.reward
     lo = jnp.asarray(ur5e.JOINT_RANGE[:, 0], jnp.float32)
@@ -78,17 +91,20 @@ def make_rollout(env, params, steps, active, k, hold_steps, mode="reach"):
             lambda R, p, pt, Rt: success_measures(rc, params, R, p, pt, Rt)
         )(out.box_rot, out.box_pos, out.tray_pos, out.tray_rot)
         r_ori, d_p, alpha = r_all[-hold_steps:], d_all[-hold_steps:], a_all[-hold_steps:]
+        # the largest turn while the box is within `near` of its resting place on the tray
+        flight = jnp.max(jnp.where(d_all < near, (r_all + 1.0) / 2.0, 0.0))
+        success = 2.0 * jnp.mean(alpha.astype(jnp.float32))
         if mode == "reach":
             # the orientation counts wherever the box is (as r_Ori does in training), more
             # near the tray: a throw that turns the box the right way scores before it is caught
-            smooth = jnp.mean((r_ori + 1.0) / 4.0 * (0.3 + 0.7 * jnp.exp(-d_p / 0.1)))
-        else:  # catch: the landing multiplies both the final turn and the turn in flight
+            s = jnp.mean((r_ori + 1.0) / 4.0 * (0.3 + 0.7 * jnp.exp(-d_p / 0.1))) + success
+        elif mode == "catch":  # the landing multiplies both the final turn and the turn in flight
             land = jnp.mean(jnp.exp(-d_p / 0.05))
-            near = d_all < 0.5
-            flight = jnp.max(jnp.where(near, (r_all + 1.0) / 2.0, 0.0))
-            smooth = land * (jnp.mean((r_ori + 1.0) / 2.0) + 0.5 * flight)
+            s = land * (jnp.mean((r_ori + 1.0) / 2.0) + 0.5 * flight) + success
+        else:  # toss: the turn near the tray alone, caught or not
+            s = flight
         bad = jnp.any(q < lo) | jnp.any(q > hi)
-        s = smooth + 2.0 * jnp.mean(alpha.astype(jnp.float32)) - bad
+        s = s - bad
         s = jnp.where(jnp.isfinite(s), s, -2.0)
         return s, out.success & ~bad, out.ori_error, out.distance
 
@@ -112,8 +128,17 @@ def main():
     ap.add_argument("--iterations", type=int, default=10)
     ap.add_argument("--init-std", type=float, default=1.0, help="rad/s")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--score", choices=("reach", "catch"), default="reach",
-                    help="reach: orientation anywhere; catch: only if it lands on the tray")
+    ap.add_argument("--score", choices=("reach", "catch", "toss"), default="reach",
+                    help="reach: orientation anywhere; catch: only if it lands on the tray; "
+                         "toss: the largest turn near the tray, landing ignored")
+    ap.add_argument("--near", type=float, default=0.5,
+                    help="catch/toss: the turn in flight counts within this distance [m] of "
+                         "the box's resting place on the tray")
+    ap.add_argument("--init", default=None,
+                    help="directory of an earlier --save: start the CEM at its <target>_theta.npy")
+    ap.add_argument("--free", choices=("all", "late"), default="all",
+                    help="late: search only the second half of the bumps, keep the first "
+                         "half at the --init values (a catch for a given toss)")
     ap.add_argument("--save", default=None, help="directory for the best plan per target")
     args = ap.parse_args()
 
@@ -126,14 +151,22 @@ def main():
     for name in args.targets:
         params = obj.to_params(targets.target_index(name), args.q5)
         score, plan = make_rollout(env, params, args.steps, args.active, k, args.hold_steps,
-                                   args.score)
+                                   args.score, args.near)
         key = jax.random.PRNGKey(args.seed)
         mean, std = np.zeros((6, k), np.float32), np.full((6, k), args.init_std, np.float32)
+        if args.init:
+            mean = np.load(os.path.join(args.init, f"{name}_theta.npy")).astype(np.float32)
+            if mean.shape != (6, k):
+                raise SystemExit(f"--init {args.init}: {name}_theta.npy is {mean.shape}, "
+                                 f"--bumps {k} needs (6, {k})")
+        free = np.ones((6, k), np.float32)
+        if args.free == "late":
+            free[:, : k // 2] = 0.0
         best = (-np.inf, None, False, np.nan, np.nan)
         t0 = time.time()
         for it in range(args.iterations):
             key, sub = jax.random.split(key)
-            theta = mean + std * np.asarray(jax.random.normal(sub, (n, 6, k)))
+            theta = mean + std * np.asarray(jax.random.normal(sub, (n, 6, k))) * free
             theta[0] = mean  # keep the current mean in the population
             s, ok, err, dist = (np.asarray(x) for x in score(jnp.asarray(theta)))
             order = np.argsort(-s)
@@ -151,6 +184,7 @@ def main():
             os.makedirs(args.save, exist_ok=True)
             qdd, q, qd = (np.asarray(x) for x in plan(jnp.asarray(best[1])))
             Plan(qdd, q, qd, obj, name, args.q5).save(os.path.join(args.save, f"{name}.npz"))
+            np.save(os.path.join(args.save, f"{name}_theta.npy"), best[1])  # for --init
 
 
 if __name__ == "__main__":
