@@ -28,7 +28,10 @@ with L = mean over the last steps of exp(-d_p / 0.05) and the max over the steps
 box is within 0.5 m of its resting place on the tray (the turn in flight). A box held
 still or dropped scores 0 for a 180-degree target; a throw caught unturned scores 0 too,
 and each degree it turns in the air before the catch adds. ``--near`` sets the 0.5 m.
-``--score toss`` (in [0, 2]) is that largest turn near the tray alone, caught or not.
+``--score toss`` (in [0, 2]) is that largest turn near the tray alone, caught or not. Both
+count a turn of the tray itself too: d_p is measured from the resting place in the tray's
+frame, so a box pressed onto a tray that the arm swings through a full roll scores as if
+it had flipped (what the staged search below found for roll-180; BUILD_NOTES, session 13).
 
 A toss and its catch are hard to find at once; in stages (``--save``/``--init`` pass the
 best bump weights on, ``--free late`` keeps the first half of the bumps, the toss, fixed):
