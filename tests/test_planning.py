@@ -101,6 +101,19 @@ def test_limit_check_names_joint_time_and_value():
     assert np.all(np.abs(tau) < dnpr.envs.ur5e.TORQUE_LIMIT) and np.abs(tau).max() > 1.0
 
 
+@pytest.mark.parametrize("name", ["pitch-90", "roll-90"])
+def test_committed_feasibility_plans_load_and_stay_within_ur5e_limits(name):
+    """docs/feasibility's open-loop plans (README) stay loadable, named for their target,
+    and executable on a UR5e (speed, range, torque); their success is BUILD_NOTES' replay."""
+    import pathlib
+
+    path = pathlib.Path(__file__).parent.parent / "docs" / "feasibility" / f"{name}.npz"
+    p = dnpr.Plan.load(str(path))
+    assert p.target == name and name in dnpr.TARGETS
+    chex.assert_shape(p.qdd, (36, 6))
+    assert p.limit_violations() == []
+
+
 def test_bad_input_is_named(shipped, tmp_path):
     with pytest.raises(ValueError, match="mass"):
         dnpr.ObjectModel((0.1, 0.1, 0.1), -0.2)
