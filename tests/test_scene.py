@@ -40,8 +40,7 @@ def test_home_tray_is_horizontal_for_every_q5():
     m = scene.mj_model
     d = mujoco.MjData(m)
     for q5 in np.linspace(0, np.pi / 2, 7):
-        d.qpos[:6] = ur5e.Q_HOME
-        d.qpos[4] = q5
+        d.qpos[:6] = scene.home_q(q5)
         mujoco.mj_kinematics(m, d)
         R = d.site_xmat[scene.tray_site].reshape(3, 3)
         assert R[2, 2] > 1 - 1e-9  # surface normal straight up
@@ -58,12 +57,12 @@ def test_paper_frame_matches_the_arms_reach_and_joint_axes():
     the paper's Y at every q5, and wrist 3 about the paper's X at q5 = pi/2."""
     from dnpr import targets
 
-    m = get_scene(EnvConfig()).mj_model
+    scene = get_scene(EnvConfig())
+    m = scene.mj_model
     d = mujoco.MjData(m)
     to_paper = targets.PAPER_TO_WORLD.T
     for q5 in (0.0, np.pi / 2):
-        d.qpos[:6] = ur5e.Q_HOME
-        d.qpos[4] = q5
+        d.qpos[:6] = scene.home_q(q5)
         mujoco.mj_kinematics(m, d)
         wrist = d.xpos[m.body("link4").id]  # wrist 1, where the arm's reach ends
         reach = wrist[:2] / np.linalg.norm(wrist[:2])
