@@ -1,6 +1,7 @@
 """PPO training driver: jitted chunks, metrics CSV, orbax checkpoints, resume, policy export.
 
     dnpr train --config configs/x.yaml [--resume DIR] [--run-dir DIR] [key=value ...]
+    dnpr train --resume DIR [key=value ...]     (the checkpoint's own config, overridden)
 
 ``make_train`` (re-exported from ``dnpr.agents.ppo``) builds the pure jitted functions;
 ``run`` is the host loop around them. A run directory holds::
@@ -34,7 +35,7 @@ import yaml
 
 from dnpr.agents.policy import save_policy
 from dnpr.agents.ppo import TrainFns, TrainState, make_train
-from dnpr.config import ConfigError, TrainConfig, load_config, to_dict
+from dnpr.config import ConfigError, TrainConfig, from_dict, load_config, to_dict
 
 __all__ = ["TrainState", "make_train", "run", "main", "restore_checkpoint",
            "check_distributed_flags", "init_distributed"]
@@ -133,6 +134,27 @@ def check_resume_config(saved: dict, cfg: TrainConfig, source: str) -> None:
             )
 
 
+def _latest_step(mngr: ocp.CheckpointManager, directory: str) -> int:
+    step = mngr.latest_step()
+    if step is None:
+        raise FileNotFoundError(f"no checkpoints to resume in {directory}")
+    return step
+
+
+def saved_config(run_dir: str) -> dict:
+    """The config (a plain dict) stored with the latest checkpoint under ``run_dir``: what
+    ``train --resume DIR`` continues when no ``--config`` is given."""
+    directory = os.path.join(run_dir, "checkpoints")
+    if not os.path.isdir(directory):
+        raise FileNotFoundError(f"no checkpoints to resume: {directory} does not exist")
+    mngr = _manager(directory)
+    try:
+        step = _latest_step(mngr, directory)
+        return mngr.restore(step, args=ocp.args.Composite(config=ocp.args.JsonRestore()))["config"]
+    finally:
+        mngr.close()
+
+
 def restore_checkpoint(run_dir: str, cfg: TrainConfig, fns: TrainFns) -> TrainState:
     """Latest TrainState under ``run_dir/checkpoints``, placed on ``fns``' mesh.
 
@@ -143,9 +165,7 @@ def restore_checkpoint(run_dir: str, cfg: TrainConfig, fns: TrainFns) -> TrainSt
         raise FileNotFoundError(f"no checkpoints to resume: {directory} does not exist")
     mngr = _manager(directory)
     try:
-        step = mngr.latest_step()
-        if step is None:
-            raise FileNotFoundError(f"no checkpoints to resume in {directory}")
+        step = _latest_step(mngr, directory)
         saved_cfg = mngr.restore(step, args=ocp.args.Composite(config=ocp.args.JsonRestore()))
         check_resume_config(saved_cfg["config"], cfg, f"{directory}/{step}")
         abstract = _checkpointed(fns.abstract_state, cfg)
@@ -319,12 +339,11 @@ def run(
 
     fns = make_train(cfg, env, mesh)
     is_main = jax.process_index() == 0  # process 0 of a jax.distributed run
+    ts = restore_checkpoint(resume, cfg, fns) if resume else fns.init(jax.random.PRNGKey(cfg.seed))
     os.makedirs(run_dir, exist_ok=True)
-    if is_main:
+    if is_main:  # after the restore: a refused resume in place leaves the old config.yaml
         with open(os.path.join(run_dir, "config.yaml"), "w") as f:
             yaml.safe_dump(to_dict(cfg), f, sort_keys=False)
-
-    ts = restore_checkpoint(resume, cfg, fns) if resume else fns.init(jax.random.PRNGKey(cfg.seed))
     update = int(ts.update)
     if update > cfg.num_updates:
         raise ConfigError(f"num_updates: {cfg.num_updates} is below the checkpoint's {update}")
@@ -395,7 +414,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if argv and argv[0] == "train":  # accept being handed the subcommand too
         argv = argv[1:]
     parser = argparse.ArgumentParser(prog="dnpr train", description="Train PPO.")
-    parser.add_argument("--config", default=None, help="YAML config (defaults if omitted)")
+    parser.add_argument("--config", default=None,
+                        help="YAML config (if omitted: with --resume the checkpoint's own "
+                             "config, else the defaults)")
     parser.add_argument("--resume", default=None, help="run directory to continue from")
     parser.add_argument("--run-dir", default=None, help="output directory (default runs/NAME)")
     parser.add_argument("--env", default="reorient", choices=("reorient", "toy"),
@@ -423,9 +444,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(str(e))
 
     try:
-        cfg = load_config(args.config, args.overrides)
-    except ConfigError as e:
-        parser.error(f"{args.config or 'default config'}: {e}")
+        if args.resume and args.config is None:  # continue the checkpoint's own config
+            source = f"config of the checkpoint in {args.resume}"
+            cfg = from_dict(saved_config(args.resume), args.overrides)
+        else:
+            source = args.config or "default config"
+            cfg = load_config(args.config, args.overrides)
+    except (ConfigError, FileNotFoundError) as e:
+        parser.error(f"{source}: {e}")
     if args.env == "toy":
         from dnpr.envs.toy import PointMass
 

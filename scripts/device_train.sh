@@ -7,6 +7,8 @@
 # previous call's $OUT/gpu_run.tgz there and name both .whl and .device_in in the run's carry;
 # on a still-warm machine runs/gpu is still there (ignored outputs stay) and is used as it is.
 # --from-shipped continues the train state committed in checkpoints/reorient/train_state.
+# Both continue the checkpoint's own config (not configs/gpu.yaml): the overrides given
+# need only name the fields that change, and a field outside train.RESUMABLE_FIELDS is refused.
 # RUN=name (environment) uses runs/name and $OUT/name_run.tgz instead of gpu: two chunks of
 # different settings in one call. While it trains, the run directory is also tarred into
 # $OUT/name_run.tgz every SNAPSHOT_S seconds (default 60; the last complete snapshot
@@ -47,7 +49,10 @@ snapshot() {  # complete archives only: write aside ($1), then rename over the l
 }
 ( while sleep "${SNAPSHOT_S:-60}"; do snapshot "$OUT/${run}_run.part"; done ) &
 saver=$!
-timeout -k 60 -s INT "$secs" python3 -m dnpr train --config configs/gpu.yaml \
+# a fresh run starts from configs/gpu.yaml; a resumed one from its checkpoint's own config
+# (overrides then name only what changes: train.RESUMABLE_FIELDS)
+config=(--config configs/gpu.yaml); [ ${#resume[@]} -gt 0 ] && config=()
+timeout -k 60 -s INT "$secs" python3 -m dnpr train "${config[@]}" \
   --run-dir runs/$run "${resume[@]}" --no-progress "$@" 2>&1 | grep -v warp | tail -40 \
   > "$OUT/${run}_log.txt"
 pkill -P $saver 2>/dev/null; kill $saver 2>/dev/null; wait $saver 2>/dev/null

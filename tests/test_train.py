@@ -11,6 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import yaml
 
 from dnpr.agents.policy import load_policy
 from dnpr.config import ConfigError, from_dict, to_dict, validate
@@ -161,6 +162,19 @@ def test_cli(resumed_runs, capsys):
     with pytest.raises(ConfigError, match="ppo.horizon"):
         main(["train", "--env", "toy", "--resume", str(root / "first"), "--no-progress",
               "num_updates=4", *TINY_ARGS, "ppo.horizon=4"])
+    # the refused resume in place left the run's config.yaml as it was
+    assert yaml.safe_load((root / "first" / "config.yaml").read_text())["ppo"]["horizon"] == 8
+    # Without --config a resume continues the checkpoint's own config: no need to repeat
+    # every override the run was started with (only the fields that change).
+    assert main(["train", "--env", "toy", "--resume", str(root / "first"), "--no-progress",
+                 "num_updates=2", "ppo.entropy_coef=0.01"]) == 0
+    assert "done: 2 updates" in capsys.readouterr().out
+    with pytest.raises(ConfigError, match="ppo.horizon"):
+        main(["train", "--env", "toy", "--resume", str(root / "first"), "--no-progress",
+              "num_updates=2", "ppo.horizon=4"])
+    with pytest.raises(SystemExit):
+        main(["train", "--env", "toy", "--resume", str(root / "nowhere"), "--no-progress"])
+    assert "no checkpoints to resume" in capsys.readouterr().err
 
 
 def test_bad_sizes_raise():

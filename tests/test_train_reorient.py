@@ -54,14 +54,21 @@ def test_smoke_training_on_the_real_env(env, tmp_path):
 
 def test_shipped_gpu_checkpoint_restores_on_cpu(tmp_path):
     """The train state committed beside the shipped policy (written on a GPU, without env
-    states) restores here with its config, so a later GPU run can continue it."""
+    states) restores here with its config, so a later GPU run can continue it: as
+    ``scripts/device_train.sh --from-shipped`` does, from the checkpoint's own config with
+    only resumable fields overridden (the curriculum and entropy bonus of the next call)."""
+    from dnpr.config import from_dict, to_dict
     from dnpr.envs import make
     from dnpr.planning.api import SHIPPED_POLICY
-    from dnpr.train import make_train, restore_checkpoint
+    from dnpr.train import make_train, restore_checkpoint, saved_config
 
-    cfg = load_config(os.path.join(SHIPPED_POLICY, "config.yaml"))
     os.symlink(os.path.abspath(os.path.join(SHIPPED_POLICY, "train_state")),
                tmp_path / "checkpoints")
+    saved = saved_config(str(tmp_path))
+    assert to_dict(from_dict(saved)) == to_dict(load_config(os.path.join(SHIPPED_POLICY,
+                                                                         "config.yaml")))
+    cfg = from_dict(saved, ["reg_scale_min=0.25", "ppo.entropy_coef=0.005",
+                            "env.randomization.target_weights=[2,2,2,2,1,1]"])
     fns = make_train(cfg, make(cfg.env))
     ts = restore_checkpoint(str(tmp_path), cfg, fns)
     policy, _ = load_policy(SHIPPED_POLICY)
