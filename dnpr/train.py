@@ -134,23 +134,29 @@ def check_resume_config(saved: dict, cfg: TrainConfig, source: str) -> None:
             )
 
 
-def _latest_step(mngr: ocp.CheckpointManager, directory: str) -> int:
+def _open_latest(run_dir: str) -> tuple[ocp.CheckpointManager, int, str]:
+    """(manager, latest step, directory) of ``run_dir/checkpoints``; the caller closes it."""
+    directory = os.path.join(run_dir, "checkpoints")
+    if not os.path.isdir(directory):
+        raise FileNotFoundError(f"no checkpoints to resume: {directory} does not exist")
+    mngr = _manager(directory)
     step = mngr.latest_step()
     if step is None:
+        mngr.close()
         raise FileNotFoundError(f"no checkpoints to resume in {directory}")
-    return step
+    return mngr, step, directory
+
+
+def _restore_config(mngr: ocp.CheckpointManager, step: int) -> dict:
+    return mngr.restore(step, args=ocp.args.Composite(config=ocp.args.JsonRestore()))["config"]
 
 
 def saved_config(run_dir: str) -> dict:
     """The config (a plain dict) stored with the latest checkpoint under ``run_dir``: what
     ``train --resume DIR`` continues when no ``--config`` is given."""
-    directory = os.path.join(run_dir, "checkpoints")
-    if not os.path.isdir(directory):
-        raise FileNotFoundError(f"no checkpoints to resume: {directory} does not exist")
-    mngr = _manager(directory)
+    mngr, step, _ = _open_latest(run_dir)
     try:
-        step = _latest_step(mngr, directory)
-        return mngr.restore(step, args=ocp.args.Composite(config=ocp.args.JsonRestore()))["config"]
+        return _restore_config(mngr, step)
     finally:
         mngr.close()
 
@@ -160,14 +166,9 @@ def restore_checkpoint(run_dir: str, cfg: TrainConfig, fns: TrainFns) -> TrainSt
 
     The restore target is the abstract state of *this* process's devices/shardings, so a
     checkpoint written on a GPU host restores on a CPU (and vice versa)."""
-    directory = os.path.join(run_dir, "checkpoints")
-    if not os.path.isdir(directory):
-        raise FileNotFoundError(f"no checkpoints to resume: {directory} does not exist")
-    mngr = _manager(directory)
+    mngr, step, directory = _open_latest(run_dir)
     try:
-        step = _latest_step(mngr, directory)
-        saved_cfg = mngr.restore(step, args=ocp.args.Composite(config=ocp.args.JsonRestore()))
-        check_resume_config(saved_cfg["config"], cfg, f"{directory}/{step}")
+        check_resume_config(_restore_config(mngr, step), cfg, f"{directory}/{step}")
         abstract = _checkpointed(fns.abstract_state, cfg)
         target = _abstract_saveable(abstract)
         restored = mngr.restore(
