@@ -139,6 +139,9 @@ class PPOConfig:
     """Hidden activation: 'elu', 'gelu', 'relu', 'tanh' or 'silu'."""
     init_log_std: float = 0.0
     """Initial state-independent log standard deviation of the actions."""
+    min_log_std: float | None = None
+    """Floor of that log standard deviation (None: none, the paper). Resumable: a run
+    whose std collapsed can be continued with its exploration held at exp(min_log_std)."""
     noise_rho: float = 0.0
     """Step-to-step correlation of the exploration noise, in [0, 1): AR(1) noise
     eps_t = rho eps_{t-1} + sqrt(1 - rho^2) xi_t (0: i.i.d., plain PPO; 0.9: ~10 steps)."""
@@ -320,6 +323,10 @@ def validate(cfg: TrainConfig, num_devices: int = 1) -> TrainConfig:
         )
     if cfg.ppo.lr_schedule not in ("adaptive", "fixed", "linear"):
         raise ConfigError(f"ppo.lr_schedule: unknown schedule '{cfg.ppo.lr_schedule}'")
+    m = cfg.ppo.min_log_std
+    if m is not None and (isinstance(m, bool) or not isinstance(m, (int, float))
+                          or not math.isfinite(m)):
+        raise ConfigError(f"ppo.min_log_std: {m!r} is not a finite number or null")
     if not 0.0 <= cfg.ppo.noise_rho < 1.0:
         raise ConfigError(f"ppo.noise_rho: {cfg.ppo.noise_rho} is not within [0, 1)")
     if not 0.0 <= cfg.reg_scale_min <= 1.0:

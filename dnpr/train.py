@@ -44,7 +44,8 @@ __all__ = ["TrainState", "make_train", "run", "main", "restore_checkpoint",
 # (the entropy bonus, correlated noise: a run whose action std collapsed can be continued with
 # them; target weights: a run that solved some directions can train the others more often)
 RESUMABLE_FIELDS = ("num_updates", "updates_per_chunk", "checkpoint_every", "name", "reg_scale_min",
-                    "ppo.entropy_coef", "ppo.noise_rho", "env.randomization.target_weights")
+                    "ppo.entropy_coef", "ppo.noise_rho", "ppo.min_log_std",
+                    "env.randomization.target_weights")
 """Config fields a resumed run may change; any other difference is refused."""
 
 

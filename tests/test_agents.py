@@ -252,6 +252,31 @@ def test_network_shapes():
         make_networks(dataclasses.replace(cfg, activation="nope"), {"actor": 1, "critic": 1}, 1)
 
 
+def test_log_std_floor_holds_in_training_and_in_the_export(tmp_path):
+    """ppo.min_log_std floors the std the loss and the exported policy see; the collapsed
+    parameter itself is kept (and the mean action does not depend on the floor)."""
+    cfg = TrainConfig(ppo=PPOConfig(actor_hidden=(8,), critic_hidden=(8,), init_log_std=-3.5,
+                                    min_log_std=-2.3))
+    nets = make_networks(cfg.ppo, {"actor": 29, "critic": 59}, 6)
+    params = nets.init(jax.random.PRNGKey(0))
+    np.testing.assert_allclose(params.actor["params"]["log_std"], -3.5)
+    _, log_std = nets.apply_actor(params.actor, jnp.ones((3, 29)))
+    np.testing.assert_allclose(log_std, -2.3, rtol=1e-6)
+    # the floor passes no gradient to a parameter below it
+    def ent(p):
+        return jnp.sum(nets.apply_actor(p, jnp.ones(29))[1])
+    np.testing.assert_allclose(jax.grad(ent)(params.actor)["params"]["log_std"], 0.0)
+    policy = make_policy(cfg.ppo, 6, params.actor, norm.init(29))
+    save_policy(str(tmp_path / "p"), policy, cfg)
+    loaded, _ = load_policy(str(tmp_path / "p"))
+    np.testing.assert_allclose(loaded.distribution(jnp.ones(29))[1], -2.3, rtol=1e-6)
+    unfloored = make_policy(dataclasses.replace(cfg.ppo, min_log_std=None), 6, params.actor,
+                            norm.init(29))
+    np.testing.assert_allclose(unfloored.distribution(jnp.ones(29))[1], -3.5)
+    np.testing.assert_allclose(loaded.mean_action(jnp.ones(29)),
+                               unfloored.mean_action(jnp.ones(29)))
+
+
 # ----------------------------------------------------------------------------- policy
 @pytest.fixture(scope="module")
 def policy_and_cfg():

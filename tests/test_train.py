@@ -126,6 +126,8 @@ def test_resume_accepts_a_field_added_later_at_its_default():
     # a curriculum over targets (no saved array depends on it)
     curriculum = {"randomization": {"target_weights": [2, 2, 2, 2, 1, 1]}}
     check_resume_config(saved, tiny_cfg(env=curriculum), "old")
+    # a floor under the action std (the parameter is unchanged; only its use is floored)
+    check_resume_config(saved, tiny_cfg(ppo={**TINY["ppo"], "min_log_std": -2.3}), "old")
 
 
 def test_resume_with_correlated_noise_matches_straight_run(tmp_path):
@@ -188,6 +190,9 @@ def test_bad_sizes_raise():
         tiny_cfg(num_updates=2, env={"action_delta": 2.0})
     with pytest.raises(ConfigError, match=r"ppo.noise_rho: 1.0 is not within \[0, 1\)"):
         tiny_cfg(num_updates=2, ppo={**TINY["ppo"], "noise_rho": 1.0})
+    for bad in ("abc", float("inf"), True):
+        with pytest.raises(ConfigError, match="ppo.min_log_std"):
+            tiny_cfg(num_updates=2, ppo={**TINY["ppo"], "min_log_std": bad})
 
 
 _TWO_DEVICES = textwrap.dedent("""

@@ -58,6 +58,7 @@ class Actor(nn.Module):
     activation: str
     action_size: int
     init_log_std: float = 0.0
+    min_log_std: float | None = None
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -66,6 +67,8 @@ class Actor(nn.Module):
         log_std = self.param(
             "log_std", nn.initializers.constant(self.init_log_std), (self.action_size,)
         )
+        if self.min_log_std is not None:  # a floor, not a reset: the parameter is kept
+            log_std = jnp.maximum(log_std, self.min_log_std)
         return mean, jnp.broadcast_to(log_std, mean.shape)
 
 
@@ -113,9 +116,8 @@ class Networks(NamedTuple):
 
 
 def make_actor(ppo_cfg, action_size: int) -> Actor:
-    return Actor(
-        tuple(ppo_cfg.actor_hidden), ppo_cfg.activation, int(action_size), ppo_cfg.init_log_std
-    )
+    return Actor(tuple(ppo_cfg.actor_hidden), ppo_cfg.activation, int(action_size),
+                 ppo_cfg.init_log_std, ppo_cfg.min_log_std)
 
 
 def make_networks(ppo_cfg, obs_size: dict[str, int], action_size: int) -> Networks:

@@ -45,10 +45,12 @@ class Policy:
     action_size: int = struct.field(pytree_node=False)
     hidden: tuple[int, ...] = struct.field(pytree_node=False)
     activation: str = struct.field(pytree_node=False)
+    min_log_std: float | None = struct.field(pytree_node=False, default=None)
 
     @property
     def module(self) -> Actor:
-        return Actor(self.hidden, self.activation, self.action_size)
+        return Actor(self.hidden, self.activation, self.action_size,
+                     min_log_std=self.min_log_std)
 
     def distribution(self, obs_actor: jax.Array) -> tuple[jax.Array, jax.Array]:
         """Raw actor obs [..., O] -> (mean, log_std) [..., A] of the Gaussian."""
@@ -78,6 +80,7 @@ def make_policy(ppo_cfg, action_size: int, actor_params, obs_stats) -> Policy:
         action_size=int(action_size),
         hidden=tuple(int(h) for h in ppo_cfg.actor_hidden),
         activation=str(ppo_cfg.activation),
+        min_log_std=ppo_cfg.min_log_std,
     )
 
 
