@@ -37,12 +37,13 @@ from dnpr.agents.policy import save_policy
 from dnpr.agents.ppo import TrainFns, TrainState, make_train
 from dnpr.config import ConfigError, TrainConfig, from_dict, load_config, to_dict
 
-__all__ = ["TrainState", "make_train", "run", "main", "restore_checkpoint",
+__all__ = ["TrainState", "make_train", "run", "main", "restore_checkpoint", "saved_config",
            "check_distributed_flags", "init_distributed"]
 
 # loss, exploration, curriculum and logging settings that change no array of the saved state
-# (the entropy bonus, correlated noise: a run whose action std collapsed can be continued with
-# them; target weights: a run that solved some directions can train the others more often)
+# (the entropy bonus, correlated noise, a std floor: a run whose action std collapsed can be
+# continued with them; target weights: a run that solved some directions can train the
+# others more often)
 RESUMABLE_FIELDS = ("num_updates", "updates_per_chunk", "checkpoint_every", "name", "reg_scale_min",
                     "ppo.entropy_coef", "ppo.noise_rho", "ppo.min_log_std",
                     "env.randomization.target_weights")
