@@ -27,7 +27,7 @@ from dnpr.planning.api import SHIPPED_POLICY
 
 
 def first_episodes(env, policy, log_floor, key, steps):
-    """log_floor [N]: each env's log-std floor (-inf: the policy's own std)."""
+    """log_floor [N]: each env's log-std floor (-inf: no noise, the mean action)."""
     n = log_floor.shape[0]
     k0, k1 = jax.random.split(key)
     s = env.reset_batch(k0, n)
