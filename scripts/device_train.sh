@@ -61,6 +61,8 @@ tail -5 "$OUT/${run}_log.txt"
 RUN=$run python3 - <<'PY' | tee "$OUT/${run}_train_tail.txt"
 import csv, os
 rows = list(csv.DictReader(open(f"runs/{os.environ['RUN']}/metrics.csv")))
+if not rows:  # stopped inside its first update (compile included): nothing to tabulate
+    raise SystemExit("no update finished in this chunk; metrics.csv has no rows")
 keys = ["update", "env_steps", "wall_time", "episode_success", "env/is_success", "env/rot", "episode_length", "env/ori_similarity",
         "env/distance", "env/dropped", "env/out_of_range", "reward", "approx_kl", "lr",
         "explained_variance", "terminated_rate"]
