@@ -3,7 +3,8 @@
 #   scripts/device_compare.sh SECONDS [--resume]
 #   a: the shipped run continued (--from-shipped), with the entropy bonus and a curriculum
 #      that gives pitch and roll 20% of the episodes each (10% per yaw);
-#   f: a fresh run with the same two (session 5's run a: std floor 0.25, sigma 0.1);
+#   f: a fresh run with the same two (else session 5's run a: regularization-scale floor
+#      0.25, initial action std 0.1);
 #   e: f with AR(1) exploration noise (ppo.noise_rho=0.9).
 # --resume continues all three: in place on a still-warm machine, else from the tarballs
 # of the last call copied into .device_in/ (carry .whl and .device_in).
