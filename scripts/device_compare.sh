@@ -17,15 +17,16 @@ secs=$1; mode=${2:-}
 set -f  # the overrides' brackets are not globs
 C="reg_scale_min=0.25 ppo.entropy_coef=0.005 env.randomization.target_weights=[2,2,2,2,1,1]"
 F="$C ppo.init_log_std=-2.3"
-if [ "$mode" = --resume ]; then a=(--resume); f=(--resume); else a=(--from-shipped); f=(); fi
+start=(--from-shipped); fresh=()  # where a and f/e begin; --resume: all from their own
+[ "$mode" = --resume ] && start=(--resume) && fresh=(--resume)
 export XLA_PYTHON_CLIENT_MEM_FRACTION=${XLA_PYTHON_CLIENT_MEM_FRACTION:-0.3}
-RUN=a bash scripts/device_train.sh "$secs" "${a[@]}" $C > /tmp/a.txt 2>&1 &
-RUN=f bash scripts/device_train.sh "$secs" "${f[@]}" $F > /tmp/f.txt 2>&1 &
-RUN=e bash scripts/device_train.sh "$secs" "${f[@]}" $F ppo.noise_rho=0.9 > /tmp/e.txt 2>&1 &
+RUN=a bash scripts/device_train.sh "$secs" "${start[@]}" $C > /tmp/a.txt 2>&1 &
+RUN=f bash scripts/device_train.sh "$secs" "${fresh[@]}" $F > /tmp/f.txt 2>&1 &
+RUN=e bash scripts/device_train.sh "$secs" "${fresh[@]}" $F ppo.noise_rho=0.9 > /tmp/e.txt 2>&1 &
 wait
 set +f
 for r in a f e; do
-  echo "== $r"; cat "$OUT/${r}_log.txt" "$OUT/${r}_train_tail.txt" /dev/null 2>/dev/null
+  echo "== $r"; cat "$OUT/${r}_log.txt" "$OUT/${r}_train_tail.txt" 2>/dev/null
 done > "$OUT/logs.txt"
 rm -f "$OUT"/*_log.txt "$OUT"/*_train_tail.txt
 ls -la "$OUT"
