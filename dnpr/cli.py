@@ -1,4 +1,4 @@
-"""Command line: ``python -m dnpr plan|replay|eval|train|plot-curves|demo ...``."""
+"""Command line: ``python -m dnpr plan|replay|eval|train|plot-curves|ship|demo ...``."""
 
 from __future__ import annotations
 
@@ -153,6 +153,12 @@ def train(argv):
     train_mod.main(argv)
 
 
+def ship(argv):
+    from dnpr import ship as ship_mod
+
+    ship_mod.main(argv)
+
+
 def sysid(argv):
     """System identification: gains from a tracking log, box friction from a slide."""
     from dnpr.sysid.cli import main as sysid_main
@@ -161,7 +167,7 @@ def sysid(argv):
 
 
 COMMANDS = {"plan": plan, "replay": replay, "demo": demo, "train": train, "eval": evaluate,
-            "sweep": sweep, "plot-curves": plot_curves, "sysid": sysid}
+            "sweep": sweep, "plot-curves": plot_curves, "sysid": sysid, "ship": ship}
 
 
 def main(argv=None):

@@ -149,6 +149,13 @@ def _open_latest(run_dir: str) -> tuple[ocp.CheckpointManager, int, str]:
     return mngr, step, directory
 
 
+def latest_checkpoint(run_dir: str) -> tuple[int, str]:
+    """(update, directory) of the latest checkpoint under ``run_dir/checkpoints``."""
+    mngr, step, directory = _open_latest(run_dir)
+    mngr.close()
+    return step, os.path.join(directory, str(step))
+
+
 def _restore_config(mngr: ocp.CheckpointManager, step: int) -> dict:
     return mngr.restore(step, args=ocp.args.Composite(config=ocp.args.JsonRestore()))["config"]
 

@@ -2,38 +2,53 @@
 (mean actions, the planner's own q, qd) and execute each plan open loop in MJX.
 
 The objects come from ``sample_params`` with PRNGKey(2026), a seed training never uses.
-The shipped policy is interim: it solves the two yaw directions (deployment-mode CPU
-evaluation, checkpoints/reorient/eval_cpu_n60_seed12345.json: 100% and 92%) and none of
-the pitch/roll ones yet, so the objects get yaw targets here; the test covers all six
-directions once a policy meets issue 4's bar.
+Their targets cycle through the directions the shipped evaluation JSON (``eval_*.json``
+beside the policy, written by ``python -m dnpr eval`` for these very arrays) counts as
+solved, at least 60% deployment-mode success: the interim policy's two yaw directions now,
+all six once a policy meets issue 4's bar and ``python -m dnpr ship`` puts it there.
 """
+
+import math
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from dnpr import targets
+from dnpr import ship, targets
+from dnpr.agents.policy import fingerprint
 from dnpr.envs import sample_params
-from dnpr.planning.api import load_policy, resolve_policy
+from dnpr.planning.api import SHIPPED_POLICY, load_policy, resolve_policy
 from dnpr.planning.simulate import compiled_plan_and_simulate
 
 N = 8
-SOLVED = ("yaw-90", "yaw+90")
+
+
+def test_shipped_evaluation_is_of_the_shipped_arrays():
+    result = ship.shipped_eval(SHIPPED_POLICY)
+    policy, _ = load_policy()
+    assert result["policy"]["fingerprint"] == fingerprint(policy), result["path"]
+    assert ship.solved_targets(result), f"{result['path']}: no direction reaches 60%"
 
 
 def test_shipped_policy_reorients_most_boxes_in_deployment_mode():
     policy, cfg = load_policy()
     _, env = resolve_policy((policy, cfg))
+    result = ship.shipped_eval(SHIPPED_POLICY)
+    solved = ship.solved_targets(result)
     params = jax.vmap(lambda k: sample_params(k, env.cfg))(
         jax.random.split(jax.random.PRNGKey(2026), N))
-    solved = jnp.asarray([targets.TARGETS[n] for n in SOLVED], jnp.int32)
-    params = params.replace(target=jnp.tile(solved, N // len(SOLVED)))
+    ids = [targets.TARGETS[solved[i % len(solved)]] for i in range(N)]
+    params = params.replace(target=jnp.asarray(ids, jnp.int32))
     out = jax.device_get(compiled_plan_and_simulate(env)(policy, params, params))
     ori, dist = np.asarray(out.ori_error), np.asarray(out.distance)
     assert np.all(np.isfinite(ori) & np.isfinite(dist)), "a simulation diverged"
     succ = np.asarray(out.success)
-    names = [targets.TARGET_LIST[int(i)].name for i in np.asarray(params.target)]
+    names = [targets.TARGET_LIST[i].name for i in ids]
     report = ", ".join(f"{n}: {'ok' if s else 'fail'} ({np.degrees(o):.0f} deg, {d:.3f} m)"
                        for n, s, o, d in zip(names, succ, ori, dist))
     print(report)
-    assert succ.sum() >= 6, f"{succ.sum()} of {N} succeeded ({report})"
+    # what the evaluation's success rates predict for these 8, less two (the binomial
+    # spread of 8 runs at 85% is one): 6 of 8 for the interim policy's yaw rates
+    expected = sum(result["mean"]["per_target"][n]["success"] for n in names)
+    need = math.ceil(expected - 2)
+    assert succ.sum() >= need, f"{succ.sum()} of {N} succeeded, {need} needed ({report})"

@@ -2,14 +2,18 @@
 arrays included) that restores and resumes, and a policy export that loads."""
 
 import csv
+import json
 import math
 import os
 
 import jax
 import numpy as np
+import pytest
 
-from dnpr.agents.policy import load_policy
+from dnpr import plots, ship, targets
+from dnpr.agents.policy import fingerprint, load_policy
 from dnpr.config import load_config
+from dnpr.planning.evaluate import summarize
 from dnpr.train import run
 
 SMOKE = os.path.join(os.path.dirname(__file__), "..", "configs", "smoke.yaml")
@@ -33,8 +37,6 @@ def test_smoke_training_on_the_real_env(env, tmp_path):
         for k in ("loss", "reward", "approx_kl", "env/ori", "env/distance", "reg_scale"):
             assert math.isfinite(float(r[k])), (k, r[k])
     # per-target episode success and length: a fraction / a length, NaN where none ended
-    from dnpr import plots, targets
-
     for name in targets.TARGETS:
         for r in rows:
             s, n = float(r[f"success/{name}"]), float(r[f"length/{name}"])
@@ -50,6 +52,36 @@ def test_smoke_training_on_the_real_env(env, tmp_path):
     a = policy.mean_action(np.zeros(29, np.float32))
     assert a.shape == (6,) and np.all(np.isfinite(a))
     assert np.all(np.isfinite(jax.tree.leaves(out["train_state"].params)[0]))
+    _ship_the_smoke_run(run_dir, policy, tmp_path / "shipped")
+
+
+def _ship_the_smoke_run(run_dir, policy, dest):
+    """``dnpr ship`` refuses an evaluation of other arrays, then ships the run whole. The
+    evaluation JSON is written here (its outcomes made up: evaluating is tested elsewhere)
+    with the smoke policy's fingerprint, as ``dnpr eval --json`` writes it."""
+    ok = np.array([1, 1, 0, 0, 1, 1], bool)  # per target index 0..5
+    z = np.zeros(6)
+    res = {"n": 6, "seed": 7, "mode": "mean", **summarize(np.arange(6), ok, ~ok, z, z, z)}
+    about = {"checkpoint": run_dir, "fingerprint": fingerprint(policy), "device": "cpu"}
+    good, bad = dest.parent / "eval.json", dest.parent / "eval_other.json"
+    good.write_text(json.dumps({"policy": about, "mean": res, "sampled": res}))
+    bad.write_text(json.dumps({"policy": {**about, "fingerprint": "0" * 16}, "mean": res}))
+    with pytest.raises(ValueError, match="evaluated arrays 0000"):
+        ship.ship(run_dir, str(bad), str(dest))
+    assert not dest.exists()
+    ship.ship(run_dir, str(good), str(dest))
+    assert sorted(os.listdir(dest)) == ["arrays.npz", "config.yaml", "curves.png",
+                                        "eval_cpu_n6_seed7.json", "metrics.csv", "policy.json",
+                                        "train_state"]
+    assert os.listdir(dest / "train_state") == ["4"]
+    shipped, cfg = load_policy(str(dest))
+    assert fingerprint(shipped) == fingerprint(policy) and cfg.num_envs == 4
+    assert load_config(str(dest / "config.yaml")) == cfg
+    result = ship.shipped_eval(str(dest))
+    assert result["policy"]["fingerprint"] == fingerprint(policy)
+    assert ship.solved_targets(result) == [t.name for t, s in zip(targets.TARGET_LIST, ok) if s]
+    ship.ship(run_dir, str(good), str(dest))  # again: the old one is replaced, not merged
+    assert len(os.listdir(dest)) == 7 and not os.path.exists(f"{dest}.replaced")
 
 
 def test_shipped_gpu_checkpoint_restores_on_cpu(tmp_path):
@@ -72,6 +104,9 @@ def test_shipped_gpu_checkpoint_restores_on_cpu(tmp_path):
     fns = make_train(cfg, make(cfg.env))
     ts = restore_checkpoint(str(tmp_path), cfg, fns)
     policy, _ = load_policy(SHIPPED_POLICY)
-    assert int(ts.update) == 140
+    (step,) = os.listdir(os.path.join(SHIPPED_POLICY, "train_state"))
+    with open(os.path.join(SHIPPED_POLICY, "metrics.csv")) as f:
+        last = list(csv.DictReader(f))[-1]
+    assert int(ts.update) == int(step) == int(last["update"])
     np.testing.assert_allclose(jax.tree.leaves(ts.params.actor)[0],
                                jax.tree.leaves(policy.actor_params)[0], rtol=1e-6)

@@ -12,6 +12,7 @@ sharding assumptions, and every failure names the file at fault.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import tempfile
@@ -90,6 +91,18 @@ def _flat_arrays(policy: Policy) -> dict[str, np.ndarray]:
     for name in ("mean", "var", "count"):
         out[f"obs_stats/{name}"] = np.asarray(jax.device_get(getattr(policy.obs_stats, name)))
     return out
+
+
+def fingerprint(policy: Policy) -> str:
+    """A short hash of the policy's arrays (names, shapes, dtypes and values): what ties an
+    evaluation's JSON to the arrays it evaluated. The same for a policy and its reloaded
+    export, whichever machine wrote it."""
+    h = hashlib.sha256()
+    for name, a in sorted(_flat_arrays(policy).items()):
+        a = np.ascontiguousarray(a)
+        h.update(f"{name}:{a.shape}:{a.dtype};".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()[:16]
 
 
 def save_policy(path: str, policy: Policy, cfg: TrainConfig) -> str:

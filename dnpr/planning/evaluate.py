@@ -106,6 +106,12 @@ def main(argv=None):
     print(f"diverged simulations (counted as failures): {res[0]['diverged']} mean, "
           f"{res[1]['diverged']} sampled")
     if args.json:
+        from dnpr.agents.policy import fingerprint
+
+        # which arrays were evaluated, on what: scripts/ship_policy.py and the shipped-policy
+        # test check the fingerprint against the arrays shipped beside this file
+        about = {"checkpoint": args.checkpoint or "shipped", "fingerprint": fingerprint(policy),
+                 "device": jax.devices()[0].device_kind}
         with open(args.json, "w") as f:
-            json.dump({"mean": res[0], "sampled": res[1]}, f, indent=1)
+            json.dump({"policy": about, "mean": res[0], "sampled": res[1]}, f, indent=1)
     return res

@@ -1,0 +1,125 @@
+"""Ship a trained run as the policy ``dnpr.plan`` uses by default (``checkpoints/reorient``).
+
+    python -m dnpr ship RUN_DIR --eval EVAL.json [--dest checkpoints/reorient]
+
+RUN_DIR is a training run directory (``policy/``, ``checkpoints/``, ``metrics.csv``) and
+EVAL.json what ``python -m dnpr eval --checkpoint RUN_DIR/policy --json EVAL.json`` wrote
+for it (issue 4: ``--n 4096`` on the GPU). Before anything is written it checks that the
+evaluation is of this run's arrays (their fingerprint), that the latest checkpoint is the
+update the policy was exported at, and that its config is the policy's. The destination
+then holds, replaced as a whole (a half-shipped directory is never left behind):
+policy.json, arrays.npz, config.yaml, metrics.csv, curves.png (Fig. 3), the evaluation as
+``eval_<cpu|gpu>_n<N>_seed<S>.json`` and the orbax train state of the latest update under
+``train_state/<update>`` (what ``scripts/device_train.sh --from-shipped`` continues).
+``tests/test_shipped_policy.py`` and ``tests/test_train_reorient.py`` read what they check
+from these files, so shipping needs no test edits; the README's account of the shipped
+policy and BUILD_NOTES.md are the shipper's to update.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import glob
+import json
+import os
+import shutil
+
+import yaml
+
+BAR_MEAN, BAR_MIN = 0.85, 0.60
+"""Issue 4's bar: deployment-mode success averaged over the six directions, and the least
+any one direction may have."""
+
+
+def eval_file_name(result: dict) -> str:
+    """The name an evaluation is shipped under, from what it records."""
+    dev = "cpu" if "cpu" in result["policy"]["device"].lower() else "gpu"
+    return f"eval_{dev}_n{result['mean']['n']}_seed{result['mean']['seed']}.json"
+
+
+def shipped_eval(dest: str) -> dict:
+    """The one evaluation JSON shipped in ``dest`` (its dict, path under ``"path"``)."""
+    files = sorted(glob.glob(os.path.join(dest, "eval_*.json")))
+    if len(files) != 1:
+        raise FileNotFoundError(f"{dest}: expected one eval_*.json, found {len(files)}")
+    with open(files[0]) as f:
+        result = json.load(f)
+    return {**result, "path": files[0]}
+
+
+def solved_targets(result: dict, bar: float = BAR_MIN) -> list[str]:
+    """Directions whose mean-action deployment success in ``result`` is at least ``bar``."""
+    return [n for n, v in result["mean"]["per_target"].items() if v["success"] >= bar]
+
+
+def ship(run_dir: str, eval_json: str, dest: str) -> dict:
+    """Check the run against its evaluation, then replace ``dest`` with it -> the evaluation."""
+    from dnpr.agents.policy import fingerprint, load_policy
+    from dnpr.config import from_dict, to_dict
+    from dnpr.plots import plot_curves
+    from dnpr.train import latest_checkpoint, saved_config
+
+    policy, cfg = load_policy(os.path.join(run_dir, "policy"))
+    with open(eval_json) as f:
+        result = json.load(f)
+    about = result.get("policy")
+    if not isinstance(about, dict) or "fingerprint" not in about:
+        raise ValueError(f"{eval_json}: no policy fingerprint (written by an older dnpr eval?)")
+    if about["fingerprint"] != fingerprint(policy):
+        raise ValueError(f"{eval_json} evaluated arrays {about['fingerprint']}, but "
+                         f"{run_dir}/policy holds {fingerprint(policy)}: evaluate this run")
+    step, ckpt = latest_checkpoint(run_dir)
+    metrics = os.path.join(run_dir, "metrics.csv")
+    with open(metrics) as f:
+        rows = list(csv.DictReader(f))
+    last = int(rows[-1]["update"]) if rows else None
+    if last != step:
+        raise ValueError(f"{metrics} ends at update {last}, the latest checkpoint is {step}")
+    if to_dict(from_dict(saved_config(run_dir))) != to_dict(cfg):
+        raise ValueError(f"{ckpt}: its config differs from {run_dir}/policy's")
+
+    dest = os.path.abspath(dest)
+    stage, old = dest + ".shipping", dest + ".replaced"
+    for d in (stage, old):
+        shutil.rmtree(d, ignore_errors=True)
+    os.makedirs(stage)
+    for name in ("policy.json", "arrays.npz"):
+        shutil.copy2(os.path.join(run_dir, "policy", name), stage)
+    with open(os.path.join(stage, "config.yaml"), "w") as f:
+        yaml.safe_dump(to_dict(cfg), f, sort_keys=False)
+    shutil.copy2(metrics, stage)
+    plot_curves(stage, os.path.join(stage, "curves.png"))
+    shutil.copytree(ckpt, os.path.join(stage, "train_state", str(step)))
+    with open(os.path.join(stage, eval_file_name(result)), "w") as f:
+        json.dump(result, f, indent=1)
+    if os.path.exists(dest):
+        os.replace(dest, old)
+    os.replace(stage, dest)
+    shutil.rmtree(old, ignore_errors=True)
+    return result
+
+
+def report(result: dict) -> str:
+    per = {n: v["success"] for n, v in result["mean"]["per_target"].items()}
+    mean = result["mean"]["success_mean_over_targets"]
+    ok = mean >= BAR_MEAN and min(per.values()) >= BAR_MIN
+    lines = [f"{n:>10} {s:6.3f}" for n, s in per.items()]
+    lines.append(f"{'average':>10} {mean:6.3f}  (issue 4's bar: >= {BAR_MEAN} on average, none "
+                 f"< {BAR_MIN}: {'met' if ok else 'NOT met'})")
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    from dnpr.planning.api import SHIPPED_POLICY
+
+    ap = argparse.ArgumentParser(prog="dnpr ship", description=__doc__.split("\n\n")[0])
+    ap.add_argument("run_dir", help="training run directory (policy/, checkpoints/, metrics.csv)")
+    ap.add_argument("--eval", required=True, help="dnpr eval --json output for RUN_DIR/policy")
+    ap.add_argument("--dest", default=SHIPPED_POLICY)
+    args = ap.parse_args(argv)
+    result = ship(args.run_dir, args.eval, args.dest)
+    print(f"shipped {args.run_dir} -> {args.dest} (evaluated on {result['policy']['device']}, "
+          f"n {result['mean']['n']}):\n{report(result)}\n"
+          "left to the shipper: the README's account of the shipped policy, BUILD_NOTES.md, "
+          "and `python -m pytest tests/test_shipped_policy.py tests/test_train_reorient.py`")
