@@ -12,6 +12,7 @@ from dnpr.planning import (  # noqa: F401
     ObjectModel,
     Outcome,
     Plan,
+    UnsolvedTargetWarning,
     load_policy,
     plan,
     simulate,

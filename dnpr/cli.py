@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import warnings
 
 
 def demo(argv):
@@ -69,6 +70,8 @@ def plan(argv):
 
     import dnpr
 
+    # the planner's warnings (extrapolation, a target the policy has not solved) as one line
+    warnings.formatwarning = lambda msg, cat, *_, **__: f"warning ({cat.__name__}): {msg}\n"
     fr = args.friction[0] if len(args.friction) == 1 else tuple(args.friction[:2])
     try:
         obj = dnpr.ObjectModel(tuple(args.size), args.mass, fr, args.restitution)

@@ -147,6 +147,44 @@ def test_bad_input_is_named(shipped, tmp_path):
         dnpr.Plan.load(str(tmp_path / "other.npz"))
 
 
+def test_plan_warns_for_targets_its_evaluation_has_unsolved(shipped, tmp_path):
+    """A plan for a direction the policy's own evaluation (beside its export, of the same
+    arrays) has under 60% warns, naming the rate and the file; one over it does not."""
+    import json
+    import shutil
+
+    from dnpr import ship
+    from dnpr.agents.policy import fingerprint
+
+    result = ship.shipped_eval(SHIPPED_POLICY)
+    for name, v in result["mean"]["per_target"].items():  # the shipped policy, as shipped
+        with warnings.catch_warnings(record=True) as w:
+            warnings.simplefilter("always")
+            dnpr.plan(BOX, name)
+        hit = [x for x in w if issubclass(x.category, dnpr.UnsolvedTargetWarning)]
+        assert len(hit) == (v["success"] < 0.6), (name, v["success"], [str(x.message) for x in w])
+    for f in ("policy.json", "arrays.npz"):
+        shutil.copy(f"{SHIPPED_POLICY}/{f}", tmp_path)
+    per = result["mean"]["per_target"]
+    made_up = {**result, "mean": {**result["mean"], "per_target": {
+        **per, "pitch-90": {**per["pitch-90"], "success": 0.25, "n": 8},
+        "yaw-90": {**per["yaw-90"], "success": 0.9}}}}
+    (tmp_path / "eval_gpu_n48_seed1.json").write_text(json.dumps(made_up))
+    with pytest.warns(dnpr.UnsolvedTargetWarning, match=r"pitch-90: .* 25% of 8 .*eval_gpu_n48"):
+        dnpr.plan(BOX, "pitch-90", policy=str(tmp_path))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", dnpr.UnsolvedTargetWarning)
+        dnpr.plan(BOX, "yaw-90", policy=str(tmp_path))
+        assert made_up["policy"]["fingerprint"] == fingerprint(shipped[0])
+        stale = tmp_path / "stale"  # an evaluation of other arrays says nothing
+        stale.mkdir()
+        for f in ("policy.json", "arrays.npz"):
+            shutil.copy(tmp_path / f, stale)
+        other = {**made_up, "policy": {**made_up["policy"], "fingerprint": "0" * 16}}
+        (stale / "eval_gpu_n48_seed1.json").write_text(json.dumps(other))
+        dnpr.plan(BOX, "pitch-90", policy=str(stale))
+
+
 def test_corrupt_checkpoint_is_named(tmp_path):
     import shutil
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import os
+import warnings
 import zipfile
 from typing import Sequence
 
@@ -28,11 +29,47 @@ SHIPPED_POLICY = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(__
                               "checkpoints", "reorient")
 
 
+class UnsolvedTargetWarning(UserWarning):
+    """The policy's own deployment-mode evaluation says plans for this target mostly fail."""
+
+
+_EVALUATED: dict[int, tuple] = {}
+"""id(policy) -> (policy, eval JSON path, {target: (success, n)}) for policies loaded from
+an export with an evaluation of the same arrays beside it (``dnpr ship`` puts it there)."""
+
+
 @functools.lru_cache(maxsize=4)
 def _load(path: str):
+    from dnpr import ship
+    from dnpr.agents.policy import fingerprint
     from dnpr.agents.policy import load_policy as _load_policy
 
-    return _load_policy(path)
+    policy, cfg = _load_policy(path)
+    try:
+        result = ship.shipped_eval(path)
+    except FileNotFoundError:  # an export without an evaluation (a training run's)
+        return policy, cfg
+    if result.get("policy", {}).get("fingerprint") == fingerprint(policy):
+        per = {n: (v["success"], v["n"]) for n, v in result["mean"]["per_target"].items()}
+        _EVALUATED[id(policy)] = (policy, result["path"], per)
+    return policy, cfg
+
+
+def _warn_unsolved(policy, names) -> None:
+    """Warn for each target the policy's own evaluation has under issue 4's per-direction
+    bar (a plan for it would likely fail when executed): never a silent wrong plan."""
+    from dnpr.ship import BAR_MIN
+
+    entry = _EVALUATED.get(id(policy))
+    if entry is None or entry[0] is not policy:
+        return
+    for name in dict.fromkeys(names):
+        rate, n = entry[2].get(name, (1.0, 0))
+        if rate < BAR_MIN:
+            warnings.warn(
+                f"{name}: this policy's plans succeeded in {rate:.0%} of {n} deployment-mode "
+                f"runs ({os.path.basename(entry[1])}); check the plan with dnpr.simulate "
+                "before executing it", UnsolvedTargetWarning, stacklevel=3)
 
 
 def load_policy(path: str | None = None):
@@ -132,6 +169,8 @@ def plan(object, target, policy=None, q5: float = 0.0, allow_extrapolation: bool
     ``target``: a name of ``dnpr.TARGETS`` (or index), or one per object. ``policy``: a
     policy from ``load_policy`` or a path; None means the shipped checkpoint. Objects outside
     the trained ranges raise ValueError unless ``allow_extrapolation=True`` (then a warning).
+    A target that the policy's shipped evaluation has below 60% success warns
+    (``UnsolvedTargetWarning``, naming the rate and the evaluation file).
     """
     single = isinstance(object, ObjectModel)
     objects = [object] if single else list(object)
@@ -144,6 +183,7 @@ def plan(object, target, policy=None, q5: float = 0.0, allow_extrapolation: bool
     policy, env = resolve_policy(policy)
     for o in objects:
         o.check_range(env.cfg.randomization, allow_extrapolation)
+    _warn_unsolved(policy, [targets.TARGET_LIST[i].name for i in ids])
     T = env.cfg.episode_length if steps is None else int(steps)
     params = stack_params(objects, ids, q5)
     qdd, q, qd = jax.device_get(compiled_planner(env, T, True)(policy, params))
@@ -180,4 +220,5 @@ def simulate(plans, true_object: ObjectModel | None = None, placement_offset=(0.
     return jax.tree.map(lambda x: x[0], out) if single else out
 
 
-__all__ = ["Plan", "Outcome", "plan", "simulate", "load_policy", "SHIPPED_POLICY"]
+__all__ = ["Plan", "Outcome", "plan", "simulate", "load_policy", "SHIPPED_POLICY",
+           "UnsolvedTargetWarning"]
