@@ -86,32 +86,40 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=12345)
     ap.add_argument("--batch", type=int, default=1024)
     ap.add_argument("--json", default=None, help="write the results here")
+    ap.add_argument("--mean-only", action="store_true",
+                    help="skip the sampled-action evaluation (one compile instead of two)")
     args = ap.parse_args(argv)
     policy, cfg = load_policy(args.checkpoint)
     t0 = time.perf_counter()
-    res = [evaluate(policy, cfg, args.n, args.seed, min(args.batch, args.n), sampled=s)
-           for s in (False, True)]
+    mean = evaluate(policy, cfg, args.n, args.seed, min(args.batch, args.n))
+    smp = None if args.mean_only else evaluate(policy, cfg, args.n, args.seed,
+                                               min(args.batch, args.n), sampled=True)
+    col = lambda x: f"{x:>17.3f}" if smp is not None else f"{'-':>17}"
     print(f"deployment-mode evaluation: {args.n} objects from Table I, seed {args.seed}, "
           f"{jax.devices()[0].device_kind}, {time.perf_counter() - t0:.1f} s")
     print(f"{'target':>10} {'n':>6} {'success(mean)':>14} {'success(sampled)':>17} {'drops':>7}")
     for name in targets.TARGETS:
-        a, b = res[0]["per_target"][name], res[1]["per_target"][name]
-        print(f"{name:>10} {a['n']:>6} {a['success']:>14.3f} {b['success']:>17.3f} {a['drops']:>7.3f}")
-    print(f"{'average':>10} {args.n:>6} {res[0]['success_mean_over_targets']:>14.3f} "
-          f"{res[1]['success_mean_over_targets']:>17.3f} {res[0]['drop_rate']:>7.3f}")
-    edges = res[0]["q5_bin_edges"]
+        a = mean["per_target"][name]
+        b = smp["per_target"][name]["success"] if smp is not None else 0.0
+        print(f"{name:>10} {a['n']:>6} {a['success']:>14.3f} {col(b)} {a['drops']:>7.3f}")
+    b = smp["success_mean_over_targets"] if smp is not None else 0.0
+    print(f"{'average':>10} {args.n:>6} {mean['success_mean_over_targets']:>14.3f} {col(b)} "
+          f"{mean['drop_rate']:>7.3f}")
+    edges = mean["q5_bin_edges"]
     print(f"mean-action success by q5 bin, edges {np.round(edges, 2).tolist()} rad:")
     for name in targets.TARGETS:
-        print(f"{name:>10} " + " ".join(f"{x:6.3f}" for x in res[0]["per_target"][name]["success_by_q5"]))
-    print(f"diverged simulations (counted as failures): {res[0]['diverged']} mean, "
-          f"{res[1]['diverged']} sampled")
+        print(f"{name:>10} " + " ".join(f"{x:6.3f}" for x in mean["per_target"][name]["success_by_q5"]))
+    print(f"diverged simulations (counted as failures): {mean['diverged']} mean, "
+          f"{smp['diverged'] if smp is not None else '-'} sampled")
+    res = [mean] if smp is None else [mean, smp]
     if args.json:
         from dnpr.agents.policy import fingerprint
 
-        # which arrays were evaluated, on what: scripts/ship_policy.py and the shipped-policy
-        # test check the fingerprint against the arrays shipped beside this file
+        # which arrays were evaluated, on what: `dnpr ship` and the planner check the
+        # fingerprint against the arrays beside the shipped copy of this file
         about = {"checkpoint": args.checkpoint or "shipped", "fingerprint": fingerprint(policy),
                  "device": jax.devices()[0].device_kind}
+        out = {"policy": about, "mean": mean, **({"sampled": smp} if smp is not None else {})}
         with open(args.json, "w") as f:
-            json.dump({"policy": about, "mean": res[0], "sampled": res[1]}, f, indent=1)
+            json.dump(out, f, indent=1)
     return res
