@@ -386,6 +386,17 @@ def to_dict(cfg) -> dict:
     return conv(dataclasses.asdict(cfg))
 
 
+def flatten(d: Mapping[str, Any], prefix: str = "") -> dict:
+    """A nested config dict -> {"ppo.learning_rate": 3e-4, ...}."""
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, Mapping):
+            out.update(flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
 def _deep_copy(d):
     if isinstance(d, dict):
         return {k: _deep_copy(v) for k, v in d.items()}

@@ -56,7 +56,7 @@ def solved_targets(result: dict, bar: float = BAR_MIN) -> list[str]:
 def ship(run_dir: str, eval_json: str, dest: str) -> dict:
     """Check the run against its evaluation, then replace ``dest`` with it -> the evaluation."""
     from dnpr.agents.policy import fingerprint, load_policy
-    from dnpr.config import from_dict, to_dict
+    from dnpr.config import flatten, from_dict, to_dict
     from dnpr.plots import plot_curves
     from dnpr.train import latest_checkpoint, saved_config
 
@@ -73,11 +73,17 @@ def ship(run_dir: str, eval_json: str, dest: str) -> dict:
     metrics = os.path.join(run_dir, "metrics.csv")
     with open(metrics) as f:
         rows = list(csv.DictReader(f))
-    last = int(rows[-1]["update"]) if rows else None
-    if last != step:
-        raise ValueError(f"{metrics} ends at update {last}, the latest checkpoint is {step}")
-    if to_dict(from_dict(saved_config(run_dir))) != to_dict(cfg):
-        raise ValueError(f"{ckpt}: its config differs from {run_dir}/policy's")
+    if not rows:
+        raise ValueError(f"{metrics} has no rows: the run finished no update")
+    if int(rows[-1]["update"]) != step:
+        raise ValueError(f"{metrics} ends at update {rows[-1]['update']}, the latest "
+                         f"checkpoint is {step}")
+    a, b = flatten(to_dict(from_dict(saved_config(run_dir)))), flatten(to_dict(cfg))
+    differ = [f"{k}: {a.get(k)!r} vs {b.get(k)!r}" for k in sorted(set(a) | set(b))
+              if a.get(k) != b.get(k)]
+    if differ:  # e.g. a resumed chunk stopped before its first update: no new checkpoint
+        raise ValueError(f"{ckpt}'s config differs from {run_dir}/policy's ("
+                         + "; ".join(differ) + ")")
 
     dest = os.path.abspath(dest)
     stage, old = dest + ".shipping", dest + ".replaced"
@@ -118,7 +124,10 @@ def main(argv=None):
     ap.add_argument("--eval", required=True, help="dnpr eval --json output for RUN_DIR/policy")
     ap.add_argument("--dest", default=SHIPPED_POLICY)
     args = ap.parse_args(argv)
-    result = ship(args.run_dir, args.eval, args.dest)
+    try:
+        result = ship(args.run_dir, args.eval, args.dest)
+    except (ValueError, FileNotFoundError) as e:
+        raise SystemExit(f"dnpr ship: {e}") from None
     print(f"shipped {args.run_dir} -> {args.dest} (evaluated on {result['policy']['device']}, "
           f"n {result['mean']['n']}):\n{report(result)}\n"
           "left to the shipper: the README's account of the shipped policy, BUILD_NOTES.md, "

@@ -35,7 +35,7 @@ import yaml
 
 from dnpr.agents.policy import save_policy
 from dnpr.agents.ppo import TrainFns, TrainState, make_train
-from dnpr.config import ConfigError, TrainConfig, from_dict, load_config, to_dict
+from dnpr.config import ConfigError, TrainConfig, flatten, from_dict, load_config, to_dict
 
 __all__ = ["TrainState", "make_train", "run", "main", "restore_checkpoint", "saved_config",
            "check_distributed_flags", "init_distributed"]
@@ -110,21 +110,11 @@ def _manager(directory: str, cfg: TrainConfig | None = None) -> ocp.CheckpointMa
     return ocp.CheckpointManager(os.path.abspath(directory), options=options)
 
 
-def _flatten(d: dict, prefix: str = "") -> dict:
-    out = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out.update(_flatten(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
-
-
 def check_resume_config(saved: dict, cfg: TrainConfig, source: str) -> None:
     """Raise ConfigError naming the first field (other than RESUMABLE_FIELDS) that differs."""
-    old, new = _flatten(saved), _flatten(to_dict(cfg))
+    old, new = flatten(saved), flatten(to_dict(cfg))
     # a field added after the checkpoint was written: it trained with that field's default
-    defaults = _flatten(to_dict(TrainConfig()))
+    defaults = flatten(to_dict(TrainConfig()))
     for name in sorted(set(old) | set(new)):
         if name in RESUMABLE_FIELDS:
             continue
