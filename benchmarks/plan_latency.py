@@ -8,9 +8,11 @@ import argparse
 import subprocess
 import sys
 import time
+import warnings
 
 COLD = (
-    "import time; t=time.perf_counter(); import dnpr; "
+    "import time, warnings; t=time.perf_counter(); import dnpr; "
+    "warnings.simplefilter('ignore', dnpr.UnsolvedTargetWarning); "
     "p=dnpr.plan(dnpr.ObjectModel((0.1,0.08,0.06),0.2,0.5,0.2),'pitch-180'); "
     "print(time.perf_counter()-t)"
 )
@@ -34,6 +36,8 @@ def main():
     say = lambda *a: print(*a, flush=True)
     say(f"device: {jax.devices()[0].device_kind}")
     box = dnpr.ObjectModel((0.1, 0.08, 0.06), 0.2, 0.5, 0.2)
+    # timing, not outcome: the interim policy's pitch-180 warning (filtered, still raised)
+    warnings.simplefilter("ignore", dnpr.UnsolvedTargetWarning)
     dnpr.plan(box, "pitch-180")
     t0 = time.perf_counter()
     for _ in range(args.repeats):
