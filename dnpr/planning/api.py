@@ -24,6 +24,7 @@ from dnpr.planning import export
 from dnpr.planning.objects import ObjectModel, stack_params
 from dnpr.planning.planner import compiled_planner
 from dnpr.planning.simulate import Outcome, simulate_params
+from dnpr.ship import BAR_MIN, shipped_eval
 
 SHIPPED_POLICY = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(__file__))),
                               "checkpoints", "reorient")
@@ -40,13 +41,12 @@ an export with an evaluation of the same arrays beside it (``dnpr ship`` puts it
 
 @functools.lru_cache(maxsize=4)
 def _load(path: str):
-    from dnpr import ship
     from dnpr.agents.policy import fingerprint
     from dnpr.agents.policy import load_policy as _load_policy
 
     policy, cfg = _load_policy(path)
     try:
-        result = ship.shipped_eval(path)
+        result = shipped_eval(path)
     except FileNotFoundError:  # an export without an evaluation (a training run's)
         return policy, cfg
     if result.get("policy", {}).get("fingerprint") == fingerprint(policy):
@@ -55,15 +55,15 @@ def _load(path: str):
     return policy, cfg
 
 
-def _warn_unsolved(policy, names) -> None:
-    """Warn for each target the policy's own evaluation has under issue 4's per-direction
-    bar (a plan for it would likely fail when executed): never a silent wrong plan."""
-    from dnpr.ship import BAR_MIN
-
+def _warn_unsolved(policy, ids) -> None:
+    """Warn for each target (index) the policy's own evaluation has under issue 4's
+    per-direction bar (a plan for it would likely fail when executed): never a silent
+    wrong plan."""
     entry = _EVALUATED.get(id(policy))
     if entry is None or entry[0] is not policy:
         return
-    for name in dict.fromkeys(names):
+    for i in dict.fromkeys(ids):
+        name = targets.TARGET_LIST[i].name
         rate, n = entry[2].get(name, (1.0, 0))
         if rate < BAR_MIN:
             warnings.warn(
@@ -183,7 +183,7 @@ def plan(object, target, policy=None, q5: float = 0.0, allow_extrapolation: bool
     policy, env = resolve_policy(policy)
     for o in objects:
         o.check_range(env.cfg.randomization, allow_extrapolation)
-    _warn_unsolved(policy, [targets.TARGET_LIST[i].name for i in ids])
+    _warn_unsolved(policy, ids)
     T = env.cfg.episode_length if steps is None else int(steps)
     params = stack_params(objects, ids, q5)
     qdd, q, qd = jax.device_get(compiled_planner(env, T, True)(policy, params))

@@ -94,17 +94,17 @@ def main(argv=None):
     mean = evaluate(policy, cfg, args.n, args.seed, min(args.batch, args.n))
     smp = None if args.mean_only else evaluate(policy, cfg, args.n, args.seed,
                                                min(args.batch, args.n), sampled=True)
-    col = lambda x: f"{x:>17.3f}" if smp is not None else f"{'-':>17}"
+    col = lambda x: f"{'-':>17}" if x is None else f"{x:>17.3f}"  # sampled: not run -> "-"
+    smp_rate = {} if smp is None else {n: v["success"] for n, v in smp["per_target"].items()}
     print(f"deployment-mode evaluation: {args.n} objects from Table I, seed {args.seed}, "
           f"{jax.devices()[0].device_kind}, {time.perf_counter() - t0:.1f} s")
     print(f"{'target':>10} {'n':>6} {'success(mean)':>14} {'success(sampled)':>17} {'drops':>7}")
     for name in targets.TARGETS:
         a = mean["per_target"][name]
-        b = smp["per_target"][name]["success"] if smp is not None else 0.0
-        print(f"{name:>10} {a['n']:>6} {a['success']:>14.3f} {col(b)} {a['drops']:>7.3f}")
-    b = smp["success_mean_over_targets"] if smp is not None else 0.0
-    print(f"{'average':>10} {args.n:>6} {mean['success_mean_over_targets']:>14.3f} {col(b)} "
-          f"{mean['drop_rate']:>7.3f}")
+        print(f"{name:>10} {a['n']:>6} {a['success']:>14.3f} {col(smp_rate.get(name))} "
+              f"{a['drops']:>7.3f}")
+    print(f"{'average':>10} {args.n:>6} {mean['success_mean_over_targets']:>14.3f} "
+          f"{col(smp and smp['success_mean_over_targets'])} {mean['drop_rate']:>7.3f}")
     edges = mean["q5_bin_edges"]
     print(f"mean-action success by q5 bin, edges {np.round(edges, 2).tolist()} rad:")
     for name in targets.TARGETS:
