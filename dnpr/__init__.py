@@ -2,9 +2,21 @@
 
     import dnpr
     plan = dnpr.plan(dnpr.ObjectModel(size=(0.1, 0.08, 0.06), mass=0.2, friction=0.5,
-                                      restitution=0.2), "pitch-180")
+                                      restitution=0.2), "yaw-90")
     outcome = dnpr.simulate(plan)
 """
+
+import contextlib as _contextlib
+import io as _io
+
+# MJX prints "Failed to import warp" (and mujoco_warp) on import where its optional Warp
+# backend is absent, as on any machine without it; dnpr uses the JAX backend. Drop those
+# two lines and pass anything else MJX prints through.
+with _contextlib.redirect_stdout(_io.StringIO()) as _out:
+    import mujoco.mjx  # noqa: F401
+for _line in _out.getvalue().splitlines():
+    if not _line.startswith(("Failed to import warp", "Failed to import mujoco_warp")):
+        print(_line)
 
 from dnpr.planning import (  # noqa: F401
     ExtrapolationWarning,

@@ -78,8 +78,8 @@ def plan(argv):
         t0 = time.perf_counter()
         p = dnpr.plan(obj, args.target, policy=args.policy, q5=args.q5,
                       allow_extrapolation=args.allow_extrapolation)
-    except ValueError as e:
-        sys.exit(f"dnpr plan: {e}")
+    except ValueError as e:  # the API's advice, in the CLI's words
+        sys.exit(f"dnpr plan: {str(e).replace('allow_extrapolation=True', '--allow-extrapolation')}")
     print(f"{p.summary()}\n(planned in {time.perf_counter() - t0:.2f} s, compile included)")
     if args.out:
         print(f"saved {p.save(args.out)}")

@@ -136,6 +136,16 @@ def test_bad_input_is_named(shipped, tmp_path):
     assert any(issubclass(x.category, dnpr.ExtrapolationWarning) for x in w)
     with pytest.raises(ValueError, match="2 objects but 1 targets"):
         dnpr.plan([BOX, BOX], ["pitch-90"], policy=shipped)
+    with pytest.raises(ValueError, match="q5 must be a finite angle"):
+        dnpr.plan(BOX, "yaw-90", policy=shipped, q5=float("nan"))
+    with pytest.raises(ValueError, match="one per object \\(2\\), got shape \\(3,\\)"):
+        dnpr.plan([BOX, BOX], "yaw-90", policy=shipped, q5=[0.0, 0.1, 0.2])
+    with pytest.raises(ValueError, match="q5=3.0 outside the trained"):
+        dnpr.plan(BOX, "yaw-90", policy=shipped, q5=3.0)
+    with pytest.raises(ValueError, match="q5=-0.5 outside the trained"):
+        dnpr.sensitivity(BOX, "yaw-90", policy=shipped, q5=-0.5)
+    with pytest.raises(ValueError, match="size.w=0.3 outside the trained"):
+        dnpr.sweep([big], ["yaw-90"], policy=shipped)
     with pytest.raises(FileNotFoundError):
         dnpr.Plan.load(str(tmp_path / "missing.npz"))
     junk = tmp_path / "junk.npz"

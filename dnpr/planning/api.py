@@ -21,7 +21,7 @@ from dnpr import control, targets
 from dnpr.config import uniform_targets
 from dnpr.envs import make
 from dnpr.planning import export
-from dnpr.planning.objects import ObjectModel, stack_params
+from dnpr.planning.objects import ObjectModel, check_q5_range, stack_params
 from dnpr.planning.planner import compiled_planner
 from dnpr.planning.simulate import Outcome, simulate_params
 from dnpr.ship import BAR_MIN, shipped_eval
@@ -168,7 +168,8 @@ def plan(object, target, policy=None, q5: float = 0.0, allow_extrapolation: bool
 
     ``target``: a name of ``dnpr.TARGETS`` (or index), or one per object. ``policy``: a
     policy from ``load_policy`` or a path; None means the shipped checkpoint. Objects outside
-    the trained ranges raise ValueError unless ``allow_extrapolation=True`` (then a warning).
+    the trained ranges raise ValueError unless ``allow_extrapolation=True`` (then a warning);
+    so does ``q5``, the initial wrist-2 angle (one or one per object), outside its range.
     A target that the policy's shipped evaluation has below 60% success warns
     (``UnsolvedTargetWarning``, naming the rate and the evaluation file).
     """
@@ -183,9 +184,10 @@ def plan(object, target, policy=None, q5: float = 0.0, allow_extrapolation: bool
     policy, env = resolve_policy(policy)
     for o in objects:
         o.check_range(env.cfg.randomization, allow_extrapolation)
+    params = stack_params(objects, ids, q5)
+    check_q5_range(params.q5, env.cfg.randomization, allow_extrapolation)
     _warn_unsolved(policy, ids)
     T = env.cfg.episode_length if steps is None else int(steps)
-    params = stack_params(objects, ids, q5)
     qdd, q, qd = jax.device_get(compiled_planner(env, T, True)(policy, params))
     plans = [Plan(np.asarray(qdd[i]), np.asarray(q[i]), np.asarray(qd[i]), objects[i],
                   targets.TARGET_LIST[ids[i]].name, float(params.q5[i]), env.cfg.ctrl_dt)

@@ -85,15 +85,39 @@ class ObjectModel:
 
     def to_params(self, target: int, q5: float = 0.0, placement=(0.0, 0.0),
                   com_offset=(0.0, 0.0, 0.0)) -> ObjectParams:
-        return make_params(self.size, self.mass, self.friction, self.restitution, q5, target,
-                           placement, com_offset)
+        return make_params(self.size, self.mass, self.friction, self.restitution,
+                           float(q5_array(q5, 1)[0]), target, placement, com_offset)
+
+
+def q5_array(q5, n: int) -> np.ndarray:
+    """The initial wrist-2 angle, one float or one per object -> float32 [n]; rejects a wrong
+    shape and a NaN or infinite angle, naming the value."""
+    a = np.asarray(q5, np.float64)
+    if a.ndim > 1 or (a.ndim == 1 and a.shape[0] != n):
+        raise ValueError(f"q5 must be one angle [rad] or one per object ({n}), got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"q5 must be a finite angle [rad], got {q5!r}")
+    return np.broadcast_to(a, (n,)).astype(np.float32)
+
+
+def check_q5_range(q5, ranges: RandomizationConfig, allow_extrapolation: bool = False):
+    """Raise ValueError (or warn, with ``allow_extrapolation``) for a q5 outside the trained
+    range: the policy never saw the tray start turned further."""
+    lo, hi = ranges.q5
+    bad = sorted({float(v) for v in np.ravel(q5) if not lo - 1e-6 <= v <= hi + 1e-6})
+    if not bad:
+        return
+    msg = f"q5={bad[0] if len(bad) == 1 else bad} outside the trained ({lo}, {hi}) rad"
+    if not allow_extrapolation:
+        raise ValueError(f"{msg} (pass allow_extrapolation=True to plan anyway)")
+    warnings.warn(msg, ExtrapolationWarning, stacklevel=3)
 
 
 def stack_params(objects: Sequence[ObjectModel], targets: Sequence[int], q5=0.0) -> ObjectParams:
     """Many objects and targets -> one ObjectParams with a leading batch axis."""
     if len(objects) != len(targets):
         raise ValueError(f"got {len(objects)} objects but {len(targets)} targets")
-    q5 = np.broadcast_to(np.asarray(q5, np.float32), (len(objects),)).copy()
+    q5 = q5_array(q5, len(objects))
     # numpy leaves: jit moves them to the device in one go (a jnp.asarray per field cost
     # a third of a single plan's latency)
     return ObjectParams(
