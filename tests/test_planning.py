@@ -178,13 +178,20 @@ def test_plan_warns_for_targets_its_evaluation_has_unsolved(shipped, tmp_path):
     per = result["mean"]["per_target"]
     made_up = {**result, "mean": {**result["mean"], "per_target": {
         **per, "pitch-90": {**per["pitch-90"], "success": 0.25, "n": 8},
-        "yaw-90": {**per["yaw-90"], "success": 0.9}}}}
+        "yaw-90": {**per["yaw-90"], "success": 0.9},
+        # roll-90 solved only with the tray turned (top q5 bin, enough runs to speak for it)
+        "roll-90": {**per["roll-90"], "success": 0.3, "n": 80,
+                    "success_by_q5": [0.0, 0.0, 0.3, 0.9], "n_by_q5": [20, 20, 20, 20]}}}}
     (tmp_path / "eval_gpu_n48_seed1.json").write_text(json.dumps(made_up))
     with pytest.warns(dnpr.UnsolvedTargetWarning, match=r"pitch-90: .* 25% of 8 .*eval_gpu_n48"):
         dnpr.plan(BOX, "pitch-90", policy=str(tmp_path))
+    with pytest.warns(dnpr.UnsolvedTargetWarning,
+                      match=r"roll-90: .* 0% of 20 .*q5 in \[0.00, 0.39\] rad.* reaches 90% with q5 in \[1.18, 1.57\]"):
+        dnpr.plan(BOX, "roll-90", policy=str(tmp_path))
     with warnings.catch_warnings():
         warnings.simplefilter("error", dnpr.UnsolvedTargetWarning)
         dnpr.plan(BOX, "yaw-90", policy=str(tmp_path))
+        dnpr.plan(BOX, "roll-90", policy=str(tmp_path), q5=1.4)  # in the bin that succeeds
         assert made_up["policy"]["fingerprint"] == fingerprint(shipped[0])
         stale = tmp_path / "stale"  # an evaluation of other arrays says nothing
         stale.mkdir()
@@ -240,6 +247,7 @@ def test_evaluation_summary_splits_targets_and_q5_bins():
     chex.assert_trees_all_close(res["q5_bin_edges"], edges.tolist())
     assert res["per_target"]["roll-90"]["success_by_q5"] == [0.0] * (Q5_BINS // 2) + [1.0] * (Q5_BINS // 2)
     assert res["per_target"]["yaw-90"]["success_by_q5"] == [1.0] * Q5_BINS
+    assert res["per_target"]["yaw-90"]["n_by_q5"] == [4] * Q5_BINS
     assert res["per_target"]["roll-90"]["success"] == 0.5
     assert res["per_target"]["pitch-90"]["n"] == 4 * Q5_BINS
     assert res["success_mean_over_targets"] == pytest.approx(1.5 / len(names))

@@ -35,8 +35,12 @@ class UnsolvedTargetWarning(UserWarning):
 
 
 _EVALUATED: dict[int, tuple] = {}
-"""id(policy) -> (policy, eval JSON path, {target: (success, n)}) for policies loaded from
-an export with an evaluation of the same arrays beside it (``dnpr ship`` puts it there)."""
+"""id(policy) -> (policy, eval JSON, q5 bin edges) for policies loaded from an export with
+an evaluation of the same arrays beside it (``dnpr ship`` puts it there)."""
+
+Q5_BIN_MIN_RUNS = 10
+"""A q5 bin of the evaluation speaks for a plan's q5 when it holds at least this many runs
+of the target (else the target's rate over all q5 does)."""
 
 
 @functools.lru_cache(maxsize=4)
@@ -50,26 +54,46 @@ def _load(path: str):
     except FileNotFoundError:  # an export without an evaluation (a training run's)
         return policy, cfg
     if result.get("policy", {}).get("fingerprint") == fingerprint(policy):
-        per = {n: (v["success"], v["n"]) for n, v in result["mean"]["per_target"].items()}
-        _EVALUATED[id(policy)] = (policy, result["path"], per)
+        _EVALUATED[id(policy)] = (policy, result, np.asarray(result["mean"]["q5_bin_edges"]))
     return policy, cfg
 
 
-def _warn_unsolved(policy, ids) -> None:
-    """Warn for each target (index) the policy's own evaluation has under issue 4's
-    per-direction bar (a plan for it would likely fail when executed): never a silent
-    wrong plan."""
+def _q5_bins(v: dict, edges: np.ndarray) -> list[tuple | None]:
+    """Per q5 bin of one target's evaluation: (lo, hi, success, runs), or None where the bin
+    holds too few runs to speak for it (or the evaluation predates per-bin counts)."""
+    counts = v.get("n_by_q5", [0] * (len(edges) - 1))
+    return [(edges[b], edges[b + 1], r, c) if c >= Q5_BIN_MIN_RUNS and np.isfinite(r) else None
+            for b, (r, c) in enumerate(zip(v["success_by_q5"], counts))]
+
+
+def _warn_unsolved(policy, ids, q5s) -> None:
+    """Warn for each (target index, q5) whose success in the policy's own evaluation is
+    under issue 4's per-direction bar (a plan for it would likely fail when executed):
+    never a silent wrong plan. The rate is the evaluation's at the plan's q5 (its bin)
+    where that bin holds enough runs, else over all q5; the warning names a q5 range
+    where the target does reach the bar, if the evaluation has one."""
     entry = _EVALUATED.get(id(policy))
     if entry is None or entry[0] is not policy:
         return
-    for i in dict.fromkeys(ids):
+    _, result, edges = entry
+    bin_of = np.clip(np.searchsorted(edges, q5s, "right") - 1, 0, len(edges) - 2)
+    for i, b in dict.fromkeys(zip(ids, bin_of.tolist())):
         name = targets.TARGET_LIST[i].name
-        rate, n = entry[2].get(name, (1.0, 0))
-        if rate < BAR_MIN:
-            warnings.warn(
-                f"{name}: this policy's plans succeeded in {rate:.0%} of {n} deployment-mode "
-                f"runs ({os.path.basename(entry[1])}); check the plan with dnpr.simulate "
-                "before executing it", UnsolvedTargetWarning, stacklevel=3)
+        v = result["mean"]["per_target"].get(name)
+        if v is None:
+            continue
+        bins = _q5_bins(v, edges)
+        rate, runs, where = (bins[b][2], bins[b][3], f" with q5 in [{bins[b][0]:.2f}, "
+                             f"{bins[b][1]:.2f}] rad") if bins[b] else (v["success"], v["n"], "")
+        if rate >= BAR_MIN:
+            continue
+        good = [x for x in bins if x and x[2] >= BAR_MIN]
+        hint = (f"; it reaches {good[-1][2]:.0%} with q5 in [{good[-1][0]:.2f}, "
+                f"{good[-1][1]:.2f}] rad (plan(..., q5=...))") if good else ""
+        warnings.warn(
+            f"{name}: this policy's plans succeeded in {rate:.0%} of {runs} deployment-mode "
+            f"runs{where} ({os.path.basename(result['path'])}){hint}; check the plan with "
+            "dnpr.simulate before executing it", UnsolvedTargetWarning, stacklevel=3)
 
 
 def load_policy(path: str | None = None):
@@ -186,7 +210,7 @@ def plan(object, target, policy=None, q5: float = 0.0, allow_extrapolation: bool
         o.check_range(env.cfg.randomization, allow_extrapolation)
     params = stack_params(objects, ids, q5)
     check_q5_range(params.q5, env.cfg.randomization, allow_extrapolation)
-    _warn_unsolved(policy, ids)
+    _warn_unsolved(policy, ids, params.q5)
     T = env.cfg.episode_length if steps is None else int(steps)
     qdd, q, qd = jax.device_get(compiled_planner(env, T, True)(policy, params))
     plans = [Plan(np.asarray(qdd[i]), np.asarray(q[i]), np.asarray(qd[i]), objects[i],

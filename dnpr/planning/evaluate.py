@@ -67,7 +67,8 @@ def summarize(target, success, terminated, ori_error, distance, q5, q5_range=(0.
         sel = target == i
         per[t.name] = {"n": int(sel.sum()), "success": rate(success, sel),
                        "drops": rate(terminated, sel),
-                       "success_by_q5": [rate(success, sel & (q5_bin == b)) for b in range(Q5_BINS)]}
+                       "success_by_q5": [rate(success, sel & (q5_bin == b)) for b in range(Q5_BINS)],
+                       "n_by_q5": [int(np.sum(sel & (q5_bin == b))) for b in range(Q5_BINS)]}
     return {
         "per_target": per,
         "q5_bin_edges": [float(e) for e in edges],
