@@ -144,6 +144,8 @@ def test_bad_input_is_named(shipped, tmp_path):
         dnpr.plan(BOX, "yaw-90", policy=shipped, q5=3.0)
     with pytest.raises(ValueError, match="q5=-0.5 outside the trained"):
         dnpr.sensitivity(BOX, "yaw-90", policy=shipped, q5=-0.5)
+    with pytest.raises(ValueError, match="q5 must be a finite angle"):
+        dnpr.sensitivity(BOX, "yaw-90", policy=shipped, q5=float("inf"))
     with pytest.raises(ValueError, match="size.w=0.3 outside the trained"):
         dnpr.sweep([big], ["yaw-90"], policy=shipped)
     with pytest.raises(FileNotFoundError):

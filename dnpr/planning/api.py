@@ -195,7 +195,8 @@ def plan(object, target, policy=None, q5: float = 0.0, allow_extrapolation: bool
     the trained ranges raise ValueError unless ``allow_extrapolation=True`` (then a warning);
     so does ``q5``, the initial wrist-2 angle (one or one per object), outside its range.
     A target that the policy's shipped evaluation has below 60% success warns
-    (``UnsolvedTargetWarning``, naming the rate and the evaluation file).
+    (``UnsolvedTargetWarning``, naming the rate and the evaluation file; the rate at the
+    plan's q5 where the evaluation has enough runs there, and a q5 range that succeeds).
     """
     single = isinstance(object, ObjectModel)
     objects = [object] if single else list(object)

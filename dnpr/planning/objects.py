@@ -104,7 +104,7 @@ def check_q5_range(q5, ranges: RandomizationConfig, allow_extrapolation: bool = 
     """Raise ValueError (or warn, with ``allow_extrapolation``) for a q5 outside the trained
     range: the policy never saw the tray start turned further."""
     lo, hi = ranges.q5
-    bad = sorted({float(v) for v in np.ravel(q5) if not lo - 1e-6 <= v <= hi + 1e-6})
+    bad = sorted({float(v) for v in q5_array(q5, np.size(q5)) if not lo - 1e-6 <= v <= hi + 1e-6})
     if not bad:
         return
     msg = f"q5={bad[0] if len(bad) == 1 else bad} outside the trained ({lo}, {hi}) rad"
