@@ -136,6 +136,11 @@ def test_bad_input_is_named(shipped, tmp_path):
     assert any(issubclass(x.category, dnpr.ExtrapolationWarning) for x in w)
     with pytest.raises(ValueError, match="2 objects but 1 targets"):
         dnpr.plan([BOX, BOX], ["pitch-90"], policy=shipped)
+    with pytest.raises(ValueError, match="unknown target None; valid targets: pitch-90"):
+        dnpr.plan(BOX, None, policy=shipped)
+    for steps in (0, -3, 2.5):
+        with pytest.raises(ValueError, match=f"steps must be a positive whole number.*{steps}"):
+            dnpr.plan(BOX, "yaw-90", policy=shipped, steps=steps)
     with pytest.raises(ValueError, match="q5 must be a finite angle"):
         dnpr.plan(BOX, "yaw-90", policy=shipped, q5=float("nan"))
     with pytest.raises(ValueError, match="one per object \\(2\\), got shape \\(3,\\)"):

@@ -109,6 +109,16 @@ def _env(env_cfg):
     return make(uniform_targets(env_cfg))
 
 
+def horizon(env, steps) -> int:
+    """The ``steps`` argument of the planning API -> the number of 20 Hz steps to plan (None:
+    the training episode's length); anything but a positive whole number is refused."""
+    if steps is None:
+        return env.cfg.episode_length
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise ValueError(f"steps must be a positive whole number of 50 ms steps, got {steps!r}")
+    return int(steps)
+
+
 def resolve_policy(policy):
     """The ``policy`` argument of the planning API -> (Policy, env it was trained in).
 
@@ -202,7 +212,8 @@ def plan(object, target, policy=None, q5: float = 0.0, allow_extrapolation: bool
     objects = [object] if single else list(object)
     if not objects or not all(isinstance(o, ObjectModel) for o in objects):
         raise TypeError("plan() takes an ObjectModel or a non-empty list of them")
-    tgts = [target] * len(objects) if isinstance(target, (str, int)) else list(target)
+    many = isinstance(target, (list, tuple, np.ndarray))
+    tgts = list(target) if many else [target] * len(objects)  # a bad one: target_index names it
     if len(tgts) != len(objects):
         raise ValueError(f"got {len(objects)} objects but {len(tgts)} targets")
     ids = [targets.target_index(t) for t in tgts]
@@ -212,7 +223,7 @@ def plan(object, target, policy=None, q5: float = 0.0, allow_extrapolation: bool
     params = stack_params(objects, ids, q5)
     check_q5_range(params.q5, env.cfg.randomization, allow_extrapolation)
     _warn_unsolved(policy, ids, params.q5)
-    T = env.cfg.episode_length if steps is None else int(steps)
+    T = horizon(env, steps)
     qdd, q, qd = jax.device_get(compiled_planner(env, T, True)(policy, params))
     plans = [Plan(np.asarray(qdd[i]), np.asarray(q[i]), np.asarray(qd[i]), objects[i],
                   targets.TARGET_LIST[ids[i]].name, float(params.q5[i]), env.cfg.ctrl_dt)

@@ -87,7 +87,7 @@ def sensitivity(object, target, policy=None, q5: float = 0.0, method: str = "smo
     "method": method}``. method: "smoothed" (default; Gaussian smoothing with per-parameter
     std ``scale`` and ``samples`` antithetic pairs) or "ad" (raw forward-mode AD).
     """
-    from dnpr.planning.api import resolve_policy
+    from dnpr.planning.api import horizon, resolve_policy
 
     if method not in ("smoothed", "ad"):
         raise ValueError(f"method must be 'smoothed' or 'ad', got {method!r}")
@@ -95,7 +95,7 @@ def sensitivity(object, target, policy=None, q5: float = 0.0, method: str = "smo
     object.check_range(env.cfg.randomization)
     check_q5_range(q5, env.cfg.randomization)
     params = object.to_params(targets.target_index(target), q5)
-    T = env.cfg.episode_length if steps is None else int(steps)
+    T = horizon(env, steps)
     fns = _compiled(env, T)
     theta = jnp.array([object.mass, object.friction], jnp.float32)
     qdd, q, qd = compiled_planner(env, T, False)(policy, params)
