@@ -21,7 +21,7 @@ from dnpr import control, targets
 from dnpr.config import uniform_targets
 from dnpr.envs import make
 from dnpr.planning import export
-from dnpr.planning.objects import ObjectModel, check_q5_range, stack_params
+from dnpr.planning.objects import ObjectModel, check_inputs, q5_bin, stack_params
 from dnpr.planning.planner import compiled_planner
 from dnpr.planning.simulate import Outcome, simulate_params
 from dnpr.ship import BAR_MIN, shipped_eval
@@ -35,8 +35,8 @@ class UnsolvedTargetWarning(UserWarning):
 
 
 _EVALUATED: dict[int, tuple] = {}
-"""id(policy) -> (policy, eval JSON, q5 bin edges) for policies loaded from an export with
-an evaluation of the same arrays beside it (``dnpr ship`` puts it there)."""
+"""id(policy) -> (policy, eval JSON) for policies loaded from an export with an evaluation
+of the same arrays beside it (``dnpr ship`` puts it there)."""
 
 Q5_BIN_MIN_RUNS = 10
 """A q5 bin of the evaluation speaks for a plan's q5 when it holds at least this many runs
@@ -54,11 +54,11 @@ def _load(path: str):
     except FileNotFoundError:  # an export without an evaluation (a training run's)
         return policy, cfg
     if result.get("policy", {}).get("fingerprint") == fingerprint(policy):
-        _EVALUATED[id(policy)] = (policy, result, np.asarray(result["mean"]["q5_bin_edges"]))
+        _EVALUATED[id(policy)] = (policy, result)
     return policy, cfg
 
 
-def _q5_bins(v: dict, edges: np.ndarray) -> list[tuple | None]:
+def _q5_bins(v: dict, edges: list) -> list[tuple | None]:
     """Per q5 bin of one target's evaluation: (lo, hi, success, runs), or None where the bin
     holds too few runs to speak for it (or the evaluation predates per-bin counts)."""
     counts = v.get("n_by_q5", [0] * (len(edges) - 1))
@@ -75,9 +75,9 @@ def _warn_unsolved(policy, ids, q5s) -> None:
     entry = _EVALUATED.get(id(policy))
     if entry is None or entry[0] is not policy:
         return
-    _, result, edges = entry
-    bin_of = np.clip(np.searchsorted(edges, q5s, "right") - 1, 0, len(edges) - 2)
-    for i, b in dict.fromkeys(zip(ids, bin_of.tolist())):
+    result = entry[1]
+    edges = result["mean"]["q5_bin_edges"]
+    for i, b in dict.fromkeys(zip(ids, q5_bin(q5s, edges).tolist())):
         name = targets.TARGET_LIST[i].name
         v = result["mean"]["per_target"].get(name)
         if v is None:
@@ -218,10 +218,8 @@ def plan(object, target, policy=None, q5: float = 0.0, allow_extrapolation: bool
         raise ValueError(f"got {len(objects)} objects but {len(tgts)} targets")
     ids = [targets.target_index(t) for t in tgts]
     policy, env = resolve_policy(policy)
-    for o in objects:
-        o.check_range(env.cfg.randomization, allow_extrapolation)
     params = stack_params(objects, ids, q5)
-    check_q5_range(params.q5, env.cfg.randomization, allow_extrapolation)
+    check_inputs(objects, params.q5, env.cfg.randomization, allow_extrapolation)
     _warn_unsolved(policy, ids, params.q5)
     T = horizon(env, steps)
     qdd, q, qd = jax.device_get(compiled_planner(env, T, True)(policy, params))

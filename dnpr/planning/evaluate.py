@@ -21,6 +21,7 @@ import numpy as np
 from dnpr import targets
 from dnpr.envs import sample_params
 from dnpr.planning.api import load_policy, resolve_policy
+from dnpr.planning.objects import q5_bin
 from dnpr.planning.simulate import plan_and_simulate
 
 
@@ -60,15 +61,15 @@ def summarize(target, success, terminated, ori_error, distance, q5, q5_range=(0.
     """
     chex.assert_equal_shape([target, success, terminated, ori_error, distance, q5])
     edges = np.linspace(q5_range[0], q5_range[1], Q5_BINS + 1)
-    q5_bin = np.clip(np.searchsorted(edges, q5, side="right") - 1, 0, Q5_BINS - 1)
+    bins = q5_bin(q5, edges)
     rate = lambda x, sel: float(x[sel].mean()) if sel.any() else float("nan")
     per = {}
     for i, t in enumerate(targets.TARGET_LIST):
         sel = target == i
         per[t.name] = {"n": int(sel.sum()), "success": rate(success, sel),
                        "drops": rate(terminated, sel),
-                       "success_by_q5": [rate(success, sel & (q5_bin == b)) for b in range(Q5_BINS)],
-                       "n_by_q5": [int(np.sum(sel & (q5_bin == b))) for b in range(Q5_BINS)]}
+                       "success_by_q5": [rate(success, sel & (bins == b)) for b in range(Q5_BINS)],
+                       "n_by_q5": [int(np.sum(sel & (bins == b))) for b in range(Q5_BINS)]}
     return {
         "per_target": per,
         "q5_bin_edges": [float(e) for e in edges],

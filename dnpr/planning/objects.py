@@ -17,6 +17,9 @@ class ExtrapolationWarning(UserWarning):
     """An object lies outside the ranges the policy was trained on."""
 
 
+_OBJECT_OUT = "object outside the training ranges: "
+
+
 @dataclasses.dataclass(frozen=True)
 class ObjectModel:
     """A cuboid: size (w, l, h) [m], mass [kg], friction (mu_s, mu_k) or one mu, restitution.
@@ -74,14 +77,7 @@ class ObjectModel:
 
     def check_range(self, ranges: RandomizationConfig, allow_extrapolation: bool = False):
         """Raise ValueError (or warn, with ``allow_extrapolation``) outside the trained ranges."""
-        bad = self.out_of_range(ranges)
-        if bad and not allow_extrapolation:
-            raise ValueError(
-                "object outside the training ranges: " + "; ".join(bad)
-                + " (pass allow_extrapolation=True to plan anyway)"
-            )
-        for msg in bad:
-            warnings.warn(msg, ExtrapolationWarning, stacklevel=3)
+        _refuse_or_warn(_OBJECT_OUT, self.out_of_range(ranges), allow_extrapolation)
 
     def to_params(self, target: int, q5: float = 0.0, placement=(0.0, 0.0),
                   com_offset=(0.0, 0.0, 0.0)) -> ObjectParams:
@@ -100,17 +96,34 @@ def q5_array(q5, n: int) -> np.ndarray:
     return np.broadcast_to(a, (n,)).astype(np.float32)
 
 
-def check_q5_range(q5, ranges: RandomizationConfig, allow_extrapolation: bool = False):
-    """Raise ValueError (or warn, with ``allow_extrapolation``) for a q5 outside the trained
-    range: the policy never saw the tray start turned further."""
+def _refuse_or_warn(prefix: str, bad: list[str], allow_extrapolation: bool):
+    """Out-of-range descriptions -> ValueError, or one ExtrapolationWarning each with
+    ``allow_extrapolation``, pointing at the caller of the function that called the check
+    (the planning API's caller)."""
+    if bad and not allow_extrapolation:
+        raise ValueError(prefix + "; ".join(bad) + " (pass allow_extrapolation=True to plan anyway)")
+    for msg in bad:
+        warnings.warn(msg, ExtrapolationWarning, stacklevel=4)
+
+
+def check_inputs(objects: Sequence[ObjectModel], q5, ranges: RandomizationConfig,
+                 allow_extrapolation: bool = False):
+    """The planning API's range checks: every object, and q5 (one or one per object; float32
+    tolerance, as the planner holds it), against the trained ``ranges``; raise ValueError
+    (or warn, with ``allow_extrapolation``) outside them. q5 outside its range: the policy
+    never saw the tray start turned further."""
+    for o in objects:
+        _refuse_or_warn(_OBJECT_OUT, o.out_of_range(ranges), allow_extrapolation)
     lo, hi = ranges.q5
     bad = sorted({float(v) for v in q5_array(q5, np.size(q5)) if not lo - 1e-6 <= v <= hi + 1e-6})
-    if not bad:
-        return
-    msg = f"q5={bad[0] if len(bad) == 1 else bad} outside the trained ({lo}, {hi}) rad"
-    if not allow_extrapolation:
-        raise ValueError(f"{msg} (pass allow_extrapolation=True to plan anyway)")
-    warnings.warn(msg, ExtrapolationWarning, stacklevel=3)
+    _refuse_or_warn("", [f"q5={bad[0] if len(bad) == 1 else bad} outside the trained ({lo}, {hi}) rad"]
+                    if bad else [], allow_extrapolation)
+
+
+def q5_bin(q5, edges) -> np.ndarray:
+    """Index of the bin of ``edges`` (ascending) that holds each q5; the end bins take any
+    value beyond them."""
+    return np.clip(np.searchsorted(edges, q5, side="right") - 1, 0, len(edges) - 2)
 
 
 def stack_params(objects: Sequence[ObjectModel], targets: Sequence[int], q5=0.0) -> ObjectParams:

@@ -27,7 +27,7 @@ import numpy as np
 
 from dnpr import targets
 from dnpr.envs.physics import ObjectParams
-from dnpr.planning.objects import check_q5_range
+from dnpr.planning.objects import check_inputs
 from dnpr.planning.planner import compiled_planner, plan_params
 from dnpr.planning.simulate import simulate_params
 
@@ -92,8 +92,7 @@ def sensitivity(object, target, policy=None, q5: float = 0.0, method: str = "smo
     if method not in ("smoothed", "ad"):
         raise ValueError(f"method must be 'smoothed' or 'ad', got {method!r}")
     policy, env = resolve_policy(policy)
-    object.check_range(env.cfg.randomization)
-    check_q5_range(q5, env.cfg.randomization)
+    check_inputs([object], q5, env.cfg.randomization)
     params = object.to_params(targets.target_index(target), q5)
     T = horizon(env, steps)
     fns = _compiled(env, T)

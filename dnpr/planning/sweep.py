@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dnpr import targets
-from dnpr.planning.objects import ObjectModel, check_q5_range
+from dnpr.planning.objects import ObjectModel, check_inputs
 from dnpr.planning.simulate import compiled_plan_and_simulate
 
 DEFAULT_ERRORS = {
@@ -61,9 +61,7 @@ def sweep(objects, target_names, policy=None, errors: dict | None = None, q5: fl
     if not objects or not all(isinstance(o, ObjectModel) for o in objects):
         raise TypeError("sweep() takes a non-empty list of ObjectModel (the ground truths)")
     policy, env = resolve_policy(policy)
-    for o in objects:
-        o.check_range(env.cfg.randomization)
-    check_q5_range(q5, env.cfg.randomization)
+    check_inputs(objects, q5, env.cfg.randomization)
     errors = errors or DEFAULT_ERRORS
     models, trues, index = [], [], []
     for kind, errs in errors.items():
