@@ -173,18 +173,24 @@ def test_plan_warns_for_targets_its_evaluation_has_unsolved(shipped, tmp_path):
     from dnpr import ship
     from dnpr.agents.policy import fingerprint
 
+    from dnpr.planning.api import Q5_BIN_MIN_RUNS
+
     result = ship.shipped_eval(SHIPPED_POLICY)
     for name, v in result["mean"]["per_target"].items():  # the shipped policy, as shipped
         with warnings.catch_warnings(record=True) as w:
             warnings.simplefilter("always")
-            dnpr.plan(BOX, name)
+            dnpr.plan(BOX, name)  # q5 = 0: the first q5 bin's rate where it has the runs
+        binned = v.get("n_by_q5", [0])[0] >= Q5_BIN_MIN_RUNS
+        rate = v["success_by_q5"][0] if binned else v["success"]
         hit = [x for x in w if issubclass(x.category, dnpr.UnsolvedTargetWarning)]
-        assert len(hit) == (v["success"] < 0.6), (name, v["success"], [str(x.message) for x in w])
+        assert len(hit) == (rate < 0.6), (name, rate, [str(x.message) for x in w])
     for f in ("policy.json", "arrays.npz"):
         shutil.copy(f"{SHIPPED_POLICY}/{f}", tmp_path)
     per = result["mean"]["per_target"]
     made_up = {**result, "mean": {**result["mean"], "per_target": {
-        **per, "pitch-90": {**per["pitch-90"], "success": 0.25, "n": 8},
+        # a small evaluation: no q5 bin has the runs to speak for it, so the overall rate
+        **per, "pitch-90": {**per["pitch-90"], "success": 0.25, "n": 8,
+                            "success_by_q5": [0.25] * 4, "n_by_q5": [2] * 4},
         "yaw-90": {**per["yaw-90"], "success": 0.9},
         # roll-90 solved only with the tray turned (top q5 bin, enough runs to speak for it)
         "roll-90": {**per["roll-90"], "success": 0.3, "n": 80,
