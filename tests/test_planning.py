@@ -172,7 +172,6 @@ def test_plan_warns_for_targets_its_evaluation_has_unsolved(shipped, tmp_path):
 
     from dnpr import ship
     from dnpr.agents.policy import fingerprint
-
     from dnpr.planning.api import Q5_BIN_MIN_RUNS
 
     result = ship.shipped_eval(SHIPPED_POLICY)
