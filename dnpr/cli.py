@@ -128,15 +128,13 @@ def sweep(argv):
     ap.add_argument("--png", default="sweep.png")
     args = ap.parse_args(argv)
 
-    import numpy as np
-
     import dnpr
-    from dnpr.planning.sweep import DEFAULT_ERRORS
+    from dnpr.planning.sweep import default_errors
     from dnpr.plots import plot_sweep
 
     obj = dnpr.ObjectModel(tuple(args.size), args.mass, args.friction, args.restitution)
     names = args.targets or list(dnpr.TARGETS)
-    errors = {k: np.linspace(v[0], v[-1], args.points) for k, v in DEFAULT_ERRORS.items()}
+    errors = default_errors([obj], args.points)
     t0 = time.perf_counter()
     res = dnpr.sweep([obj], names, policy=args.policy, errors=errors)
     for kind, r in res.items():

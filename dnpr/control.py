@@ -81,6 +81,8 @@ def resample_trajectory(q0, qd0, qdd, dt, hz):
 
     ``hz * dt`` must be an integer (120, 480, 500 Hz for dt = 50 ms); row 0 is the start.
     """
+    if isinstance(hz, bool) or not isinstance(hz, (int, float, np.number)) or not np.isfinite(hz):
+        raise ValueError(f"hz must be a finite rate [Hz], got {hz!r}")
     n = round(hz * dt)
     if abs(n - hz * dt) > 1e-6 or n < 1:
         raise ValueError(f"{hz} Hz does not divide the {dt * 1000:.0f} ms step into whole ticks")

@@ -62,6 +62,13 @@ def test_resample_trajectory_rates():
         assert "333" in str(e)
     else:
         raise AssertionError("333 Hz should be refused")
+    for hz in (float("nan"), float("inf"), "500", None):
+        try:
+            control.resample_trajectory(q0, q0, qdd, 0.05, hz)
+        except ValueError as e:
+            assert "hz must be a finite rate" in str(e), e
+        else:
+            raise AssertionError(f"hz={hz!r} should be refused")
 
 
 def test_hold_feedback_is_off_by_default_and_damps_noise():

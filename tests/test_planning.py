@@ -125,6 +125,12 @@ def test_bad_input_is_named(shipped, tmp_path):
         dnpr.ObjectModel((0.1, 0.1, 0.1), 0.2, friction=(0.5, 0.3))
     with pytest.raises(ValueError, match="restitution"):
         dnpr.ObjectModel((0.1, 0.1, 0.1), 0.2, restitution=1.5)
+    with pytest.raises(ValueError, match="mass must be one real number, got 'heavy'"):
+        dnpr.ObjectModel((0.1, 0.1, 0.1), "heavy")
+    with pytest.raises(ValueError, match="size\\[1\\] must be one real number, got 'wide'"):
+        dnpr.ObjectModel((0.1, "wide", 0.1), 0.2)
+    with pytest.raises(ValueError, match="restitution must be one real number"):
+        dnpr.ObjectModel((0.1, 0.1, 0.1), 0.2, restitution=None)
     with pytest.raises(ValueError, match="valid targets: pitch-90"):
         dnpr.plan(BOX, "pitch+90", policy=shipped)
     big = dnpr.ObjectModel((0.3, 0.1, 0.1), 0.2)
@@ -153,6 +159,28 @@ def test_bad_input_is_named(shipped, tmp_path):
         dnpr.sensitivity(BOX, "yaw-90", policy=shipped, q5=float("inf"))
     with pytest.raises(ValueError, match="size.w=0.3 outside the trained"):
         dnpr.sweep([big], ["yaw-90"], policy=shipped)
+    p = dnpr.plan(BOX, "yaw-90", policy=shipped)
+    with pytest.raises(ValueError, match="placement_offset must be finite"):
+        dnpr.simulate(p, placement_offset=(float("nan"), 0.0))
+    with pytest.raises(ValueError, match="placement_offset must be 2 lengths.*got shape \\(3,\\)"):
+        dnpr.simulate(p, placement_offset=(0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="off the tray"):
+        dnpr.simulate(p, placement_offset=(0.2, 0.0))
+    with pytest.raises(ValueError, match="com_offset .* lies outside the box"):
+        dnpr.simulate(p, com_offset=(0.0, 0.0, 0.04))
+    with pytest.raises(TypeError, match="true_object must be an ObjectModel"):
+        dnpr.simulate(p, true_object="box")
+    # a valid offset moves the box's start by its length
+    shift = dnpr.simulate(p, placement_offset=(0.02, 0.0)).box_pos[0] - dnpr.simulate(p).box_pos[0]
+    np.testing.assert_allclose(np.linalg.norm(shift), 0.02, atol=1e-4)
+    with pytest.raises(ValueError, match="errors\\['mass'\\] has -1.0: .*leaves no mass"):
+        dnpr.sweep([BOX], ["yaw-90"], policy=shipped, errors={"mass": [-1.0, 0.0]})
+    with pytest.raises(ValueError, match="errors\\['com'\\] has 0.06: .*inside the box"):
+        dnpr.sweep([BOX], ["yaw-90"], policy=shipped, errors={"com": [0.0, 0.06]})
+    with pytest.raises(ValueError, match="errors\\['friction'\\] must be a non-empty list"):
+        dnpr.sweep([BOX], ["yaw-90"], policy=shipped, errors={"friction": [float("nan")]})
+    with pytest.raises(ValueError, match="at least one kind"):
+        dnpr.sweep([BOX], ["yaw-90"], policy=shipped, errors={})
     with pytest.raises(FileNotFoundError):
         dnpr.Plan.load(str(tmp_path / "missing.npz"))
     junk = tmp_path / "junk.npz"
@@ -227,7 +255,7 @@ def test_corrupt_checkpoint_is_named(tmp_path):
 
 
 def test_sweep_cases_model_the_errors():
-    from dnpr.planning.sweep import _cases
+    from dnpr.planning.sweep import _cases, default_errors
 
     truth = BOX.to_params(0)
     model, true = _cases(truth, "mass", [-0.5, 0.0, 0.5])
@@ -240,6 +268,10 @@ def test_sweep_cases_model_the_errors():
     np.testing.assert_allclose(true.com_offset, [[0.01, 0.0, 0.0]])
     with pytest.raises(ValueError, match="unknown sweep kind"):
         _cases(truth, "colour", [0.1])
+    # the default COM range stays inside the narrowest box
+    narrow = dnpr.ObjectModel((0.05, 0.1, 0.1), 0.2)
+    np.testing.assert_allclose(default_errors([BOX])["com"][[0, -1]], [-0.03, 0.03])
+    np.testing.assert_allclose(default_errors([BOX, narrow], 5)["com"], np.linspace(-0.025, 0.025, 5))
 
 
 def test_evaluation_summary_splits_targets_and_q5_bins():

@@ -21,7 +21,7 @@ from dnpr import control, targets
 from dnpr.config import uniform_targets
 from dnpr.envs import make
 from dnpr.planning import export
-from dnpr.planning.objects import ObjectModel, check_inputs, q5_bin, stack_params
+from dnpr.planning.objects import ObjectModel, check_inputs, offsets_array, q5_bin, stack_params
 from dnpr.planning.planner import compiled_planner
 from dnpr.planning.simulate import Outcome, simulate_params
 from dnpr.ship import BAR_MIN, shipped_eval
@@ -243,14 +243,15 @@ def simulate(plans, true_object: ObjectModel | None = None, placement_offset=(0.
     single = isinstance(plans, Plan)
     plans = [plans] if single else list(plans)
     env = _env(env_cfg)
+    if not plans or not all(isinstance(p, Plan) for p in plans):
+        raise TypeError("simulate() takes a Plan or a non-empty list of Plan")
+    if true_object is not None and not isinstance(true_object, ObjectModel):
+        raise TypeError(f"true_object must be an ObjectModel or None, got {true_object!r}")
     objs = [true_object or p.object for p in plans]
     params = stack_params(objs, [targets.TARGETS[p.target] for p in plans],
                           [p.q5 for p in plans])
-    n = len(plans)
-    params = params.replace(
-        placement=jnp.broadcast_to(jnp.asarray(placement_offset, jnp.float32), (n, 2)),
-        com_offset=jnp.broadcast_to(jnp.asarray(com_offset, jnp.float32), (n, 3)),
-    )
+    place, com = offsets_array(objs, placement_offset, com_offset)
+    params = params.replace(placement=place, com_offset=com)
     stack = lambda k: jnp.asarray(np.stack([getattr(p, k) for p in plans]), jnp.float32)
     out = jax.device_get(_compiled_simulate(env)(params, stack("qdd"), stack("q"), stack("qd")))
     return jax.tree.map(lambda x: x[0], out) if single else out

@@ -11,6 +11,10 @@ import numpy as np
 
 from dnpr.config import RandomizationConfig
 from dnpr.envs.physics import ObjectParams, make_params
+from dnpr.envs.ur5e import TRAY_LENGTH, TRAY_WIDTH
+
+# the box centre must lie on the tray's top face (it is square: either axis)
+TRAY_HALF = min(TRAY_LENGTH, TRAY_WIDTH) / 2
 
 
 class ExtrapolationWarning(UserWarning):
@@ -18,6 +22,14 @@ class ExtrapolationWarning(UserWarning):
 
 
 _OBJECT_OUT = "object outside the training ranges: "
+
+
+def _as_float(field: str, value) -> float:
+    """``value`` as one Python float, or a ValueError naming ``field``."""
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{field} must be one real number, got {value!r}") from None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -37,16 +49,18 @@ class ObjectModel:
     restitution: float = 0.0
 
     def __post_init__(self):
-        size = tuple(float(x) for x in np.ravel(self.size))
+        raw = np.ravel(np.asarray(self.size, dtype=object))
+        size = tuple(_as_float(f"size[{i}]", x) for i, x in enumerate(raw))
         if len(size) != 3:
             raise ValueError(f"size must be (w, l, h) in metres, got {self.size!r}")
         for name, v in zip("wlh", size):
             if not math.isfinite(v) or v <= 0:
                 raise ValueError(f"size.{name} must be a positive finite length [m], got {v}")
-        mass = float(self.mass)
+        mass = _as_float("mass", self.mass)
         if not math.isfinite(mass) or mass <= 0:
             raise ValueError(f"mass must be a positive finite value [kg], got {mass}")
-        fr = np.ravel(np.asarray(self.friction, float))
+        fr = np.ravel(np.asarray(self.friction, dtype=object))
+        fr = np.asarray([_as_float("friction", x) for x in fr])
         if fr.size not in (1, 2) or not np.all(np.isfinite(fr)) or np.any(fr < 0):
             raise ValueError(f"friction must be mu or (mu_s, mu_k), finite and >= 0, got {self.friction!r}")
         if fr.size == 2 and abs(fr[0] - fr[1]) > 1e-9:
@@ -54,7 +68,7 @@ class ObjectModel:
                 f"friction: mu_s={fr[0]} != mu_k={fr[1]}; the policy and MJX model one "
                 "sliding coefficient, pass equal values"
             )
-        e = float(self.restitution)
+        e = _as_float("restitution", self.restitution)
         if not math.isfinite(e) or not 0.0 <= e <= 1.0:
             raise ValueError(f"restitution must be within [0, 1], got {e}")
         object.__setattr__(self, "size", size)
@@ -118,6 +132,35 @@ def check_inputs(objects: Sequence[ObjectModel], q5, ranges: RandomizationConfig
     bad = sorted({float(v) for v in q5_array(q5, np.size(q5)) if not lo - 1e-6 <= v <= hi + 1e-6})
     _refuse_or_warn("", [f"q5={bad[0] if len(bad) == 1 else bad} outside the trained ({lo}, {hi}) rad"]
                     if bad else [], allow_extrapolation)
+
+
+def offsets_array(objects: Sequence[ObjectModel], placement, com_offset):
+    """Placement [m, tray x/y] and COM offset [m, box x/y/z] (one, or one per object) ->
+    float32 [n, 2], [n, 3]; rejects a wrong shape, a NaN, a box centre off the tray, and a
+    centre of mass outside its box, naming the value."""
+    n = len(objects)
+    out = []
+    for name, value, k in (("placement_offset", placement, 2), ("com_offset", com_offset, 3)):
+        try:
+            a = np.asarray(value, np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must be {k} lengths [m], got {value!r}") from None
+        if a.shape not in ((k,), (n, k)):
+            raise ValueError(f"{name} must be {k} lengths [m] or one such row per object ({n}), "
+                             f"got shape {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"{name} must be finite, got {value!r}")
+        out.append(np.broadcast_to(a, (n, k)))
+    place, com = out
+    if np.any(np.abs(place) > TRAY_HALF + 1e-9):
+        raise ValueError(f"placement_offset {place[np.any(np.abs(place) > TRAY_HALF + 1e-9, -1)][0]} "
+                         f"puts the box centre off the tray (|x|, |y| <= {TRAY_HALF} m)")
+    for o, c in zip(objects, com):
+        half = np.asarray(o.size) / 2
+        if np.any(np.abs(c) > half + 1e-9):
+            raise ValueError(f"com_offset {tuple(c)} lies outside the box of size {o.size} "
+                             f"(each |offset| <= half its side)")
+    return place.astype(np.float32), com.astype(np.float32)
 
 
 def q5_bin(q5, edges) -> np.ndarray:

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dnpr import targets
-from dnpr.planning.objects import ObjectModel, check_inputs
+from dnpr.planning.objects import TRAY_HALF, ObjectModel, check_inputs
 from dnpr.planning.simulate import compiled_plan_and_simulate
 
 DEFAULT_ERRORS = {
@@ -27,6 +27,55 @@ DEFAULT_ERRORS = {
     "placement": np.linspace(-0.06, 0.06, 7),
     "com": np.linspace(-0.03, 0.03, 7),
 }
+
+
+def default_errors(objects, points: int = 7) -> dict:
+    """``DEFAULT_ERRORS`` at ``points`` values per kind, the COM range narrowed to half the
+    narrowest box's w where that is under its 3 cm (a centre of mass stays in its box)."""
+    half = min(o.size[0] for o in objects) / 2
+    out = {}
+    for kind, v in DEFAULT_ERRORS.items():
+        lo, hi = float(v[0]), float(v[-1])
+        if kind == "com":
+            lo, hi = max(lo, -half), min(hi, half)
+        out[kind] = np.linspace(lo, hi, points)
+    return out
+
+
+def _check_errors(errors: dict, objects) -> dict:
+    """Each kind's error values as a float array, or a ValueError naming the kind and value:
+    an unknown kind, an empty or non-1-D list, a NaN, a relative error that leaves no mass
+    (<= -1) or a negative friction or restitution (< -1), a placement off the tray, a centre
+    of mass outside the narrowest box (its x half-width)."""
+    if not errors:
+        raise ValueError(f"sweep errors must name at least one kind: {', '.join(DEFAULT_ERRORS)}")
+    out = {}
+    for kind, errs in errors.items():
+        if kind not in DEFAULT_ERRORS:
+            raise ValueError(f"unknown sweep kind {kind!r}; valid: {', '.join(DEFAULT_ERRORS)}")
+        try:
+            e = np.asarray(errs, np.float64)
+        except (TypeError, ValueError):
+            e = np.zeros((0,))
+        if e.ndim != 1 or e.size == 0 or not np.all(np.isfinite(e)):
+            raise ValueError(f"sweep errors[{kind!r}] must be a non-empty list of finite values, "
+                             f"got {errs!r}")
+        if kind == "mass":
+            bad, why = e <= -1.0, "a relative error of -1 or below leaves no mass"
+        elif kind in ("friction", "restitution"):
+            bad, why = e < -1.0, f"a relative error below -1 makes the {kind} negative"
+        elif kind == "placement":
+            bad = np.abs(e) > TRAY_HALF + 1e-9
+            why = f"the box centre must stay on the tray (|offset| <= {TRAY_HALF} m)"
+        else:
+            half = min(o.size[0] for o in objects) / 2
+            bad = np.abs(e) > half + 1e-9
+            why = (f"the centre of mass must stay inside the box (|offset| <= {half:.3f} m, "
+                   "half the narrowest box's w)")
+        if np.any(bad):
+            raise ValueError(f"sweep errors[{kind!r}] has {e[bad][0]}: {why}")
+        out[kind] = e
+    return out
 
 
 def _cases(truth, kind, errors):
@@ -62,7 +111,7 @@ def sweep(objects, target_names, policy=None, errors: dict | None = None, q5: fl
         raise TypeError("sweep() takes a non-empty list of ObjectModel (the ground truths)")
     policy, env = resolve_policy(policy)
     check_inputs(objects, q5, env.cfg.randomization)
-    errors = errors or DEFAULT_ERRORS
+    errors = _check_errors(default_errors(objects) if errors is None else errors, objects)
     models, trues, index = [], [], []
     for kind, errs in errors.items():
         for obj in objects:
