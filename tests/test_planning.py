@@ -179,6 +179,10 @@ def test_bad_input_is_named(shipped, tmp_path):
         dnpr.sweep([BOX], ["yaw-90"], policy=shipped, errors={"com": [0.0, 0.06]})
     with pytest.raises(ValueError, match="errors\\['friction'\\] must be a non-empty list"):
         dnpr.sweep([BOX], ["yaw-90"], policy=shipped, errors={"friction": [float("nan")]})
+    with pytest.raises(ValueError, match="needs at least one target"):
+        dnpr.sweep([BOX], [], policy=shipped)
+    with pytest.raises(TypeError, match="policy must be None .*got int"):
+        dnpr.plan(BOX, "yaw-90", policy=3)
     with pytest.raises(ValueError, match="at least one kind"):
         dnpr.sweep([BOX], ["yaw-90"], policy=shipped, errors={})
     with pytest.raises(FileNotFoundError):

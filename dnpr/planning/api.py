@@ -125,12 +125,20 @@ def resolve_policy(policy):
     None: the shipped checkpoint; a str: a policy export directory; a (Policy, TrainConfig)
     pair as ``load_policy`` returns; a bare Policy: with the default env.
     """
-    if policy is None or isinstance(policy, str):
-        policy, cfg = load_policy(policy)
+    from dnpr.agents.policy import Policy
+    from dnpr.config import TrainConfig
+
+    if policy is None or isinstance(policy, (str, os.PathLike)):
+        policy, cfg = load_policy(None if policy is None else os.fspath(policy))
         return policy, _env(cfg.env)
-    if isinstance(policy, tuple):
+    if (isinstance(policy, tuple) and len(policy) == 2 and isinstance(policy[0], Policy)
+            and isinstance(policy[1], TrainConfig)):
         return policy[0], _env(policy[1].env)
-    return policy, _env(None)
+    if isinstance(policy, Policy):
+        return policy, _env(None)
+    raise TypeError("policy must be None (the shipped checkpoint), a policy export directory, "
+                    "a (Policy, TrainConfig) pair as load_policy returns, or a Policy; got "
+                    f"{type(policy).__name__}")
 
 
 @dataclasses.dataclass

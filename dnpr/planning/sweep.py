@@ -109,6 +109,9 @@ def sweep(objects, target_names, policy=None, errors: dict | None = None, q5: fl
     objects = list(objects)
     if not objects or not all(isinstance(o, ObjectModel) for o in objects):
         raise TypeError("sweep() takes a non-empty list of ObjectModel (the ground truths)")
+    target_names = [target_names] if isinstance(target_names, (str, int)) else list(target_names)
+    if not target_names:
+        raise ValueError(f"sweep() needs at least one target; valid: {', '.join(targets.TARGETS)}")
     policy, env = resolve_policy(policy)
     check_inputs(objects, q5, env.cfg.randomization)
     errors = _check_errors(default_errors(objects) if errors is None else errors, objects)
