@@ -126,17 +126,24 @@ def sweep(argv):
     ap.add_argument("--points", type=int, default=7, help="error values per kind")
     ap.add_argument("--policy", default=None)
     ap.add_argument("--png", default="sweep.png")
+    ap.add_argument("--allow-extrapolation", action="store_true",
+                    help="sweep around an object outside the trained ranges (warns)")
     args = ap.parse_args(argv)
 
     import dnpr
     from dnpr.planning.sweep import default_errors
     from dnpr.plots import plot_sweep
 
-    obj = dnpr.ObjectModel(tuple(args.size), args.mass, args.friction, args.restitution)
-    names = args.targets or list(dnpr.TARGETS)
-    errors = default_errors([obj], args.points)
+    if args.points < 1:
+        ap.error(f"--points must be at least 1, got {args.points}")
     t0 = time.perf_counter()
-    res = dnpr.sweep([obj], names, policy=args.policy, errors=errors)
+    try:
+        obj = dnpr.ObjectModel(tuple(args.size), args.mass, args.friction, args.restitution)
+        names = args.targets or list(dnpr.TARGETS)
+        res = dnpr.sweep([obj], names, policy=args.policy, errors=default_errors([obj], args.points),
+                         allow_extrapolation=args.allow_extrapolation)
+    except ValueError as e:
+        sys.exit(f"dnpr sweep: {str(e).replace('allow_extrapolation=True', '--allow-extrapolation')}")
     for kind, r in res.items():
         print(f"{kind:>12}: " + "  ".join(f"{e:+.3g}:{s:.2f}" for e, s in zip(r["errors"], r["success"])))
     print(f"{time.perf_counter() - t0:.1f} s; plot: {plot_sweep(res, args.png, f'{obj} on {names}')}")

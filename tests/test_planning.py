@@ -157,6 +157,14 @@ def test_bad_input_is_named(shipped, tmp_path):
         dnpr.sensitivity(BOX, "yaw-90", policy=shipped, q5=-0.5)
     with pytest.raises(ValueError, match="q5 must be a finite angle"):
         dnpr.sensitivity(BOX, "yaw-90", policy=shipped, q5=float("inf"))
+    with pytest.raises(ValueError, match="scale must be one or two"):
+        dnpr.sensitivity(BOX, "yaw-90", policy=shipped, scale=(0.02, -0.05))
+    with pytest.raises(ValueError, match="samples must be a positive whole number"):
+        dnpr.sensitivity(BOX, "yaw-90", policy=shipped, samples=0)
+    with pytest.raises(TypeError, match="takes one ObjectModel, got list"):
+        dnpr.sensitivity([BOX], "yaw-90", policy=shipped)
+    with pytest.raises(ValueError, match="size.w=0.3 outside the trained"):
+        dnpr.sensitivity(big, "yaw-90", policy=shipped)
     with pytest.raises(ValueError, match="size.w=0.3 outside the trained"):
         dnpr.sweep([big], ["yaw-90"], policy=shipped)
     p = dnpr.plan(BOX, "yaw-90", policy=shipped)

@@ -27,7 +27,7 @@ import numpy as np
 
 from dnpr import targets
 from dnpr.envs.physics import ObjectParams
-from dnpr.planning.objects import check_inputs
+from dnpr.planning.objects import ObjectModel, check_inputs
 from dnpr.planning.planner import compiled_planner, plan_params
 from dnpr.planning.simulate import simulate_params
 
@@ -80,19 +80,29 @@ def central_difference(f_batch, theta, eps):
 
 
 def sensitivity(object, target, policy=None, q5: float = 0.0, method: str = "smoothed",
-                scale=(0.02, 0.05), samples: int = 16, seed: int = 0, steps: int | None = None):
+                scale=(0.02, 0.05), samples: int = 16, seed: int = 0, steps: int | None = None,
+                allow_extrapolation: bool = False):
     """d(outcome score)/d(mass, friction), through replanning and through physics.
 
     Returns ``{"score": s, "replanning": {"mass": .., "friction": ..}, "physics": {...},
     "method": method}``. method: "smoothed" (default; Gaussian smoothing with per-parameter
-    std ``scale`` and ``samples`` antithetic pairs) or "ad" (raw forward-mode AD).
+    std ``scale`` and ``samples`` antithetic pairs) or "ad" (raw forward-mode AD). An
+    object outside the trained ranges is refused unless ``allow_extrapolation``, as in
+    ``dnpr.plan``.
     """
     from dnpr.planning.api import horizon, resolve_policy
 
+    if not isinstance(object, ObjectModel):
+        raise TypeError(f"sensitivity() takes one ObjectModel, got {type(object).__name__}")
     if method not in ("smoothed", "ad"):
         raise ValueError(f"method must be 'smoothed' or 'ad', got {method!r}")
+    sc = np.asarray(scale, np.float64)
+    if sc.shape not in ((), (2,)) or not np.all(np.isfinite(sc)) or np.any(sc <= 0):
+        raise ValueError(f"scale must be one or two (mass, friction) positive stds, got {scale!r}")
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
+        raise ValueError(f"samples must be a positive whole number of pairs, got {samples!r}")
     policy, env = resolve_policy(policy)
-    check_inputs([object], q5, env.cfg.randomization)
+    check_inputs([object], q5, env.cfg.randomization, allow_extrapolation)
     params = object.to_params(targets.target_index(target), q5)
     T = horizon(env, steps)
     fns = _compiled(env, T)
@@ -104,7 +114,7 @@ def sensitivity(object, target, policy=None, q5: float = 0.0, method: str = "smo
         g_phy = fns["physics_ad"](params, qdd, q, qd, theta)
     else:
         k1, k2 = jax.random.split(jax.random.PRNGKey(seed))
-        sc = jnp.asarray(scale, jnp.float32)
+        sc = jnp.broadcast_to(jnp.asarray(sc, jnp.float32), (2,))
         g_rep = smoothed_gradient(lambda th: fns["replanning_batch"](policy, params, params, th),
                                   theta, sc, samples, k1)
         g_phy = smoothed_gradient(lambda th: fns["physics_batch"](params, qdd, q, qd, th),

@@ -99,8 +99,13 @@ def _cases(truth, kind, errors):
     return model, true
 
 
-def sweep(objects, target_names, policy=None, errors: dict | None = None, q5: float = 0.0):
+def sweep(objects, target_names, policy=None, errors: dict | None = None, q5: float = 0.0,
+          allow_extrapolation: bool = False):
     """Success rate per error value per kind, over ``objects`` x ``target_names``.
+
+    Ground truths outside the trained ranges are refused unless ``allow_extrapolation``
+    (then warned about), as in ``dnpr.plan``; the modelled values a sweep derives from them
+    may leave those ranges, which is what it measures.
 
     Returns {kind: {"errors": [E], "success": [E] (mean over objects and targets)}}.
     """
@@ -113,7 +118,7 @@ def sweep(objects, target_names, policy=None, errors: dict | None = None, q5: fl
     if not target_names:
         raise ValueError(f"sweep() needs at least one target; valid: {', '.join(targets.TARGETS)}")
     policy, env = resolve_policy(policy)
-    check_inputs(objects, q5, env.cfg.randomization)
+    check_inputs(objects, q5, env.cfg.randomization, allow_extrapolation)
     errors = _check_errors(default_errors(objects) if errors is None else errors, objects)
     models, trues, index = [], [], []
     for kind, errs in errors.items():
