@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 import warnings
@@ -65,6 +66,8 @@ def plan(argv):
     ap.add_argument("--allow-extrapolation", action="store_true")
     ap.add_argument("--html", default=None, help="simulate and save a replay (one HTML file)")
     args = ap.parse_args(argv)
+    if len(args.friction) > 2:
+        ap.error(f"--friction takes mu or mu_s mu_k, got {len(args.friction)} values")
 
     import numpy as np
 
@@ -110,6 +113,9 @@ def plot_curves(argv):
     ap.add_argument("run_dir", help="a training run directory (or its metrics.csv)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
+    csv = args.run_dir if os.path.isfile(args.run_dir) else os.path.join(args.run_dir, "metrics.csv")
+    if not os.path.isfile(csv):
+        ap.error(f"no metrics.csv at {csv} (a training run directory holds one)")
     from dnpr.plots import plot_curves as pc
 
     print(pc(args.run_dir, args.out))

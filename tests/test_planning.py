@@ -311,3 +311,28 @@ def test_evaluation_summary_splits_targets_and_q5_bins():
     # the upper edge of the range falls in the last bin, not past it
     edge = summarize(tgt[:1], success[:1], success[:1], np.zeros(1), np.zeros(1), np.array([np.pi / 2]))
     assert edge["per_target"][names[tgt[0]]]["success_by_q5"][-1] == float(success[0])
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["eval", "--n", "0"], "--n must be at least 1, got 0"),
+    (["eval", "--n", "4", "--batch", "-1"], "--batch must be at least 1, got -1"),
+    (["eval", "--n", "4", "--checkpoint", "/no/such/export"], "policy export not found"),
+    (["eval", "--n", "4", "--json", "/no/such/dir/eval.json"], "its directory does not exist"),
+    (["sweep", "--points", "0"], "--points must be at least 1"),
+    (["sweep", "--mass", "-2"], "mass must be a positive finite value"),
+    (["plan", "--size", "0.1", "0.08", "0.06", "--mass", "0.2", "--friction", "0.5",
+      "--target", "yaw90"], "unknown target 'yaw90'"),
+    (["plan", "--size", "0.1", "0.08", "0.06", "--mass", "0.2", "--friction", "0.5", "0.5",
+      "0.4", "--target", "yaw-90"], "--friction takes mu or mu_s mu_k, got 3 values"),
+    (["plot-curves", "/no/such/run"], "no metrics.csv at /no/such/run/metrics.csv"),
+])
+def test_cli_refuses_bad_arguments_before_running(argv, message, capsys):
+    """Each command names a bad argument in one line and exits non-zero, before any
+    planning, simulation or (for eval) a long evaluation whose output could not be written."""
+    from dnpr import cli
+
+    with pytest.raises(SystemExit) as e:
+        cli.main(argv)
+    assert e.value.code != 0
+    said = str(e.value.code) + capsys.readouterr().err
+    assert message in said, said

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import time
 
 import chex
@@ -19,6 +20,7 @@ import jax
 import numpy as np
 
 from dnpr import targets
+from dnpr.agents.policy import PolicyLoadError
 from dnpr.envs import sample_params
 from dnpr.planning.api import load_policy, resolve_policy
 from dnpr.planning.objects import q5_bin
@@ -91,7 +93,16 @@ def main(argv=None):
     ap.add_argument("--mean-only", action="store_true",
                     help="skip the sampled-action evaluation (one compile instead of two)")
     args = ap.parse_args(argv)
-    policy, cfg = load_policy(args.checkpoint)
+    for flag in ("n", "batch"):
+        if getattr(args, flag) < 1:
+            ap.error(f"--{flag} must be at least 1, got {getattr(args, flag)}")
+    if args.json and not os.path.isdir(os.path.dirname(os.path.abspath(args.json))):
+        # found now, not after the whole evaluation has run
+        ap.error(f"--json {args.json}: its directory does not exist")
+    try:
+        policy, cfg = load_policy(args.checkpoint)
+    except (FileNotFoundError, PolicyLoadError) as e:
+        ap.error(f"--checkpoint: {e}")
     t0 = time.perf_counter()
     mean = evaluate(policy, cfg, args.n, args.seed, min(args.batch, args.n))
     smp = None if args.mean_only else evaluate(policy, cfg, args.n, args.seed,
