@@ -1,5 +1,6 @@
 """The offline planner: the same integrator as the env, batching, export, bad input."""
 
+import dataclasses
 import warnings
 
 import chex
@@ -85,6 +86,16 @@ def test_save_load_and_servoj_export(shipped, tmp_path):
     rows = np.loadtxt(str(csv), delimiter=",", skiprows=2)
     assert rows.shape == (2501, 13)
     np.testing.assert_allclose(np.diff(rows[:, 0]), 0.002, atol=1e-9)
+    # a plan with a NaN is refused, whatever the override, and names where it is
+    nan = dataclasses.replace(p, qdd=p.qdd.copy())
+    nan.qdd[3, 1] = np.nan
+    assert nan.limit_violations()[0].startswith("non-finite q: joint")
+    for override in (False, True):
+        with pytest.raises(dnpr.LimitError, match="cannot be executed.*non-finite q.*t=0.150 s"):
+            nan.to_servoj_csv(str(tmp_path / "nan.csv"), override_limits=override)
+    assert not (tmp_path / "nan.csv").exists()
+    with pytest.raises(ValueError, match="plan 0 \\(yaw-90\\) holds a NaN"):
+        dnpr.simulate(nan)
 
 
 def test_limit_check_names_joint_time_and_value():

@@ -255,6 +255,10 @@ def simulate(plans, true_object: ObjectModel | None = None, placement_offset=(0.
         raise TypeError("simulate() takes a Plan or a non-empty list of Plan")
     if true_object is not None and not isinstance(true_object, ObjectModel):
         raise TypeError(f"true_object must be an ObjectModel or None, got {true_object!r}")
+    for i, p in enumerate(plans):
+        if not all(np.all(np.isfinite(getattr(p, k))) for k in ("qdd", "q", "qd")):
+            raise ValueError(f"plan {i} ({p.target}) holds a NaN or infinite joint value: "
+                             "nothing to execute")
     objs = [true_object or p.object for p in plans]
     params = stack_params(objs, [targets.TARGETS[p.target] for p in plans],
                           [p.q5 for p in plans])

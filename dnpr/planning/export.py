@@ -41,10 +41,25 @@ def torque_estimate(t, q, qd, qdd, size, mass, cfg: EnvConfig | None = None):
     return tau
 
 
+def non_finite(t, q, qd, qdd) -> list[str]:
+    """The first NaN or infinite value of each of q, qd, qdd [N, 6], naming joint and time."""
+    out = []
+    for name, v in (("q", q), ("qd", qd), ("qdd", qdd)):
+        v = np.asarray(v)
+        bad = np.argwhere(~np.isfinite(v))
+        if bad.size:
+            i, j = bad[0]
+            out.append(f"non-finite {name}: joint {ur5e.JOINT_NAMES[j]} at t={t[i]:.3f} s is {v[i, j]}")
+    return out
+
+
 def check_limits(t, q, qd, qdd, size, mass, cfg: EnvConfig | None = None,
                  tol: float = 1e-6) -> list[str]:
-    """Every UR5e limit the trajectory breaks, as 'joint NAME at t=.. s: value .. > limit ..'."""
-    problems = []
+    """Every UR5e limit the trajectory breaks, as 'joint NAME at t=.. s: value .. > limit ..',
+    after any NaN or infinite value (which breaks every limit)."""
+    problems = non_finite(t, q, qd, qdd)
+    if problems:  # the inverse dynamics of a NaN says nothing more
+        return problems
 
     def report(kind, values, limit_lo, limit_hi, unit):
         over = (values < limit_lo - tol) | (values > limit_hi + tol)
@@ -70,6 +85,9 @@ def export_servoj(path, t, q, qd, qdd, size, mass, hz, override_limits: bool = F
     """Check a trajectory with a box (size, mass) on the tray against the UR5e limits,
     refuse it (LimitError naming the first problems) unless ``override_limits``, and write
     its servoJ CSV."""
+    bad = non_finite(t, q, qd, qdd)
+    if bad:  # nothing can execute a NaN: not a limit an override may waive
+        raise LimitError(f"{what} cannot be executed, override_limits or not: " + "; ".join(bad))
     problems = check_limits(t, q, qd, qdd, size, mass)
     if problems and not override_limits:
         raise LimitError(f"{what} exceeds UR5e limits: " + "; ".join(problems[:6]))
