@@ -275,6 +275,14 @@ def test_corrupt_checkpoint_is_named(tmp_path):
     (bad / "arrays.npz").write_bytes(b"garbage")
     with pytest.raises(PolicyLoadError, match="arrays.npz"):
         load_policy(str(bad))
+    # right names and shapes, a NaN weight: refused, naming the array
+    with np.load(f"{SHIPPED_POLICY}/arrays.npz") as z:
+        arrays = {k: z[k].copy() for k in z.files}
+    name = sorted(k for k in arrays if k.startswith("params/"))[0]
+    arrays[name].flat[0] = np.nan
+    np.savez(bad / "arrays.npz", **arrays)
+    with pytest.raises(PolicyLoadError, match=f"array '{name}' holds NaN or inf"):
+        load_policy(str(bad))
 
 
 def test_sweep_cases_model_the_errors():

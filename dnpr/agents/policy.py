@@ -213,6 +213,8 @@ def load_policy(
                 f"{npz_file}: array '{key}' has shape {arrays[key].shape}, the saved config "
                 f"(ppo.actor_hidden={saved.ppo.actor_hidden}) needs {tuple(spec.shape)}"
             )
+        if not np.all(np.isfinite(arrays[key])):
+            raise PolicyLoadError(f"{npz_file}: array '{key}' holds NaN or inf (corrupt export)")
     extra = sorted(set(arrays) - set(want))
     if extra:
         raise PolicyLoadError(f"{npz_file}: unexpected arrays {extra} (network config mismatch?)")
