@@ -23,8 +23,10 @@ export come from process 0 only.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import os
+import sys
 import time
 from typing import Any, Sequence
 
@@ -38,7 +40,7 @@ from dnpr.agents.ppo import TrainFns, TrainState, make_train
 from dnpr.config import ConfigError, TrainConfig, flatten, from_dict, load_config, to_dict
 
 __all__ = ["TrainState", "make_train", "run", "main", "restore_checkpoint", "saved_config",
-           "check_distributed_flags", "init_distributed"]
+           "check_distributed_flags", "init_distributed", "CheckpointError"]
 
 # loss, exploration, curriculum and logging settings that change no array of the saved state
 # (the entropy bonus, correlated noise, a std floor: a run whose action std collapsed can be
@@ -104,6 +106,38 @@ def _from_saveable(tree, abstract):
     return jax.tree.unflatten(treedef, [conv(x, a) for x, a in zip(flat_t, flat_a)])
 
 
+class CheckpointError(RuntimeError):
+    """A checkpoint that is there but cannot be read (truncated, corrupt, half-written)."""
+
+
+def _drop_closed_loop_errors(hook):
+    """``hook`` (a sys.unraisablehook) without orbax's "Event loop is closed" leftovers."""
+    def filtered(unraisable):
+        e = unraisable.exc_value
+        if not (isinstance(e, RuntimeError) and str(e) == "Event loop is closed"):
+            hook(unraisable)
+    return filtered
+
+
+@contextlib.contextmanager
+def _reading(where: str):
+    """An orbax restore; its failure as a CheckpointError naming the checkpoint, with the
+    first line of the reason (tensorstore's run to kilobytes of JSON spec). After a failed
+    read, orbax's background reads go on calling into a closed event loop, each printing a
+    traceback that buries the error: those, and only those, are dropped from then on."""
+    previous = sys.unraisablehook
+    sys.unraisablehook = _drop_closed_loop_errors(previous)
+    try:
+        yield
+    except Exception as e:  # noqa: BLE001 - orbax/tensorstore raise many kinds
+        reason = (str(e).strip().splitlines() or [""])[0]
+        if len(reason) > 300:
+            reason = reason[:300] + " ..."
+        raise CheckpointError(f"{where}: corrupt or unreadable checkpoint ({type(e).__name__}: "
+                              f"{reason}); resume from an earlier one or start afresh") from e
+    sys.unraisablehook = previous
+
+
 def _manager(directory: str, cfg: TrainConfig | None = None) -> ocp.CheckpointManager:
     keep = cfg.keep_checkpoints if cfg is not None else None
     options = ocp.CheckpointManagerOptions(max_to_keep=keep, create=cfg is not None)
@@ -147,7 +181,12 @@ def latest_checkpoint(run_dir: str) -> tuple[int, str]:
 
 
 def _restore_config(mngr: ocp.CheckpointManager, step: int) -> dict:
-    return mngr.restore(step, args=ocp.args.Composite(config=ocp.args.JsonRestore()))["config"]
+    with _reading(f"{mngr.directory}/{step} (its config)"):
+        config = mngr.restore(step, args=ocp.args.Composite(config=ocp.args.JsonRestore()))["config"]
+    if not isinstance(config, dict):
+        raise CheckpointError(f"{mngr.directory}/{step}: its config is {type(config).__name__}, "
+                              "not a mapping: corrupt checkpoint")
+    return config
 
 
 def saved_config(run_dir: str) -> dict:
@@ -170,9 +209,10 @@ def restore_checkpoint(run_dir: str, cfg: TrainConfig, fns: TrainFns) -> TrainSt
         check_resume_config(_restore_config(mngr, step), cfg, f"{directory}/{step}")
         abstract = _checkpointed(fns.abstract_state, cfg)
         target = _abstract_saveable(abstract)
-        restored = mngr.restore(
-            step, args=ocp.args.Composite(state=ocp.args.StandardRestore(target))
-        )
+        with _reading(f"{directory}/{step} (its train state)"):
+            restored = mngr.restore(
+                step, args=ocp.args.Composite(state=ocp.args.StandardRestore(target))
+            )
     finally:
         mngr.close()
     ts = _from_saveable(restored["state"], abstract)
@@ -450,7 +490,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:
             source = args.config or "default config"
             cfg = load_config(args.config, args.overrides)
-    except (ConfigError, FileNotFoundError) as e:
+            if args.resume:  # found now, not after the env is built
+                source = f"--resume {args.resume}"
+                latest_checkpoint(args.resume)
+    except (ConfigError, FileNotFoundError, CheckpointError) as e:
         parser.error(f"{source}: {e}")
     if args.env == "toy":
         from dnpr.envs.toy import PointMass
@@ -461,7 +504,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         env = make(cfg.env)
     run_dir = args.run_dir or args.resume or os.path.join("runs", cfg.name)
-    out = run(cfg, env, run_dir, resume=args.resume, progress=not args.no_progress)
+    try:
+        out = run(cfg, env, run_dir, resume=args.resume, progress=not args.no_progress)
+    except (ConfigError, CheckpointError) as e:  # a refused resume: one line, no traceback
+        parser.error(str(e))
     m = out["metrics"]
     summary = ", ".join(f"{k}={m[k]:.4g}" for k in ("reward", "episode_return") if k in m)
     if jax.process_index() == 0:

@@ -16,7 +16,8 @@ import yaml
 from dnpr.agents.policy import load_policy
 from dnpr.config import ConfigError, from_dict, to_dict, validate
 from dnpr.envs.toy import PointMass
-from dnpr.train import check_resume_config, main, make_train, restore_checkpoint, run
+from dnpr.train import (CheckpointError, check_resume_config, main, make_train,
+                        restore_checkpoint, run, saved_config)
 
 TINY = {
     "num_envs": 8,
@@ -161,9 +162,11 @@ def test_cli(resumed_runs, capsys):
     assert main(["train", "--env", "toy", "--resume", str(root / "first"), "--no-progress",
                  "num_updates=2", *TINY_ARGS]) == 0
     assert "done: 2 updates" in capsys.readouterr().out and policy_file.is_file()
-    with pytest.raises(ConfigError, match="ppo.horizon"):
+    # a refused resume is one line naming the field, not a traceback
+    with pytest.raises(SystemExit):
         main(["train", "--env", "toy", "--resume", str(root / "first"), "--no-progress",
               "num_updates=4", *TINY_ARGS, "ppo.horizon=4"])
+    assert "ppo.horizon: cannot resume" in capsys.readouterr().err
     # the refused resume in place left the run's config.yaml as it was
     assert yaml.safe_load((root / "first" / "config.yaml").read_text())["ppo"]["horizon"] == 8
     # Without --config a resume continues the checkpoint's own config: no need to repeat
@@ -171,12 +174,45 @@ def test_cli(resumed_runs, capsys):
     assert main(["train", "--env", "toy", "--resume", str(root / "first"), "--no-progress",
                  "num_updates=2", "ppo.entropy_coef=0.01"]) == 0
     assert "done: 2 updates" in capsys.readouterr().out
-    with pytest.raises(ConfigError, match="ppo.horizon"):
+    with pytest.raises(SystemExit):
         main(["train", "--env", "toy", "--resume", str(root / "first"), "--no-progress",
               "num_updates=2", "ppo.horizon=4"])
+    assert "ppo.horizon: cannot resume" in capsys.readouterr().err
+    for config in ([], ["--config", str(root / "first" / "config.yaml")]):
+        with pytest.raises(SystemExit):
+            main(["train", "--env", "toy", "--resume", str(root / "nowhere"), "--no-progress",
+                  *config])
+        assert "no checkpoints to resume" in capsys.readouterr().err
+
+
+def test_corrupt_checkpoint_is_named(resumed_runs, tmp_path, capsys):
+    """A truncated train state or a junk config in the latest checkpoint: CheckpointError
+    naming the checkpoint (not kilobytes of tensorstore spec), one line from the CLI."""
+    import shutil
+
+    run_dir = tmp_path / "run"
+    shutil.copytree(resumed_runs[0] / "first", run_dir)
+    step = run_dir / "checkpoints" / "2"
+    cfg = tiny_cfg(num_updates=4)
+    fns = make_train(cfg, PointMass())
+    hook = sys.unraisablehook
+    assert int(restore_checkpoint(str(run_dir), cfg, fns).update) == 2
+    assert sys.unraisablehook is hook  # a good read leaves the process as it was
+    data = [p for p in (step / "state").rglob("*") if p.is_file() and p.parent.name == "d"]
+    assert data, "no array data files found under the checkpoint's state/"
+    for p in data:
+        p.write_bytes(p.read_bytes()[:16])
+    with pytest.raises(CheckpointError, match=r"checkpoints/2 \(its train state\): corrupt"):
+        restore_checkpoint(str(run_dir), cfg, fns)
     with pytest.raises(SystemExit):
-        main(["train", "--env", "toy", "--resume", str(root / "nowhere"), "--no-progress"])
-    assert "no checkpoints to resume" in capsys.readouterr().err
+        main(["train", "--env", "toy", "--resume", str(run_dir), "--no-progress",
+              "num_updates=4"])
+    err = capsys.readouterr().err
+    assert "corrupt or unreadable checkpoint" in err and "Traceback" not in err
+    assert len(err.splitlines()[-1]) < 600
+    (step / "config" / "metadata").write_text("{not json")
+    with pytest.raises(CheckpointError, match=r"checkpoints/2 \(its config\): corrupt"):
+        saved_config(str(run_dir))
 
 
 def test_bad_sizes_raise():
