@@ -32,6 +32,35 @@ BAR_MEAN, BAR_MIN = 0.85, 0.60
 any one direction may have."""
 
 
+def check_eval(result, path: str) -> dict:
+    """``result`` if it has what ``dnpr eval --json`` writes and what shipping and the
+    planner's unsolved-target warning read, else a ValueError naming ``path`` and the part."""
+    from dnpr.targets import TARGETS
+
+    def need(ok, what):
+        if not ok:
+            raise ValueError(f"{path}: not a dnpr eval result ({what})")
+
+    need(isinstance(result, dict), f"a JSON {type(result).__name__}, not an object")
+    about, mean = result.get("policy"), result.get("mean")
+    need(isinstance(about, dict) and all(isinstance(about.get(k), str)
+                                         for k in ("fingerprint", "device")),
+         "no 'policy' with its 'fingerprint' and 'device'")
+    need(isinstance(mean, dict), "no 'mean' section")
+    for k in ("n", "seed", "success_mean_over_targets", "q5_bin_edges", "per_target"):
+        need(k in mean, f"'mean' has no '{k}'")
+    edges, per = mean["q5_bin_edges"], mean["per_target"]
+    need(isinstance(edges, list) and len(edges) >= 2, "'q5_bin_edges' is not a list of edges")
+    need(isinstance(per, dict) and set(per) == set(TARGETS),
+         f"'per_target' must name the six targets {list(TARGETS)}")
+    for name, v in per.items():
+        need(isinstance(v, dict) and isinstance(v.get("success"), (int, float))
+             and isinstance(v.get("success_by_q5"), list)
+             and len(v["success_by_q5"]) == len(edges) - 1,
+             f"'{name}' lacks a 'success' rate or one 'success_by_q5' per q5 bin")
+    return result
+
+
 def eval_file_name(result: dict) -> str:
     """The name an evaluation is shipped under, from what it records."""
     dev = "cpu" if "cpu" in result["policy"]["device"].lower() else "gpu"
@@ -43,9 +72,18 @@ def shipped_eval(dest: str) -> dict:
     files = sorted(glob.glob(os.path.join(dest, "eval_*.json")))
     if len(files) != 1:
         raise FileNotFoundError(f"{dest}: expected one eval_*.json, found {len(files)}")
-    with open(files[0]) as f:
-        result = json.load(f)
-    return {**result, "path": files[0]}
+    return {**read_eval(files[0]), "path": files[0]}
+
+
+def read_eval(path: str) -> dict:
+    """The evaluation JSON at ``path``, checked (``check_eval``); ValueError if it is not
+    JSON or not a dnpr eval result."""
+    with open(path) as f:
+        try:
+            result = json.load(f)
+        except ValueError as e:  # json.JSONDecodeError, UnicodeDecodeError
+            raise ValueError(f"{path}: not JSON ({e}): a corrupt evaluation") from None
+    return check_eval(result, path)
 
 
 def solved_targets(result: dict, bar: float = BAR_MIN) -> list[str]:
@@ -61,11 +99,8 @@ def ship(run_dir: str, eval_json: str, dest: str) -> dict:
     from dnpr.train import latest_checkpoint, saved_config
 
     policy, cfg = load_policy(os.path.join(run_dir, "policy"))
-    with open(eval_json) as f:
-        result = json.load(f)
-    about = result.get("policy")
-    if not isinstance(about, dict) or "fingerprint" not in about:
-        raise ValueError(f"{eval_json}: no policy fingerprint (written by an older dnpr eval?)")
+    result = read_eval(eval_json)
+    about = result["policy"]
     if about["fingerprint"] != fingerprint(policy):
         raise ValueError(f"{eval_json} evaluated arrays {about['fingerprint']}, but "
                          f"{run_dir}/policy holds {fingerprint(policy)}: evaluate this run")

@@ -266,8 +266,10 @@ def test_plan_warns_for_targets_its_evaluation_has_unsolved(shipped, tmp_path):
 
 
 def test_corrupt_checkpoint_is_named(tmp_path):
+    import json
     import shutil
 
+    from dnpr import ship
     from dnpr.agents.policy import PolicyLoadError, load_policy
 
     bad = tmp_path / "bad"
@@ -283,6 +285,21 @@ def test_corrupt_checkpoint_is_named(tmp_path):
     np.savez(bad / "arrays.npz", **arrays)
     with pytest.raises(PolicyLoadError, match=f"array '{name}' holds NaN or inf"):
         load_policy(str(bad))
+    # sound arrays beside a corrupt evaluation: refused by plan (its unsolved-target
+    # warnings would be lost), before anything compiles
+    shutil.copy(f"{SHIPPED_POLICY}/arrays.npz", bad)
+    (evaluation,) = bad.glob("eval_*.json")
+    good = json.loads(evaluation.read_text())
+    evaluation.write_text('{"policy": {"fingerprint": ')
+    with pytest.raises(PolicyLoadError, match=r"eval_.*\.json: not JSON .*fix or remove it"):
+        dnpr.plan(BOX, "yaw-90", policy=str(bad))
+    for broken, why in (([], "a JSON list"), ({**good, "mean": {}}, "'mean' has no 'n'"),
+                        ({**good, "policy": {"device": "cpu"}}, "no 'policy' with its"),
+                        ({**good, "mean": {**good["mean"], "per_target": {"yaw-90": {}}}},
+                         "'per_target' must name the six targets")):
+        with pytest.raises(ValueError, match=why):
+            ship.check_eval(broken, "e.json")
+    ship.check_eval(good, "e.json")
 
 
 def test_sweep_cases_model_the_errors():

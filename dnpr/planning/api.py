@@ -45,7 +45,7 @@ of the target (else the target's rate over all q5 does)."""
 
 @functools.lru_cache(maxsize=4)
 def _load(path: str):
-    from dnpr.agents.policy import fingerprint
+    from dnpr.agents.policy import PolicyLoadError, fingerprint
     from dnpr.agents.policy import load_policy as _load_policy
 
     policy, cfg = _load_policy(path)
@@ -53,6 +53,9 @@ def _load(path: str):
         result = shipped_eval(path)
     except FileNotFoundError:  # an export without an evaluation (a training run's)
         return policy, cfg
+    except ValueError as e:  # its plans' unsolved-target warnings would be lost silently
+        raise PolicyLoadError(f"{e} (the evaluation beside the policy in {path}: fix or "
+                              "remove it)") from None
     if result.get("policy", {}).get("fingerprint") == fingerprint(policy):
         _EVALUATED[id(policy)] = (policy, result)
     return policy, cfg
