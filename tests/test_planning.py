@@ -158,6 +158,15 @@ def test_bad_input_is_named(shipped, tmp_path):
     for steps in (0, -3, 2.5):
         with pytest.raises(ValueError, match=f"steps must be a positive whole number.*{steps}"):
             dnpr.plan(BOX, "yaw-90", policy=shipped, steps=steps)
+    # longer than the training episode: the actor's time input would pass 1
+    with pytest.raises(ValueError, match=r"steps=101 beyond the trained episode of 100 steps \(5 s\)"):
+        dnpr.plan(BOX, "yaw-90", policy=shipped, steps=101)
+    with pytest.raises(ValueError, match="steps=400 beyond the trained episode"):
+        dnpr.sensitivity(BOX, "yaw-90", policy=shipped, steps=400)
+    from dnpr.planning.api import horizon, resolve_policy
+
+    with pytest.warns(dnpr.ExtrapolationWarning, match="steps=101 beyond"):
+        assert horizon(resolve_policy(shipped)[1], 101, allow_extrapolation=True) == 101
     with pytest.raises(ValueError, match="q5 must be a finite angle"):
         dnpr.plan(BOX, "yaw-90", policy=shipped, q5=float("nan"))
     with pytest.raises(ValueError, match="one per object \\(2\\), got shape \\(3,\\)"):

@@ -21,7 +21,8 @@ from dnpr import control, targets
 from dnpr.config import uniform_targets
 from dnpr.envs import make
 from dnpr.planning import export
-from dnpr.planning.objects import ObjectModel, check_inputs, offsets_array, q5_bin, stack_params
+from dnpr.planning.objects import (ObjectModel, refuse_or_warn, check_inputs, offsets_array,
+                                   q5_bin, stack_params)
 from dnpr.planning.planner import compiled_planner
 from dnpr.planning.simulate import Outcome, simulate_params
 from dnpr.ship import BAR_MIN, shipped_eval
@@ -112,13 +113,19 @@ def _env(env_cfg):
     return make(uniform_targets(env_cfg))
 
 
-def horizon(env, steps) -> int:
+def horizon(env, steps, allow_extrapolation: bool = False) -> int:
     """The ``steps`` argument of the planning API -> the number of 20 Hz steps to plan (None:
-    the training episode's length); anything but a positive whole number is refused."""
+    the training episode's length); anything but a positive whole number is refused, and so
+    is a plan longer than the training episode (the actor's time input, step / episode
+    length, would pass 1, which it never saw) unless ``allow_extrapolation`` (then warned)."""
+    T = env.cfg.episode_length
     if steps is None:
-        return env.cfg.episode_length
+        return T
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
         raise ValueError(f"steps must be a positive whole number of 50 ms steps, got {steps!r}")
+    refuse_or_warn("", [f"steps={steps} beyond the trained episode of {T} steps "
+                         f"({T * env.cfg.ctrl_dt:g} s): the actor's time input would pass 1"]
+                    if steps > T else [], allow_extrapolation)
     return int(steps)
 
 
@@ -214,8 +221,9 @@ def plan(object, target, policy=None, q5: float = 0.0, allow_extrapolation: bool
     ``target``: a name of ``dnpr.TARGETS`` (or index), or one per object. ``policy``: a
     policy from ``load_policy`` or a path; None means the shipped checkpoint. Objects outside
     the trained ranges raise ValueError unless ``allow_extrapolation=True`` (then a warning);
-    so does ``q5``, the initial wrist-2 angle (one or one per object), outside its range.
-    A target that the policy's shipped evaluation has below 60% success warns
+    so does ``q5``, the initial wrist-2 angle (one or one per object), outside its range,
+    and ``steps`` (the plan's length in 20 Hz steps; default the training episode's) beyond
+    the training episode. A target that the policy's shipped evaluation has below 60% success warns
     (``UnsolvedTargetWarning``, naming the rate and the evaluation file; the rate at the
     plan's q5 where the evaluation has enough runs there, and a q5 range that succeeds).
     """
@@ -232,7 +240,7 @@ def plan(object, target, policy=None, q5: float = 0.0, allow_extrapolation: bool
     params = stack_params(objects, ids, q5)
     check_inputs(objects, params.q5, env.cfg.randomization, allow_extrapolation)
     _warn_unsolved(policy, ids, params.q5)
-    T = horizon(env, steps)
+    T = horizon(env, steps, allow_extrapolation)
     qdd, q, qd = jax.device_get(compiled_planner(env, T, True)(policy, params))
     plans = [Plan(np.asarray(qdd[i]), np.asarray(q[i]), np.asarray(qd[i]), objects[i],
                   targets.TARGET_LIST[ids[i]].name, float(params.q5[i]), env.cfg.ctrl_dt)

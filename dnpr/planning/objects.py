@@ -91,7 +91,7 @@ class ObjectModel:
 
     def check_range(self, ranges: RandomizationConfig, allow_extrapolation: bool = False):
         """Raise ValueError (or warn, with ``allow_extrapolation``) outside the trained ranges."""
-        _refuse_or_warn(_OBJECT_OUT, self.out_of_range(ranges), allow_extrapolation)
+        refuse_or_warn(_OBJECT_OUT, self.out_of_range(ranges), allow_extrapolation)
 
     def to_params(self, target: int, q5: float = 0.0, placement=(0.0, 0.0),
                   com_offset=(0.0, 0.0, 0.0)) -> ObjectParams:
@@ -110,7 +110,7 @@ def q5_array(q5, n: int) -> np.ndarray:
     return np.broadcast_to(a, (n,)).astype(np.float32)
 
 
-def _refuse_or_warn(prefix: str, bad: list[str], allow_extrapolation: bool):
+def refuse_or_warn(prefix: str, bad: list[str], allow_extrapolation: bool):
     """Out-of-range descriptions -> ValueError, or one ExtrapolationWarning each with
     ``allow_extrapolation``, pointing at the caller of the function that called the check
     (the planning API's caller)."""
@@ -127,10 +127,10 @@ def check_inputs(objects: Sequence[ObjectModel], q5, ranges: RandomizationConfig
     (or warn, with ``allow_extrapolation``) outside them. q5 outside its range: the policy
     never saw the tray start turned further."""
     for o in objects:
-        _refuse_or_warn(_OBJECT_OUT, o.out_of_range(ranges), allow_extrapolation)
+        refuse_or_warn(_OBJECT_OUT, o.out_of_range(ranges), allow_extrapolation)
     lo, hi = ranges.q5
     bad = sorted({float(v) for v in q5_array(q5, np.size(q5)) if not lo - 1e-6 <= v <= hi + 1e-6})
-    _refuse_or_warn("", [f"q5={bad[0] if len(bad) == 1 else bad} outside the trained ({lo}, {hi}) rad"]
+    refuse_or_warn("", [f"q5={bad[0] if len(bad) == 1 else bad} outside the trained ({lo}, {hi}) rad"]
                     if bad else [], allow_extrapolation)
 
 

@@ -104,7 +104,7 @@ def sensitivity(object, target, policy=None, q5: float = 0.0, method: str = "smo
     policy, env = resolve_policy(policy)
     check_inputs([object], q5, env.cfg.randomization, allow_extrapolation)
     params = object.to_params(targets.target_index(target), q5)
-    T = horizon(env, steps)
+    T = horizon(env, steps, allow_extrapolation)
     fns = _compiled(env, T)
     theta = jnp.array([object.mass, object.friction], jnp.float32)
     qdd, q, qd = compiled_planner(env, T, False)(policy, params)
