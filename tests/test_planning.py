@@ -224,6 +224,38 @@ def test_bad_input_is_named(shipped, tmp_path):
         dnpr.Plan.load(str(tmp_path / "other.npz"))
 
 
+def test_edited_plan_files_are_refused_naming_the_field(tmp_path):
+    """A plan file (or a Plan made by hand) whose target, q5, step, shapes or object are
+    wrong is refused when loaded or built, naming the field, not when executed; nothing
+    here compiles."""
+    import pathlib
+
+    src = pathlib.Path(__file__).parent.parent / "docs" / "feasibility" / "pitch-90.npz"
+    with np.load(src) as z:
+        good = {k: z[k] for k in z.files}
+    p = dnpr.Plan.load(str(src))
+    edits = [({"target": np.array("flip-360")}, "unknown target 'flip-360'; valid targets"),
+             ({"q5": np.array(np.nan)}, "Plan.q5 must be finite, got nan"),
+             ({"dt": np.array(-1.0)}, "Plan.dt must be finite and > 0"),
+             ({"qdd": good["qdd"][:, :5]}, r"Plan.qdd must be \[T, 6\].*\(36, 5\)"),
+             ({"q": good["q"][:-1]}, r"Plan.q must be \[T \+ 1, 6\] = \(37, 6\)"),
+             ({"mass": np.array([0.1, 0.2])}, "plan field mass must hold one value"),
+             ({"mass": np.array("x")}, "mass must be one real number, got 'x'")]
+    for i, (edit, message) in enumerate(edits):
+        np.savez(tmp_path / f"{i}.npz", **{**good, **edit})
+        with pytest.raises(ValueError, match=message):
+            dnpr.Plan.load(str(tmp_path / f"{i}.npz"))
+    np.savez(tmp_path / "short.npz", **{k: v for k, v in good.items() if k != "q5"})
+    with pytest.raises(ValueError, match="dnpr plan without q5"):
+        dnpr.Plan.load(str(tmp_path / "short.npz"))
+    with pytest.raises(TypeError, match="Plan.object must be an ObjectModel, got str"):
+        dnpr.Plan(p.qdd, p.q, p.qd, "box", "yaw-90")
+    assert dnpr.Plan(p.qdd, p.q, p.qd, p.object, 4).target == "yaw-90"  # an index: its name
+    # a plan of other step lengths than the simulator's: refused, not executed at 50 ms
+    with pytest.raises(ValueError, match="holds 100 ms steps, the simulator executes 50 ms"):
+        dnpr.simulate(dataclasses.replace(p, dt=0.1))
+
+
 def test_plan_warns_for_targets_its_evaluation_has_unsolved(shipped, tmp_path):
     """A plan for a direction the policy's own evaluation (beside its export, of the same
     arrays) has under 60% warns, naming the rate and the file; one over it does not."""

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 import os
 import warnings
 import zipfile
@@ -21,8 +22,8 @@ from dnpr import control, targets
 from dnpr.config import uniform_targets
 from dnpr.envs import make
 from dnpr.planning import export
-from dnpr.planning.objects import (ObjectModel, refuse_or_warn, check_inputs, offsets_array,
-                                   q5_bin, stack_params)
+from dnpr.planning.objects import (ObjectModel, check_inputs, offsets_array, q5_bin,
+                                   refuse_or_warn, stack_params)
 from dnpr.planning.planner import compiled_planner
 from dnpr.planning.simulate import Outcome, simulate_params
 from dnpr.ship import BAR_MIN, shipped_eval
@@ -163,6 +164,37 @@ class Plan:
     q5: float = 0.0
     dt: float = 0.05
 
+    def __post_init__(self):
+        """Shapes, object, target, q5 and dt checked, naming the field (a hand-made or
+        edited plan). NaN in the joint arrays is left to ``simulate`` and the servoJ
+        export, which refuse it."""
+        if not isinstance(self.object, ObjectModel):
+            raise TypeError(f"Plan.object must be an ObjectModel, got {type(self.object).__name__}")
+        for name in ("qdd", "q", "qd"):
+            a = np.asarray(getattr(self, name))
+            if a.dtype.kind not in "fiu":
+                raise ValueError(f"Plan.{name} must hold numbers, got dtype {a.dtype}")
+            setattr(self, name, a)
+        n = self.qdd.shape[0] if self.qdd.ndim == 2 else 0
+        if self.qdd.ndim != 2 or self.qdd.shape[1] != 6 or n < 1:
+            raise ValueError(f"Plan.qdd must be [T, 6] (T >= 1 steps, six joints), got shape "
+                             f"{self.qdd.shape}")
+        for name in ("q", "qd"):
+            if getattr(self, name).shape != (n + 1, 6):
+                raise ValueError(f"Plan.{name} must be [T + 1, 6] = {(n + 1, 6)} for qdd of "
+                                 f"{n} steps, got shape {getattr(self, name).shape}")
+        self.target = targets.TARGET_LIST[targets.target_index(self.target)].name
+        for name, positive in (("q5", False), ("dt", True)):
+            v = getattr(self, name)
+            try:
+                v = float(v)
+            except (TypeError, ValueError):
+                raise ValueError(f"Plan.{name} must be one real number, got {v!r}") from None
+            if not math.isfinite(v) or (positive and v <= 0):
+                raise ValueError(f"Plan.{name} must be finite{' and > 0' if positive else ''}, "
+                                 f"got {v}")
+            setattr(self, name, v)
+
     @property
     def duration(self) -> float:
         return self.qdd.shape[0] * self.dt
@@ -199,12 +231,24 @@ class Plan:
             raise ValueError(f"{path} is not a readable dnpr plan: {e}") from None
         if str(f.get("format", "")) != "dnpr-plan-1":
             raise ValueError(f"{path} is not a dnpr plan (no dnpr-plan-1 format tag)")
+        missing = [k for k in ("qdd", "q", "qd", "size", "mass", "friction", "restitution",
+                               "target", "q5", "dt") if k not in f]
+        if missing:
+            raise ValueError(f"{path}: dnpr plan without {', '.join(missing)} (truncated?)")
         for k in ("qdd", "q", "qd"):
             if not np.all(np.isfinite(f[k])):
                 raise ValueError(f"{path}: plan field {k} contains NaN or inf")
-        obj = ObjectModel(tuple(f["size"]), float(f["mass"]), float(f["friction"]),
-                          float(f["restitution"]))
-        return cls(f["qdd"], f["q"], f["qd"], obj, str(f["target"]), float(f["q5"]), float(f["dt"]))
+        one = {k: f[k] for k in ("mass", "restitution", "target", "q5", "dt")}
+        for k, a in one.items():
+            if a.size != 1:
+                raise ValueError(f"{path}: plan field {k} must hold one value, got shape {a.shape}")
+        try:
+            obj = ObjectModel(tuple(f["size"]), one["mass"].item(), f["friction"],
+                              one["restitution"].item())
+            return cls(f["qdd"], f["q"], f["qd"], obj, str(one["target"]), one["q5"].item(),
+                       one["dt"].item())
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"{path}: {e}") from None
 
     def summary(self) -> str:
         peak_qd = np.abs(self.qd).max(0)
@@ -270,6 +314,9 @@ def simulate(plans, true_object: ObjectModel | None = None, placement_offset=(0.
         if not all(np.all(np.isfinite(getattr(p, k))) for k in ("qdd", "q", "qd")):
             raise ValueError(f"plan {i} ({p.target}) holds a NaN or infinite joint value: "
                              "nothing to execute")
+        if abs(p.dt - env.cfg.ctrl_dt) > 1e-9:
+            raise ValueError(f"plan {i} ({p.target}) holds {p.dt * 1000:g} ms steps, the simulator "
+                             f"executes {env.cfg.ctrl_dt * 1000:g} ms ones")
     objs = [true_object or p.object for p in plans]
     params = stack_params(objs, [targets.TARGETS[p.target] for p in plans],
                           [p.q5 for p in plans])
