@@ -233,21 +233,25 @@ def _convert(value: Any, target: Any, path: str) -> Any:
     if isinstance(target, tuple):
         if not isinstance(value, (list, tuple)):
             raise ConfigError(f"{path}: expected a list, got {value!r}")
-        if target and isinstance(target[0], float):
-            return tuple(float(v) for v in value)
-        if target and isinstance(target[0], int):
-            return tuple(int(v) for v in value)
+        if target and isinstance(target[0], (int, float)):
+            return tuple(_convert(v, target[0], f"{path}[{i}]") for i, v in enumerate(value))
         return tuple(value)
     if isinstance(target, bool):
         if not isinstance(value, bool):
             raise ConfigError(f"{path}: expected true/false, got {value!r}")
         return value
     if isinstance(target, int):
-        if isinstance(value, bool) or float(value) != int(float(value)):
+        try:
+            whole = not isinstance(value, bool) and float(value) == int(float(value))
+        except (TypeError, ValueError, OverflowError):  # 'many', None, inf
+            whole = False
+        if not whole:
             raise ConfigError(f"{path}: expected an integer, got {value!r}")
         return int(float(value))
     if isinstance(target, float):
         try:
+            if isinstance(value, bool):
+                raise TypeError
             return float(value)
         except (TypeError, ValueError):
             raise ConfigError(f"{path}: expected a number, got {value!r}") from None
@@ -273,7 +277,18 @@ def _parse_override(text: str) -> tuple[list[str], Any]:
     if "=" not in text:
         raise ConfigError(f"override '{text}' is not of the form key=value")
     key, raw = text.split("=", 1)
-    return key.strip().split("."), yaml.safe_load(raw)
+    try:
+        return key.strip().split("."), yaml.safe_load(raw)
+    except yaml.YAMLError as e:
+        raise ConfigError(f"override '{text}': its value is not valid YAML "
+                          f"({_yaml_problem(e)})") from None
+
+
+def _yaml_problem(e: yaml.YAMLError) -> str:
+    """PyYAML's reason and place in one line."""
+    mark = getattr(e, "problem_mark", None)
+    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    return f"{getattr(e, 'problem', None) or e}{where}"
 
 
 def _nested_set(data: dict, keys: Sequence[str], value: Any) -> None:
@@ -367,7 +382,10 @@ def load_config(path: str | None = None, overrides: Sequence[str] = ()) -> Train
     data: dict = {}
     if path is not None:
         with open(path) as f:
-            data = yaml.safe_load(f) or {}
+            try:
+                data = yaml.safe_load(f) or {}
+            except yaml.YAMLError as e:
+                raise ConfigError(f"{path}: not valid YAML ({_yaml_problem(e)})") from None
         if not isinstance(data, dict):
             raise ConfigError(f"{path}: top level must be a mapping")
     return from_dict(data, overrides)

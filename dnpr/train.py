@@ -494,7 +494,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 source = f"--resume {args.resume}"
                 latest_checkpoint(args.resume)
     except (ConfigError, FileNotFoundError, CheckpointError) as e:
-        parser.error(f"{source}: {e}")
+        parser.error(str(e) if str(e).startswith(source) else f"{source}: {e}")
     if args.env == "toy":
         from dnpr.envs.toy import PointMass
 

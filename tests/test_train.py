@@ -231,6 +231,26 @@ def test_bad_sizes_raise():
             tiny_cfg(num_updates=2, ppo={**TINY["ppo"], "min_log_std": bad})
 
 
+def test_config_file_errors_are_named(tmp_path):
+    """A config file that is not YAML, or a value of the wrong kind in it or in an
+    override: ConfigError naming the file and field (before: yaml's or float()'s
+    traceback)."""
+    from dnpr.config import load_config
+
+    cases = [("num_envs: [1, 2\n", r"not valid YAML \(.* at line 2, column 1\)"),
+             ("num_envs: many\n", "num_envs: expected an integer, got 'many'"),
+             ("num_updates: .inf\n", "num_updates: expected an integer, got inf"),
+             ("env:\n  kp: [1, 2, x, 4, 5, 6]\n", r"env.kp\[2\]: expected a number, got 'x'"),
+             ("ppo:\n  learning_rate: true\n", "ppo.learning_rate: expected a number, got True")]
+    for i, (text, message) in enumerate(cases):
+        path = tmp_path / f"{i}.yaml"
+        path.write_text(text)
+        with pytest.raises(ConfigError, match=message):
+            load_config(str(path))
+    with pytest.raises(ConfigError, match=r"override 'num_envs=\[1,': its value is not valid YAML"):
+        load_config(None, ["num_envs=[1,"])
+
+
 _TWO_DEVICES = textwrap.dedent("""
     import sys, jax, numpy as np
     from jax.sharding import Mesh
