@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from typing import Any, Mapping, Sequence
 
 import yaml
@@ -377,15 +378,21 @@ def from_dict(data: Mapping[str, Any], overrides: Sequence[str] = ()) -> TrainCo
     return validate(_from_dict(TrainConfig, data))
 
 
+def read_yaml(path) -> Any:
+    """The YAML document at ``path`` ({} if empty); ConfigError naming the file, the
+    reason and the place if it is not YAML."""
+    with open(path) as f:
+        try:
+            return yaml.safe_load(f) or {}
+        except yaml.YAMLError as e:
+            raise ConfigError(f"{os.fspath(path)}: not valid YAML ({_yaml_problem(e)})") from None
+
+
 def load_config(path: str | None = None, overrides: Sequence[str] = ()) -> TrainConfig:
     """Load ``path`` (YAML) with overrides; ``None`` gives the defaults."""
     data: dict = {}
     if path is not None:
-        with open(path) as f:
-            try:
-                data = yaml.safe_load(f) or {}
-            except yaml.YAMLError as e:
-                raise ConfigError(f"{path}: not valid YAML ({_yaml_problem(e)})") from None
+        data = read_yaml(path)
         if not isinstance(data, dict):
             raise ConfigError(f"{path}: top level must be a mapping")
     return from_dict(data, overrides)

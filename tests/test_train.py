@@ -249,6 +249,11 @@ def test_config_file_errors_are_named(tmp_path):
             load_config(str(path))
     with pytest.raises(ConfigError, match=r"override 'num_envs=\[1,': its value is not valid YAML"):
         load_config(None, ["num_envs=[1,"])
+    from dnpr.sysid.fragment import read_fragment
+
+    (tmp_path / "gains.yaml").write_text("env: {kp: [1, 2\n")
+    with pytest.raises(ConfigError, match="gains.yaml: not valid YAML"):
+        read_fragment(str(tmp_path / "gains.yaml"))
 
 
 _TWO_DEVICES = textwrap.dedent("""

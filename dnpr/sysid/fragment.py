@@ -19,9 +19,8 @@ import os
 from typing import Mapping
 
 import numpy as np
-import yaml
 
-from dnpr.config import ConfigError, EnvConfig, TrainConfig, from_dict
+from dnpr.config import ConfigError, EnvConfig, TrainConfig, from_dict, read_yaml
 
 
 def write_fragment(path: str, kp, kd, comment: str = "") -> str:
@@ -37,8 +36,7 @@ def write_fragment(path: str, kp, kd, comment: str = "") -> str:
 def read_fragment(fragment) -> dict:
     """A fragment path or mapping -> the validated mapping ``{"env": {...}}``."""
     if isinstance(fragment, (str, os.PathLike)):
-        with open(fragment) as f:
-            data = yaml.safe_load(f) or {}
+        data = read_yaml(fragment)
         where = os.fspath(fragment)
     else:
         data, where = dict(fragment), "fragment"
