@@ -51,11 +51,11 @@ import io
 import os
 import re
 import sys
-import tempfile
 import warnings
 
 import numpy as np
 
+from dnpr.files import atomic_write
 from dnpr.plots import plot_curves, plot_sweep  # noqa: F401  (re-exported)
 
 ROOT = "dnpr"
@@ -434,24 +434,6 @@ def _draw(vis, plan, outcome, fps, play, camera, until=None, box_size=None):
 
 
 # --------------------------------------------------------------------------- files
-def _atomic_write(path, write):
-    """Call write(tmp_path), then rename onto ``path``; on any error leave nothing behind."""
-    path = os.path.abspath(os.fspath(path))
-    folder = os.path.dirname(path)
-    if not os.path.isdir(folder):
-        raise FileNotFoundError(f"no directory {folder} to write {os.path.basename(path)} into")
-    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp", dir=folder)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
-    return path
-
-
 def html(source, plan=None, fps: int = 60, until: float | None = None, true_object=None) -> str:
     """The replay of ``source`` (as ``replay`` takes it) as one self-contained HTML page."""
     plan, outcome = _resolve(source, plan)  # validate before starting a server
@@ -496,7 +478,7 @@ def save_html(source, path: str, plan=None, fps: int = 60, until: float | None =
         with open(tmp, "w", encoding="utf-8") as f:
             f.write(page)
 
-    return _atomic_write(path, write)
+    return atomic_write(path, write)
 
 
 _BLOB = re.compile(r'fetch\("data:application/octet-binary;base64,([A-Za-z0-9+/=]+)"\)')
@@ -528,7 +510,7 @@ def _figure(**kw):
 
 
 def _save_fig(fig, path, dpi=110):
-    return _atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=dpi, format="png"))
+    return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=dpi, format="png"))
 
 
 def plot_joints(plan, path: str, hz: float = 120) -> str:

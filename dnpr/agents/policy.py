@@ -15,7 +15,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 import zipfile
 from typing import Any
 
@@ -27,6 +26,7 @@ from flax import struct, traverse_util
 from dnpr.agents import normalization
 from dnpr.agents.networks import Actor, gaussian_log_prob
 from dnpr.config import ConfigError, TrainConfig, from_dict, to_dict
+from dnpr.files import atomic_write
 
 FORMAT = "dnpr-policy"
 VERSION = 1
@@ -117,15 +117,17 @@ def save_policy(path: str, policy: Policy, cfg: TrainConfig) -> str:
         "config": to_dict(cfg),
         "arrays": {k: [list(v.shape), str(v.dtype)] for k, v in arrays.items()},
     }
-    # Write to temp files then rename, so a crash never leaves a half-written export.
-    fd, tmp = tempfile.mkstemp(dir=path, suffix=".npz.tmp")
-    with os.fdopen(fd, "wb") as f:
-        np.savez(f, **arrays)
-    os.replace(tmp, os.path.join(path, _NPZ))
-    fd, tmp = tempfile.mkstemp(dir=path, suffix=".json.tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump(meta, f, indent=1)
-    os.replace(tmp, os.path.join(path, _JSON))
+    # Written whole then renamed, so a crash never leaves a half-written export.
+    def write_npz(tmp):
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+
+    def write_json(tmp):
+        with open(tmp, "w") as f:
+            json.dump(meta, f, indent=1)
+
+    atomic_write(os.path.join(path, _NPZ), write_npz)
+    atomic_write(os.path.join(path, _JSON), write_json)
     return path
 
 
