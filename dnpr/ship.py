@@ -83,7 +83,27 @@ def read_eval(path: str) -> dict:
             result = json.load(f)
         except ValueError as e:  # json.JSONDecodeError, UnicodeDecodeError
             raise ValueError(f"{path}: not JSON ({e}): a corrupt evaluation") from None
+    if isinstance(result, dict):  # dnpr eval writes a rate of no runs as null
+        result = {k: _null_to_nan(v) if k in ("mean", "sampled") else v for k, v in result.items()}
     return check_eval(result, path)
+
+
+def nan_to_null(tree):
+    """``tree`` (dicts, lists, numbers) with each NaN float as None (JSON null), which
+    every JSON reader takes (a bare NaN is not JSON); ``read_eval`` turns them back."""
+    if isinstance(tree, dict):
+        return {k: nan_to_null(v) for k, v in tree.items()}
+    if isinstance(tree, (list, tuple)):
+        return [nan_to_null(v) for v in tree]
+    return None if isinstance(tree, float) and tree != tree else tree
+
+
+def _null_to_nan(tree):
+    if isinstance(tree, dict):
+        return {k: _null_to_nan(v) for k, v in tree.items()}
+    if isinstance(tree, list):
+        return [_null_to_nan(v) for v in tree]
+    return float("nan") if tree is None else tree
 
 
 def solved_targets(result: dict, bar: float = BAR_MIN) -> list[str]:
@@ -133,7 +153,7 @@ def ship(run_dir: str, eval_json: str, dest: str) -> dict:
     plot_curves(stage, os.path.join(stage, "curves.png"))
     shutil.copytree(ckpt, os.path.join(stage, "train_state", str(step)))
     with open(os.path.join(stage, eval_file_name(result)), "w") as f:
-        json.dump(result, f, indent=1)
+        json.dump(nan_to_null(result), f, indent=1, allow_nan=False)
     if os.path.exists(dest):
         os.replace(dest, old)
     os.replace(stage, dest)

@@ -341,6 +341,16 @@ def test_corrupt_checkpoint_is_named(tmp_path):
         with pytest.raises(ValueError, match=why):
             ship.check_eval(broken, "e.json")
     ship.check_eval(good, "e.json")
+    # a rate of no runs (a bin no object fell in) is written as null: strict JSON, which a
+    # browser's JSON.parse reads too, and read back as NaN
+    per = good["mean"]["per_target"]
+    empty = {**good, "mean": {**good["mean"], "per_target": {
+        **per, "roll-90": {**per["roll-90"], "success_by_q5": [float("nan")] * 4}}}}
+    strict = json.dumps(ship.nan_to_null(empty), allow_nan=False)
+    assert "NaN" not in strict and "null" in strict
+    (tmp_path / "e.json").write_text(strict)
+    back = ship.read_eval(str(tmp_path / "e.json"))["mean"]["per_target"]["roll-90"]
+    assert np.all(np.isnan(back["success_by_q5"]))
 
 
 def test_sweep_cases_model_the_errors():

@@ -19,7 +19,7 @@ import chex
 import jax
 import numpy as np
 
-from dnpr import targets
+from dnpr import ship, targets
 from dnpr.agents.policy import PolicyLoadError
 from dnpr.envs import sample_params
 from dnpr.planning.api import load_policy, resolve_policy
@@ -133,6 +133,6 @@ def main(argv=None):
         about = {"checkpoint": args.checkpoint or "shipped", "fingerprint": fingerprint(policy),
                  "device": jax.devices()[0].device_kind}
         out = {"policy": about, "mean": mean, **({"sampled": smp} if smp is not None else {})}
-        with open(args.json, "w") as f:
-            json.dump(out, f, indent=1)
+        with open(args.json, "w") as f:  # strict JSON: a rate of no runs is null, not NaN
+            json.dump(ship.nan_to_null(out), f, indent=1, allow_nan=False)
     return res
