@@ -1,5 +1,5 @@
-# A CPU smoke run of the real env: a few tiny PPO updates (well under 3 minutes on 2 cores,
-# most of it MJX compilation).
+# A CPU smoke run of the real env: a few tiny PPO updates (3-4 minutes on 2 cores, most of
+# it MJX compilation).
 name: smoke
 seed: 0
 num_envs: 8

@@ -91,14 +91,15 @@ def export_servoj(path, t, q, qd, qdd, size, mass, hz, override_limits: bool = F
     problems = check_limits(t, q, qd, qdd, size, mass)
     if problems and not override_limits:
         raise LimitError(f"{what} exceeds UR5e limits: " + "; ".join(problems[:6]))
-    write_servoj_csv(path, t, q, qd, hz)
+    write_servoj_csv(path, t, q, qd, hz, what)
     return path
 
 
-def write_servoj_csv(path, t, q, qd, hz):
-    """One row per tick: t, q1..q6, qd1..qd6; servoJ parameters in the '#' header."""
+def write_servoj_csv(path, t, q, qd, hz, what: str = "plan"):
+    """One row per tick: t, q1..q6, qd1..qd6; servoJ parameters in the '#' header, which
+    names ``what`` the trajectory is (a plan, an excitation, a slide motion)."""
     header = (
-        f"# dnpr plan for UR e-Series servoJ at {hz} Hz: "
+        f"# dnpr {what} for UR e-Series servoJ at {hz:g} Hz: "
         f"servoJ(q, speed=0, acceleration=0, time={1.0 / hz:.6f}, "
         f"lookahead_time={SERVOJ_LOOKAHEAD}, gain={SERVOJ_GAIN})\n"
         "t," + ",".join(f"q{j + 1}" for j in range(6)) + "," + ",".join(f"qd{j + 1}" for j in range(6))

@@ -130,7 +130,8 @@ def check_inputs(objects: Sequence[ObjectModel], q5, ranges: RandomizationConfig
         refuse_or_warn(_OBJECT_OUT, o.out_of_range(ranges), allow_extrapolation)
     lo, hi = ranges.q5
     bad = sorted({float(v) for v in q5_array(q5, np.size(q5)) if not lo - 1e-6 <= v <= hi + 1e-6})
-    refuse_or_warn("", [f"q5={bad[0] if len(bad) == 1 else bad} outside the trained ({lo}, {hi}) rad"]
+    refuse_or_warn("", [f"q5={bad[0] if len(bad) == 1 else bad} outside the trained "
+                        f"({lo:.4g}, {hi:.4g}) rad"]
                     if bad else [], allow_extrapolation)
 
 

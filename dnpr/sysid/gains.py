@@ -323,6 +323,4 @@ def identify_gains(log, population: int = 1024, iterations: int = 6, elite_frac:
     if out:
         write_fragment(out, fit.kp, fit.kd, f"fit error {fit.error:.4g} over "
                        f"{p.q_ref.shape[0] * cfg.physics_dt:.2f} s of log")
-        if progress:
-            progress(f"wrote {out}")
     return fit
