@@ -141,6 +141,20 @@ def test_bad_logs_name_the_problem(edit, message):
         logs.from_columns(d)
 
 
+def test_gains_duration_is_checked_against_the_log():
+    """A --duration longer than the log warns that all of it is used (the README's CPU
+    suggestion of 2 s on a 1 s synthetic log did nothing, silently); a non-positive or NaN
+    one is refused."""
+    from dnpr.sysid.gains import make_problem
+
+    log = logs.from_columns(_columns())  # 120 rows at 120 Hz: 0.99 s
+    with pytest.warns(UserWarning, match="the log spans 0.99 s, less than the duration 2 s"):
+        make_problem(log, EnvConfig(), duration=2.0)
+    for bad in (0.0, -1.0, float("nan"), "2"):
+        with pytest.raises(logs.LogError, match="duration must be a positive number"):
+            make_problem(log, EnvConfig(), duration=bad)
+
+
 def test_log_csv_roundtrip_and_bad_csv(gains_case, tmp_path):
     log = gains_case[2]
     path = sysid.write_log(str(tmp_path / "log.csv"), log, "synthetic")

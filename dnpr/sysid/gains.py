@@ -36,7 +36,9 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 import time
+import warnings
 
 import jax
 import jax.numpy as jnp
@@ -75,6 +77,13 @@ def make_problem(log: TrackingLog, cfg: EnvConfig, duration: float | None = None
     """Interpolate the log onto the physics grid (first ``duration`` seconds, default all)."""
     h = cfg.physics_dt
     t = log.t - log.t[0]
+    if duration is not None:
+        if not (isinstance(duration, (int, float, np.number)) and math.isfinite(duration)
+                and duration > 0):
+            raise LogError(f"duration must be a positive number of seconds, got {duration!r}")
+        if duration > t[-1] + 1e-9:
+            warnings.warn(f"the log spans {t[-1]:.2f} s, less than the duration {duration:g} s "
+                          "asked for: all of it is used", stacklevel=3)
     span = t[-1] if duration is None else min(float(duration), t[-1])
     k = int(np.floor(span / h + 1e-6))
     if k < 10:
