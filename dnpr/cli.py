@@ -72,6 +72,7 @@ def plan(argv):
     import numpy as np
 
     import dnpr
+    from dnpr.agents.policy import PolicyLoadError
 
     # the planner's warnings (extrapolation, a target the policy has not solved) as one line
     warnings.formatwarning = lambda msg, cat, *_, **__: f"warning ({cat.__name__}): {msg}\n"
@@ -81,7 +82,7 @@ def plan(argv):
         t0 = time.perf_counter()
         p = dnpr.plan(obj, args.target, policy=args.policy, q5=args.q5,
                       allow_extrapolation=args.allow_extrapolation)
-    except ValueError as e:  # the API's advice, in the CLI's words
+    except (ValueError, FileNotFoundError, PolicyLoadError) as e:  # the API's advice, in the CLI's words
         sys.exit(f"dnpr plan: {str(e).replace('allow_extrapolation=True', '--allow-extrapolation')}")
     print(f"{p.summary()}\n(planned in {time.perf_counter() - t0:.2f} s, compile included)")
     if args.out:
@@ -137,6 +138,7 @@ def sweep(argv):
     args = ap.parse_args(argv)
 
     import dnpr
+    from dnpr.agents.policy import PolicyLoadError
     from dnpr.planning.sweep import default_errors
     from dnpr.plots import plot_sweep
 
@@ -148,7 +150,7 @@ def sweep(argv):
         names = args.targets or list(dnpr.TARGETS)
         res = dnpr.sweep([obj], names, policy=args.policy, errors=default_errors([obj], args.points),
                          allow_extrapolation=args.allow_extrapolation)
-    except ValueError as e:
+    except (ValueError, FileNotFoundError, PolicyLoadError) as e:
         sys.exit(f"dnpr sweep: {str(e).replace('allow_extrapolation=True', '--allow-extrapolation')}")
     for kind, r in res.items():
         print(f"{kind:>12}: " + "  ".join(f"{e:+.3g}:{s:.2f}" for e, s in zip(r["errors"], r["success"])))

@@ -242,6 +242,8 @@ def _convert(value: Any, target: Any, path: str) -> Any:
             raise ConfigError(f"{path}: expected true/false, got {value!r}")
         return value
     if isinstance(target, int):
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value  # exact (a float round trip loses digits past 2**53)
         try:
             whole = not isinstance(value, bool) and float(value) == int(float(value))
         except (TypeError, ValueError, OverflowError):  # 'many', None, inf
@@ -381,11 +383,16 @@ def from_dict(data: Mapping[str, Any], overrides: Sequence[str] = ()) -> TrainCo
 def read_yaml(path) -> Any:
     """The YAML document at ``path`` ({} if empty); ConfigError naming the file, the
     reason and the place if it is not YAML."""
-    with open(path) as f:
-        try:
-            return yaml.safe_load(f) or {}
-        except yaml.YAMLError as e:
-            raise ConfigError(f"{os.fspath(path)}: not valid YAML ({_yaml_problem(e)})") from None
+    try:
+        with open(path) as f:
+            data = yaml.safe_load(f)
+    except yaml.YAMLError as e:
+        raise ConfigError(f"{os.fspath(path)}: not valid YAML ({_yaml_problem(e)})") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{os.fspath(path)}: not a text file (YAML expected)") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{os.fspath(path)}: a directory, not a YAML file") from None
+    return {} if data is None else data
 
 
 def load_config(path: str | None = None, overrides: Sequence[str] = ()) -> TrainConfig:

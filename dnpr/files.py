@@ -3,29 +3,27 @@
 from __future__ import annotations
 
 import os
-import tempfile
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+import secrets
 
 
 def atomic_write(path, write) -> str:
     """Call ``write(tmp_path)``, then rename onto ``path`` (absolute, returned); on any
-    error leave nothing behind. The file gets the mode ``open()`` would give it (0666 less
-    the umask), not the 0600 of a temporary file: a replay HTML or a policy export is made
-    to be shared."""
+    error leave nothing behind. The temporary file is created with mode 0666, which the
+    kernel reduces by the umask, as for open(): not the 0600 of ``tempfile.mkstemp``, since
+    a replay HTML or a policy export is made to be shared."""
     path = os.path.abspath(os.fspath(path))
     folder = os.path.dirname(path)
     if not os.path.isdir(folder):
         raise FileNotFoundError(f"no directory {folder} to write {os.path.basename(path)} into")
-    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp", dir=folder)
-    os.close(fd)
+    while True:
+        tmp = os.path.join(folder, f".{os.path.basename(path)}.{secrets.token_hex(6)}.tmp")
+        try:
+            os.close(os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666))
+            break
+        except FileExistsError:
+            continue
     try:
         write(tmp)
-        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

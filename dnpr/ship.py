@@ -22,6 +22,7 @@ import argparse
 import csv
 import glob
 import json
+import math
 import os
 import shutil
 
@@ -55,9 +56,10 @@ def check_eval(result, path: str) -> dict:
          f"'per_target' must name the six targets {list(TARGETS)}")
     for name, v in per.items():
         need(isinstance(v, dict) and isinstance(v.get("success"), (int, float))
-             and isinstance(v.get("success_by_q5"), list)
+             and isinstance(v.get("n"), int) and isinstance(v.get("success_by_q5"), list)
              and len(v["success_by_q5"]) == len(edges) - 1,
-             f"'{name}' lacks a 'success' rate or one 'success_by_q5' per q5 bin")
+             f"'{name}' lacks its run count 'n', a 'success' rate or one 'success_by_q5' "
+             "per q5 bin")
     return result
 
 
@@ -67,35 +69,52 @@ def eval_file_name(result: dict) -> str:
     return f"eval_{dev}_n{result['mean']['n']}_seed{result['mean']['seed']}.json"
 
 
-def shipped_eval(dest: str) -> dict:
+def shipped_eval(dest: str, check: bool = True) -> dict:
     """The one evaluation JSON shipped in ``dest`` (its dict, path under ``"path"``)."""
     files = sorted(glob.glob(os.path.join(dest, "eval_*.json")))
     if len(files) != 1:
         raise FileNotFoundError(f"{dest}: expected one eval_*.json, found {len(files)}")
-    return {**read_eval(files[0]), "path": files[0]}
+    return {**read_eval(files[0], check), "path": files[0]}
 
 
-def read_eval(path: str) -> dict:
-    """The evaluation JSON at ``path``, checked (``check_eval``); ValueError if it is not
-    JSON or not a dnpr eval result."""
+def read_eval(path: str, check: bool = True) -> dict:
+    """The evaluation JSON at ``path``, checked (``check_eval``) unless not ``check``;
+    ValueError if it is not JSON or (checked) not a dnpr eval result."""
     with open(path) as f:
         try:
             result = json.load(f)
         except ValueError as e:  # json.JSONDecodeError, UnicodeDecodeError
             raise ValueError(f"{path}: not JSON ({e}): a corrupt evaluation") from None
-    if isinstance(result, dict):  # dnpr eval writes a rate of no runs as null
-        result = {k: _null_to_nan(v) if k in ("mean", "sampled") else v for k, v in result.items()}
-    return check_eval(result, path)
+    if not isinstance(result, dict):
+        raise ValueError(f"{path}: not a dnpr eval result (a JSON {type(result).__name__}, "
+                         "not an object)")
+    # dnpr eval writes a rate of no runs as null
+    result = {k: _null_to_nan(v) if k in ("mean", "sampled") else v for k, v in result.items()}
+    return check_eval(result, path) if check else result
 
 
 def nan_to_null(tree):
-    """``tree`` (dicts, lists, numbers) with each NaN float as None (JSON null), which
-    every JSON reader takes (a bare NaN is not JSON); ``read_eval`` turns them back."""
+    """``tree`` (dicts, lists, numbers) with each NaN or infinite float as None (JSON
+    null), which every JSON reader takes (a bare NaN or Infinity is not JSON); ``read_eval``
+    reads null back as NaN."""
     if isinstance(tree, dict):
         return {k: nan_to_null(v) for k, v in tree.items()}
     if isinstance(tree, (list, tuple)):
         return [nan_to_null(v) for v in tree]
-    return None if isinstance(tree, float) and tree != tree else tree
+    return None if isinstance(tree, float) and not math.isfinite(tree) else tree
+
+
+def write_eval(path: str, result: dict) -> str:
+    """``result`` as strict JSON at ``path``, written whole or not at all."""
+    from dnpr.files import atomic_write
+
+    text = json.dumps(nan_to_null(result), indent=1, allow_nan=False)
+
+    def write(tmp):
+        with open(tmp, "w") as f:
+            f.write(text)
+
+    return atomic_write(path, write)
 
 
 def _null_to_nan(tree):
@@ -152,8 +171,7 @@ def ship(run_dir: str, eval_json: str, dest: str) -> dict:
     shutil.copy2(metrics, stage)
     plot_curves(stage, os.path.join(stage, "curves.png"))
     shutil.copytree(ckpt, os.path.join(stage, "train_state", str(step)))
-    with open(os.path.join(stage, eval_file_name(result)), "w") as f:
-        json.dump(nan_to_null(result), f, indent=1, allow_nan=False)
+    write_eval(os.path.join(stage, eval_file_name(result)), result)
     if os.path.exists(dest):
         os.replace(dest, old)
     os.replace(stage, dest)
@@ -179,9 +197,12 @@ def main(argv=None):
     ap.add_argument("--eval", required=True, help="dnpr eval --json output for RUN_DIR/policy")
     ap.add_argument("--dest", default=SHIPPED_POLICY)
     args = ap.parse_args(argv)
+    from dnpr.agents.policy import PolicyLoadError
+    from dnpr.train import CheckpointError
+
     try:
         result = ship(args.run_dir, args.eval, args.dest)
-    except (ValueError, FileNotFoundError) as e:
+    except (ValueError, FileNotFoundError, PolicyLoadError, CheckpointError) as e:
         raise SystemExit(f"dnpr ship: {e}") from None
     print(f"shipped {args.run_dir} -> {args.dest} (evaluated on {result['policy']['device']}, "
           f"n {result['mean']['n']}):\n{report(result)}\n"

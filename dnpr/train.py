@@ -116,17 +116,24 @@ def _drop_closed_loop_errors(hook):
         e = unraisable.exc_value
         if not (isinstance(e, RuntimeError) and str(e) == "Event loop is closed"):
             hook(unraisable)
+    filtered.drops_closed_loop_errors = True
     return filtered
+
+
+def _quiet_closed_loop_errors() -> None:
+    """After a failed read, orbax's background reads go on calling into a closed event
+    loop, each printing a traceback that buries the error (~80 for one corrupt train
+    state). Those, and only those, are dropped, by a filter in front of the process's
+    unraisable hook, put there once (before the first read: some fire during it) and left."""
+    if not getattr(sys.unraisablehook, "drops_closed_loop_errors", False):
+        sys.unraisablehook = _drop_closed_loop_errors(sys.unraisablehook)
 
 
 @contextlib.contextmanager
 def _reading(where: str):
     """An orbax restore; its failure as a CheckpointError naming the checkpoint, with the
-    first line of the reason (tensorstore's run to kilobytes of JSON spec). After a failed
-    read, orbax's background reads go on calling into a closed event loop, each printing a
-    traceback that buries the error: those, and only those, are dropped from then on."""
-    previous = sys.unraisablehook
-    sys.unraisablehook = _drop_closed_loop_errors(previous)
+    first line of the reason (tensorstore's run to kilobytes of JSON spec)."""
+    _quiet_closed_loop_errors()
     try:
         yield
     except Exception as e:  # noqa: BLE001 - orbax/tensorstore raise many kinds
@@ -135,7 +142,6 @@ def _reading(where: str):
             reason = reason[:300] + " ..."
         raise CheckpointError(f"{where}: corrupt or unreadable checkpoint ({type(e).__name__}: "
                               f"{reason}); resume from an earlier one or start afresh") from e
-    sys.unraisablehook = previous
 
 
 def _manager(directory: str, cfg: TrainConfig | None = None) -> ocp.CheckpointManager:

@@ -86,18 +86,10 @@ def _finite(name, x):
 
 
 def _check_plan(plan):
-    T = np.shape(plan.qdd)[0] if np.ndim(plan.qdd) == 2 else -1
-    if (np.shape(plan.qdd) != (T, 6) or np.shape(plan.q) != (T + 1, 6)
-            or np.shape(plan.qd) != (T + 1, 6) or T < 1):
-        raise ValueError(f"plan arrays have shapes qdd {np.shape(plan.qdd)}, q {np.shape(plan.q)}, "
-                         f"qd {np.shape(plan.qd)}; expected [T, 6], [T+1, 6], [T+1, 6]")
+    """A Plan checks its shapes, step and target when built (``Plan.__post_init__``); a
+    NaN, which a plan may hold (a diverged policy), cannot be replayed."""
     for k in ("q", "qd", "qdd"):
         _finite(f"plan.{k}", getattr(plan, k))
-    if not (np.isfinite(plan.dt) and plan.dt > 0):
-        raise ValueError(f"plan.dt must be a positive step [s], got {plan.dt}")
-    from dnpr import targets
-
-    targets.target_index(plan.target)  # unknown target: ValueError listing the valid ones
 
 
 def _check_outcome(outcome):

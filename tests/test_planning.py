@@ -240,7 +240,8 @@ def test_edited_plan_files_are_refused_naming_the_field(tmp_path):
              ({"qdd": good["qdd"][:, :5]}, r"Plan.qdd must be \[T, 6\].*\(36, 5\)"),
              ({"q": good["q"][:-1]}, r"Plan.q must be \[T \+ 1, 6\] = \(37, 6\)"),
              ({"mass": np.array([0.1, 0.2])}, "plan field mass must hold one value"),
-             ({"mass": np.array("x")}, "mass must be one real number, got 'x'")]
+             ({"mass": np.array("x")}, "mass must be one real number, got 'x'"),
+             ({"qdd": np.full((36, 6), "a")}, "Plan.qdd must hold numbers")]
     for i, (edit, message) in enumerate(edits):
         np.savez(tmp_path / f"{i}.npz", **{**good, **edit})
         with pytest.raises(ValueError, match=message):
@@ -346,11 +347,17 @@ def test_corrupt_checkpoint_is_named(tmp_path):
     per = good["mean"]["per_target"]
     empty = {**good, "mean": {**good["mean"], "per_target": {
         **per, "roll-90": {**per["roll-90"], "success_by_q5": [float("nan")] * 4}}}}
-    strict = json.dumps(ship.nan_to_null(empty), allow_nan=False)
-    assert "NaN" not in strict and "null" in strict
-    (tmp_path / "e.json").write_text(strict)
-    back = ship.read_eval(str(tmp_path / "e.json"))["mean"]["per_target"]["roll-90"]
-    assert np.all(np.isnan(back["success_by_q5"]))
+    empty["mean"]["median_distance_m"] = float("inf")  # most runs diverged
+    ship.write_eval(str(tmp_path / "e.json"), empty)
+    strict = (tmp_path / "e.json").read_text()
+    assert "NaN" not in strict and "Infinity" not in strict and "null" in strict
+    back = ship.read_eval(str(tmp_path / "e.json"))["mean"]
+    assert np.all(np.isnan(back["per_target"]["roll-90"]["success_by_q5"]))
+    assert np.isnan(back["median_distance_m"])
+    # an evaluation too old to name the arrays it evaluated says nothing (no warnings),
+    # as one of other arrays: the policy still loads
+    evaluation.write_text(json.dumps({k: v for k, v in good.items() if k != "policy"}))
+    dnpr.load_policy(str(bad))
 
 
 def test_sweep_cases_model_the_errors():

@@ -5,6 +5,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import types
 
 import chex
 import jax
@@ -16,8 +17,8 @@ import yaml
 from dnpr.agents.policy import load_policy
 from dnpr.config import ConfigError, from_dict, to_dict, validate
 from dnpr.envs.toy import PointMass
-from dnpr.train import (CheckpointError, check_resume_config, main, make_train,
-                        restore_checkpoint, run, saved_config)
+from dnpr.train import (CheckpointError, _drop_closed_loop_errors, check_resume_config, main,
+                        make_train, restore_checkpoint, run, saved_config)
 
 TINY = {
     "num_envs": 8,
@@ -195,9 +196,15 @@ def test_corrupt_checkpoint_is_named(resumed_runs, tmp_path, capsys):
     step = run_dir / "checkpoints" / "2"
     cfg = tiny_cfg(num_updates=4)
     fns = make_train(cfg, PointMass())
-    hook = sys.unraisablehook
     assert int(restore_checkpoint(str(run_dir), cfg, fns).update) == 2
-    assert sys.unraisablehook is hook  # a good read leaves the process as it was
+    # orbax's leftovers after a failed read are dropped, anything else still reported
+    hook = sys.unraisablehook
+    assert getattr(hook, "drops_closed_loop_errors", False)
+    seen = []
+    filtered = _drop_closed_loop_errors(lambda u: seen.append(str(u.exc_value)))
+    for e in (RuntimeError("Event loop is closed"), RuntimeError("other"), ValueError("x")):
+        filtered(types.SimpleNamespace(exc_value=e))
+    assert seen == ["other", "x"]
     data = [p for p in (step / "state").rglob("*") if p.is_file() and p.parent.name == "d"]
     assert data, "no array data files found under the checkpoint's state/"
     for p in data:
@@ -249,6 +256,15 @@ def test_config_file_errors_are_named(tmp_path):
             load_config(str(path))
     with pytest.raises(ConfigError, match=r"override 'num_envs=\[1,': its value is not valid YAML"):
         load_config(None, ["num_envs=[1,"])
+    (tmp_path / "binary.yaml").write_bytes(b"\xff\xfe\x00junk")
+    with pytest.raises(ConfigError, match="binary.yaml: not a text file"):
+        load_config(str(tmp_path / "binary.yaml"))
+    with pytest.raises(ConfigError, match="a directory, not a YAML file"):
+        load_config(str(tmp_path))
+    (tmp_path / "zero.yaml").write_text("0\n")
+    with pytest.raises(ConfigError, match="zero.yaml: top level must be a mapping"):
+        load_config(str(tmp_path / "zero.yaml"))
+    assert load_config(None, ["seed=9007199254740993"]).seed == 2**53 + 1
     from dnpr.sysid.fragment import read_fragment
 
     (tmp_path / "gains.yaml").write_text("env: {kp: [1, 2\n")

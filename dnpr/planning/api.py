@@ -26,7 +26,7 @@ from dnpr.planning.objects import (ObjectModel, check_inputs, offsets_array, q5_
                                    refuse_or_warn, stack_params)
 from dnpr.planning.planner import compiled_planner
 from dnpr.planning.simulate import Outcome, simulate_params
-from dnpr.ship import BAR_MIN, shipped_eval
+from dnpr.ship import BAR_MIN, check_eval, shipped_eval
 
 SHIPPED_POLICY = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(__file__))),
                               "checkpoints", "reorient")
@@ -52,14 +52,17 @@ def _load(path: str):
 
     policy, cfg = _load_policy(path)
     try:
-        result = shipped_eval(path)
+        result = shipped_eval(path, check=False)
+        about = result.get("policy")
+        if not (isinstance(about, dict) and about.get("fingerprint") == fingerprint(policy)):
+            return policy, cfg  # an evaluation of other arrays (or too old to say) says nothing
+        check_eval(result, result["path"])
     except FileNotFoundError:  # an export without an evaluation (a training run's)
         return policy, cfg
     except ValueError as e:  # its plans' unsolved-target warnings would be lost silently
         raise PolicyLoadError(f"{e} (the evaluation beside the policy in {path}: fix or "
                               "remove it)") from None
-    if result.get("policy", {}).get("fingerprint") == fingerprint(policy):
-        _EVALUATED[id(policy)] = (policy, result)
+    _EVALUATED[id(policy)] = (policy, result)
     return policy, cfg
 
 
@@ -235,9 +238,6 @@ class Plan:
                                "target", "q5", "dt") if k not in f]
         if missing:
             raise ValueError(f"{path}: dnpr plan without {', '.join(missing)} (truncated?)")
-        for k in ("qdd", "q", "qd"):
-            if not np.all(np.isfinite(f[k])):
-                raise ValueError(f"{path}: plan field {k} contains NaN or inf")
         one = {k: f[k] for k in ("mass", "restitution", "target", "q5", "dt")}
         for k, a in one.items():
             if a.size != 1:
@@ -245,10 +245,14 @@ class Plan:
         try:
             obj = ObjectModel(tuple(f["size"]), one["mass"].item(), f["friction"],
                               one["restitution"].item())
-            return cls(f["qdd"], f["q"], f["qd"], obj, str(one["target"]), one["q5"].item(),
+            plan = cls(f["qdd"], f["q"], f["qd"], obj, str(one["target"]), one["q5"].item(),
                        one["dt"].item())
         except (TypeError, ValueError) as e:
             raise ValueError(f"{path}: {e}") from None
+        for k in ("qdd", "q", "qd"):  # numbers by now (Plan checks the dtype)
+            if not np.all(np.isfinite(getattr(plan, k))):
+                raise ValueError(f"{path}: plan field {k} contains NaN or inf")
+        return plan
 
     def summary(self) -> str:
         peak_qd = np.abs(self.qd).max(0)
@@ -314,7 +318,7 @@ def simulate(plans, true_object: ObjectModel | None = None, placement_offset=(0.
         if not all(np.all(np.isfinite(getattr(p, k))) for k in ("qdd", "q", "qd")):
             raise ValueError(f"plan {i} ({p.target}) holds a NaN or infinite joint value: "
                              "nothing to execute")
-        if abs(p.dt - env.cfg.ctrl_dt) > 1e-9:
+        if abs(p.dt - env.cfg.ctrl_dt) > 1e-6 * env.cfg.ctrl_dt:
             raise ValueError(f"plan {i} ({p.target}) holds {p.dt * 1000:g} ms steps, the simulator "
                              f"executes {env.cfg.ctrl_dt * 1000:g} ms ones")
     objs = [true_object or p.object for p in plans]

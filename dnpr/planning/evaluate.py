@@ -10,7 +10,6 @@ paper's condition at the last step with the box resting on the tray (planning/si
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import time
@@ -21,8 +20,9 @@ import numpy as np
 
 from dnpr import ship, targets
 from dnpr.agents.policy import PolicyLoadError
+from dnpr.agents.policy import load_policy as read_policy
 from dnpr.envs import sample_params
-from dnpr.planning.api import load_policy, resolve_policy
+from dnpr.planning.api import SHIPPED_POLICY, resolve_policy
 from dnpr.planning.objects import q5_bin
 from dnpr.planning.simulate import plan_and_simulate
 
@@ -100,7 +100,9 @@ def main(argv=None):
         # found now, not after the whole evaluation has run
         ap.error(f"--json {args.json}: its directory does not exist")
     try:
-        policy, cfg = load_policy(args.checkpoint)
+        # the arrays alone: an evaluation beside them, even a corrupt one, is what this
+        # command replaces, so it is not read
+        policy, cfg = read_policy(args.checkpoint or SHIPPED_POLICY)
     except (FileNotFoundError, PolicyLoadError) as e:
         ap.error(f"--checkpoint: {e}")
     t0 = time.perf_counter()
@@ -133,6 +135,5 @@ def main(argv=None):
         about = {"checkpoint": args.checkpoint or "shipped", "fingerprint": fingerprint(policy),
                  "device": jax.devices()[0].device_kind}
         out = {"policy": about, "mean": mean, **({"sampled": smp} if smp is not None else {})}
-        with open(args.json, "w") as f:  # strict JSON: a rate of no runs is null, not NaN
-            json.dump(ship.nan_to_null(out), f, indent=1, allow_nan=False)
+        ship.write_eval(args.json, out)  # strict JSON: a rate of no runs is null, not NaN
     return res
