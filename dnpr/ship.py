@@ -28,6 +28,8 @@ import shutil
 
 import yaml
 
+from dnpr.files import atomic_write
+
 BAR_MEAN, BAR_MIN = 0.85, 0.60
 """Issue 4's bar: deployment-mode success averaged over the six directions, and the least
 any one direction may have."""
@@ -106,8 +108,6 @@ def nan_to_null(tree):
 
 def write_eval(path: str, result: dict) -> str:
     """``result`` as strict JSON at ``path``, written whole or not at all."""
-    from dnpr.files import atomic_write
-
     text = json.dumps(nan_to_null(result), indent=1, allow_nan=False)
 
     def write(tmp):

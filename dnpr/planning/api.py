@@ -22,7 +22,7 @@ from dnpr import control, targets
 from dnpr.config import uniform_targets
 from dnpr.envs import make
 from dnpr.planning import export
-from dnpr.planning.objects import (ObjectModel, check_inputs, offsets_array, q5_bin,
+from dnpr.planning.objects import (ObjectModel, as_float, check_inputs, offsets_array, q5_bin,
                                    refuse_or_warn, stack_params)
 from dnpr.planning.planner import compiled_planner
 from dnpr.planning.simulate import Outcome, simulate_params
@@ -188,11 +188,7 @@ class Plan:
                                  f"{n} steps, got shape {getattr(self, name).shape}")
         self.target = targets.TARGET_LIST[targets.target_index(self.target)].name
         for name, positive in (("q5", False), ("dt", True)):
-            v = getattr(self, name)
-            try:
-                v = float(v)
-            except (TypeError, ValueError):
-                raise ValueError(f"Plan.{name} must be one real number, got {v!r}") from None
+            v = as_float(f"Plan.{name}", getattr(self, name))
             if not math.isfinite(v) or (positive and v <= 0):
                 raise ValueError(f"Plan.{name} must be finite{' and > 0' if positive else ''}, "
                                  f"got {v}")

@@ -24,7 +24,7 @@ class ExtrapolationWarning(UserWarning):
 _OBJECT_OUT = "object outside the training ranges: "
 
 
-def _as_float(field: str, value) -> float:
+def as_float(field: str, value) -> float:
     """``value`` as one Python float, or a ValueError naming ``field``."""
     try:
         return float(value)
@@ -50,17 +50,17 @@ class ObjectModel:
 
     def __post_init__(self):
         raw = np.ravel(np.asarray(self.size, dtype=object))
-        size = tuple(_as_float(f"size[{i}]", x) for i, x in enumerate(raw))
+        size = tuple(as_float(f"size[{i}]", x) for i, x in enumerate(raw))
         if len(size) != 3:
             raise ValueError(f"size must be (w, l, h) in metres, got {self.size!r}")
         for name, v in zip("wlh", size):
             if not math.isfinite(v) or v <= 0:
                 raise ValueError(f"size.{name} must be a positive finite length [m], got {v}")
-        mass = _as_float("mass", self.mass)
+        mass = as_float("mass", self.mass)
         if not math.isfinite(mass) or mass <= 0:
             raise ValueError(f"mass must be a positive finite value [kg], got {mass}")
         fr = np.ravel(np.asarray(self.friction, dtype=object))
-        fr = np.asarray([_as_float("friction", x) for x in fr])
+        fr = np.asarray([as_float("friction", x) for x in fr])
         if fr.size not in (1, 2) or not np.all(np.isfinite(fr)) or np.any(fr < 0):
             raise ValueError(f"friction must be mu or (mu_s, mu_k), finite and >= 0, got {self.friction!r}")
         if fr.size == 2 and abs(fr[0] - fr[1]) > 1e-9:
@@ -68,7 +68,7 @@ class ObjectModel:
                 f"friction: mu_s={fr[0]} != mu_k={fr[1]}; the policy and MJX model one "
                 "sliding coefficient, pass equal values"
             )
-        e = _as_float("restitution", self.restitution)
+        e = as_float("restitution", self.restitution)
         if not math.isfinite(e) or not 0.0 <= e <= 1.0:
             raise ValueError(f"restitution must be within [0, 1], got {e}")
         object.__setattr__(self, "size", size)
