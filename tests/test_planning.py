@@ -11,6 +11,7 @@ import pytest
 
 import dnpr
 from dnpr import control
+from dnpr.config import uniform_targets
 from dnpr.planning.api import SHIPPED_POLICY
 
 BOX = dnpr.ObjectModel(size=(0.1, 0.08, 0.06), mass=0.2, friction=0.5, restitution=0.2)
@@ -38,8 +39,10 @@ def test_plan_integrates_eq1_and_matches_the_env_actor(shipped, env, step_batch)
         np.testing.assert_allclose(qd, p.qd[t + 1], atol=1e-5)
     assert np.abs(p.qd).max() <= np.pi + 1e-5  # the speed limit lives in the integrator
     # the planner feeds the actor exactly what the env would: run the policy in the env
-    # (a batch of 4 copies, the shape conftest's compiled step already has)
-    assert shipped[1].env == env.cfg
+    # (a batch of 4 copies, the shape conftest's compiled step already has); the planner's
+    # env is the policy's training env with Table I's target draw (api._env), whatever
+    # curriculum of target weights trained it
+    assert uniform_targets(shipped[1].env) == env.cfg
     params = jax.tree.map(lambda x: jnp.stack([x] * 4), BOX.to_params(dnpr.TARGETS["pitch-90"]))
     s = jax.jit(jax.vmap(env.reset_with))(params)
     policy = shipped[0]

@@ -55,6 +55,13 @@ env:
     q5:
     - 0.0
     - 1.5707963267948966
+    target_weights:
+    - 2.0
+    - 2.0
+    - 2.0
+    - 2.0
+    - 1.0
+    - 1.0
   reward:
     live: 1.0
     ori: 1.0
@@ -80,6 +87,8 @@ ppo:
   - 128
   activation: elu
   init_log_std: -2.3
+  min_log_std: null
+  noise_rho: 0.0
   learning_rate: 0.001
   lr_schedule: adaptive
   kl_threshold: 0.008
@@ -89,7 +98,7 @@ ppo:
   gae_lambda: 0.95
   clip_eps: 0.2
   value_coef: 2.0
-  entropy_coef: 0.0
+  entropy_coef: 0.005
   bounds_coef: 0.001
   bounds: 1.1
   max_grad_norm: 1.0
