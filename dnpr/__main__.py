@@ -1,3 +1,3 @@
 from dnpr.cli import main
 
-main()
+raise SystemExit(main())

@@ -166,7 +166,7 @@ def replay(argv):
 def train(argv):
     from dnpr import train as train_mod
 
-    train_mod.main(argv)
+    return train_mod.main(argv)
 
 
 def ship(argv):
@@ -191,4 +191,4 @@ def main(argv=None):
     if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
         print(f"usage: python -m dnpr {{{','.join(COMMANDS)}}} [args]")
         sys.exit(0 if argv and argv[0] in ("-h", "--help") else 2)
-    COMMANDS[argv[0]](argv[1:])
+    return COMMANDS[argv[0]](argv[1:])  # an exit status (train's 130 when interrupted) or None

@@ -514,6 +514,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         out = run(cfg, env, run_dir, resume=args.resume, progress=not args.no_progress)
     except (ConfigError, CheckpointError) as e:  # a refused resume: one line, no traceback
         parser.error(str(e))
+    except KeyboardInterrupt:  # Ctrl-C or a time limit's SIGINT: run() saved its progress
+        if jax.process_index() == 0:
+            try:
+                where = f"update {latest_checkpoint(run_dir)[0]}'s checkpoint"
+            except (FileNotFoundError, CheckpointError):
+                where = "no checkpoint"
+            print(f"interrupted: {where} and the policy are in {run_dir}; continue with "
+                  f"`dnpr train --resume {run_dir}`", file=sys.stderr)
+        return 130
     m = out["metrics"]
     summary = ", ".join(f"{k}={m[k]:.4g}" for k in ("reward", "episode_return") if k in m)
     if jax.process_index() == 0:

@@ -222,6 +222,35 @@ def test_corrupt_checkpoint_is_named(resumed_runs, tmp_path, capsys):
         saved_config(str(run_dir))
 
 
+def test_interrupted_run_keeps_its_progress(resumed_runs, tmp_path, capsys, monkeypatch):
+    """Ctrl-C (or device_train.sh's SIGINT at its time limit) after a finished chunk: the
+    CLI says where the checkpoint is in one line, exits 130, and the run resumes from it."""
+    import shutil
+
+    import tqdm.auto
+
+    class Interrupted(tqdm.auto.tqdm):  # the signal arrives right after updates 3-4
+        def update(self, n=1):
+            raise KeyboardInterrupt
+
+    run_dir = tmp_path / "run"
+    shutil.copytree(resumed_runs[0] / "first", run_dir)  # stopped at update 2
+    (run_dir / "policy" / "policy.json").unlink()
+    monkeypatch.setattr(tqdm.auto, "tqdm", Interrupted)
+    assert main(["train", "--env", "toy", "--resume", str(run_dir), "--no-progress",
+                 "num_updates=6"]) == 130
+    err = capsys.readouterr().err
+    assert f"interrupted: update 4's checkpoint and the policy are in {run_dir}" in err
+    assert "Traceback" not in err
+    assert (run_dir / "policy" / "policy.json").is_file()  # exported on the way out
+    with open(run_dir / "metrics.csv") as f:
+        assert [int(r["update"]) for r in csv.DictReader(f)] == [1, 2, 3, 4]
+    monkeypatch.undo()
+    assert main(["train", "--env", "toy", "--resume", str(run_dir), "--no-progress",
+                 "num_updates=6"]) == 0
+    assert "done: 6 updates" in capsys.readouterr().out
+
+
 def test_bad_sizes_raise():
     with pytest.raises(ConfigError, match="num_envs"):
         validate(tiny_cfg(num_updates=2), num_devices=3)
