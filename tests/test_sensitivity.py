@@ -14,9 +14,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from dnpr import control
+import dnpr
+from dnpr import control, targets
 from dnpr.envs import make_params
-from dnpr.planning.sensitivity import central_difference, physics_score, smoothed_gradient
+from dnpr.planning.api import resolve_policy
+from dnpr.planning.sensitivity import (_smoothed_scores, central_difference, physics_score,
+                                       smoothed_gradient)
 
 T = 10
 BATCH = 64  # 32 antithetic pairs of the smoothed estimate
@@ -50,3 +53,23 @@ def test_smoothed_gradient_agrees_with_wide_central_differences(slide):
     assert abs(sm[1] - fd[1]) < 0.25 * abs(fd[1])
     # sliding is mass-independent: both estimates small next to the friction derivative
     assert abs(fd[0]) < 0.2 * fd[1] and abs(sm[0]) < 0.3 * fd[1]
+
+
+def test_api_sensitivity_runs_every_execution_in_one_call():
+    """dnpr.sensitivity's default path (a 10-step plan, 2 pairs: one CPU compile, shared by
+    both calls): with no perturbation every one of the 1 + 4K executions is the model's own
+    (the fused layout puts each plan with its true object), and the API's result is finite
+    and scores that execution."""
+    box = dnpr.ObjectModel((0.1, 0.08, 0.06), 0.2, 0.5, 0.2)
+    policy, env = resolve_policy(None)
+    params = box.to_params(targets.target_index("yaw-90"), 0.0)
+    theta = jnp.array([box.mass, box.friction], jnp.float32)
+    v = np.asarray(_smoothed_scores(env, 10)(policy, params, theta, jnp.zeros((2, 2)),
+                                             jnp.zeros((2, 2))))
+    assert v.shape == (9,) and np.isfinite(v).all()
+    np.testing.assert_allclose(v, v[0], atol=1e-6)
+    r = dnpr.sensitivity(box, "yaw-90", samples=2, steps=10)
+    assert r["method"] == "smoothed" and abs(r["score"] - v[0]) < 1e-5
+    grads = [r[way][name] for way in ("replanning", "physics") for name in ("mass", "friction")]
+    print(f"10-step plan, 2 pairs: score {r['score']:.4f}, gradients {np.round(grads, 3)}")
+    assert np.isfinite(grads).all()

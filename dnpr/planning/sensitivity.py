@@ -54,21 +54,45 @@ def _compiled(env, steps):
     rep = lambda pol, a, b, th: replanning_score(pol, env, a, b, th, steps)
     phy = lambda b, qdd, q, qd, th: physics_score(env, b, qdd, q, qd, th)
     return {
-        "replanning": jax.jit(rep),
-        "replanning_ad": jax.jit(jax.jacfwd(rep, argnums=3)),
-        "replanning_batch": jax.jit(jax.vmap(rep, in_axes=(None, None, None, 0))),
         "physics": jax.jit(phy),
+        "replanning_ad": jax.jit(jax.jacfwd(rep, argnums=3)),
         "physics_ad": jax.jit(jax.jacfwd(phy, argnums=4)),
-        "physics_batch": jax.jit(jax.vmap(phy, in_axes=(None, None, None, None, 0))),
     }
+
+
+@functools.lru_cache(maxsize=8)
+def _smoothed_scores(env, steps):
+    """(policy, params, theta, u_rep [K, 2], u_phy [K, 2]) -> scores [1 + 4K]: the model's
+    own outcome, then replanning at theta + u_rep, theta - u_rep (true object unchanged),
+    then the model's plan on true objects at theta + u_phy, theta - u_phy.
+
+    One vmapped planner for all 1 + 2K plans and one vmapped simulator for all 1 + 4K
+    executions: the simulator's 600-step scan runs once, not three times (the model's
+    score, the replanning batch, the physics batch), which is what a GPU call waits on."""
+
+    def f(policy, params, theta, u_rep, u_phy):
+        th_plan = jnp.concatenate([theta[None], theta + u_rep, theta - u_rep])
+        plans = jax.vmap(lambda th: plan_params(policy, env, _with_theta(params, th), steps))(th_plan)
+        k2 = 2 * u_phy.shape[0]  # the physics half executes the model's plan, plans[0]
+        qdd, q, qd = (jnp.concatenate([x, jnp.repeat(x[:1], k2, 0)]) for x in plans)
+        th_true = jnp.concatenate([jnp.broadcast_to(theta, th_plan.shape),
+                                   theta + u_phy, theta - u_phy])
+        return jax.vmap(lambda th, a, b, c: physics_score(env, params, a, b, c, th))(
+            th_true, qdd, q, qd)
+
+    return jax.jit(f)
+
+
+def antithetic_gradient(plus, minus, u, scale):
+    """The smoothing estimate from f(theta + u_k) and f(theta - u_k), each [K], u [K, 2]."""
+    return jnp.mean((plus - minus)[:, None] * u / (2 * scale**2), axis=0)
 
 
 def smoothed_gradient(f_batch, theta, scale, samples, key):
     """Antithetic Gaussian-smoothing gradient of f at theta: f_batch maps [K, 2] -> [K]."""
     u = jax.random.normal(key, (samples, theta.shape[0])) * scale
     vals = f_batch(jnp.concatenate([theta + u, theta - u]))
-    diff = vals[:samples] - vals[samples:]
-    return jnp.mean(diff[:, None] * u / (2 * scale**2), axis=0)
+    return antithetic_gradient(vals[:samples], vals[samples:], u, scale)
 
 
 def central_difference(f_batch, theta, eps):
@@ -105,20 +129,22 @@ def sensitivity(object, target, policy=None, q5: float = 0.0, method: str = "smo
     check_inputs([object], q5, env.cfg.randomization, allow_extrapolation)
     params = object.to_params(targets.target_index(target), q5)
     T = horizon(env, steps, allow_extrapolation)
-    fns = _compiled(env, T)
     theta = jnp.array([object.mass, object.friction], jnp.float32)
-    qdd, q, qd = compiled_planner(env, T, False)(policy, params)
-    score = float(fns["physics"](params, qdd, q, qd, theta))
     if method == "ad":
+        fns = _compiled(env, T)
+        qdd, q, qd = compiled_planner(env, T, False)(policy, params)
+        score = float(fns["physics"](params, qdd, q, qd, theta))
         g_rep = fns["replanning_ad"](policy, params, params, theta)
         g_phy = fns["physics_ad"](params, qdd, q, qd, theta)
-    else:
+    else:  # the keys and draws of smoothed_gradient, all executions in one call
         k1, k2 = jax.random.split(jax.random.PRNGKey(seed))
         sc = jnp.broadcast_to(jnp.asarray(sc, jnp.float32), (2,))
-        g_rep = smoothed_gradient(lambda th: fns["replanning_batch"](policy, params, params, th),
-                                  theta, sc, samples, k1)
-        g_phy = smoothed_gradient(lambda th: fns["physics_batch"](params, qdd, q, qd, th),
-                                  theta, sc, samples, k2)
+        u_rep, u_phy = (jax.random.normal(k, (samples, 2)) * sc for k in (k1, k2))
+        v = _smoothed_scores(env, T)(policy, params, theta, u_rep, u_phy)
+        K = samples
+        score = float(v[0])
+        g_rep = antithetic_gradient(v[1:1 + K], v[1 + K:1 + 2 * K], u_rep, sc)
+        g_phy = antithetic_gradient(v[1 + 2 * K:1 + 3 * K], v[1 + 3 * K:], u_phy, sc)
     as_dict = lambda g: dict(zip(PARAM_NAMES, np.asarray(g, float).tolist()))
     return {"score": score, "replanning": as_dict(g_rep), "physics": as_dict(g_phy),
             "method": method}
