@@ -16,6 +16,8 @@
 # Each run gets a third of the GPU's memory; their logs and metric tables come back as one
 # $OUT/logs.txt beside {a,f,e}_run.tgz (the device returns 8 files at most).
 # RUNS="a" (environment) trains only the runs named, one alone with the whole GPU.
+# A_EXTRA (environment): more overrides for a, after the shared ones (the last of a key
+# wins), e.g. A_EXTRA="ppo.min_log_std=-1.6 env.randomization.target_weights=[1,1,1,1,0.2,0.2]".
 # DEADLINE (epoch seconds, environment) caps the evaluation: it gets what is left before
 # it, so a call whose training ran long still returns its logs and tarballs in time.
 set -uo pipefail
@@ -36,7 +38,7 @@ runs=(${RUNS:-a f e})
 [ ${#runs[@]} -gt 1 ] && export XLA_PYTHON_CLIENT_MEM_FRACTION=${XLA_PYTHON_CLIENT_MEM_FRACTION:-0.3}
 for r in "${runs[@]}"; do
   case $r in
-    a) args=("${start[@]}" $C) ;;
+    a) args=("${start[@]}" $C ${A_EXTRA:-}) ;;
     f) args=("${fresh[@]}" $F) ;;
     e) args=("${fresh[@]}" $F ppo.noise_rho=0.9) ;;
     *) echo "unknown run $r (a, f or e)"; exit 2 ;;
