@@ -245,10 +245,15 @@ class Plan:
                        one["dt"].item())
         except (TypeError, ValueError) as e:
             raise ValueError(f"{path}: {e}") from None
-        for k in ("qdd", "q", "qd"):  # numbers by now (Plan checks the dtype)
-            if not np.all(np.isfinite(getattr(plan, k))):
-                raise ValueError(f"{path}: plan field {k} contains NaN or inf")
+        bad = plan.nonfinite_field()  # numbers by now (Plan checks the dtype)
+        if bad:
+            raise ValueError(f"{path}: plan field {bad} contains NaN or inf")
         return plan
+
+    def nonfinite_field(self) -> str | None:
+        """The first of qdd, q, qd holding a NaN or inf (a diverged policy's plan), or None."""
+        return next((k for k in ("qdd", "q", "qd")
+                     if not np.all(np.isfinite(getattr(self, k)))), None)
 
     def summary(self) -> str:
         peak_qd = np.abs(self.qd).max(0)
@@ -311,7 +316,7 @@ def simulate(plans, true_object: ObjectModel | None = None, placement_offset=(0.
     if true_object is not None and not isinstance(true_object, ObjectModel):
         raise TypeError(f"true_object must be an ObjectModel or None, got {true_object!r}")
     for i, p in enumerate(plans):
-        if not all(np.all(np.isfinite(getattr(p, k))) for k in ("qdd", "q", "qd")):
+        if p.nonfinite_field():
             raise ValueError(f"plan {i} ({p.target}) holds a NaN or infinite joint value: "
                              "nothing to execute")
         if abs(p.dt - env.cfg.ctrl_dt) > 1e-6 * env.cfg.ctrl_dt:
