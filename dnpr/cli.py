@@ -9,6 +9,12 @@ import time
 import warnings
 
 
+def _refused(command: str, error: Exception):
+    """Exit with the API's error, its advice in the CLI's words."""
+    sys.exit(f"dnpr {command}: "
+             + str(error).replace("allow_extrapolation=True", "--allow-extrapolation"))
+
+
 def demo(argv):
     """Roll out the env with random actions and print a summary (the env smoke job)."""
     ap = argparse.ArgumentParser(prog="dnpr demo", description=demo.__doc__)
@@ -82,8 +88,8 @@ def plan(argv):
         t0 = time.perf_counter()
         p = dnpr.plan(obj, args.target, policy=args.policy, q5=args.q5,
                       allow_extrapolation=args.allow_extrapolation)
-    except (ValueError, FileNotFoundError, PolicyLoadError) as e:  # the API's advice, in the CLI's words
-        sys.exit(f"dnpr plan: {str(e).replace('allow_extrapolation=True', '--allow-extrapolation')}")
+    except (ValueError, FileNotFoundError, PolicyLoadError) as e:
+        _refused("plan", e)
     print(f"{p.summary()}\n(planned in {time.perf_counter() - t0:.2f} s, compile included)")
     if args.out:
         print(f"saved {p.save(args.out)}")
@@ -151,7 +157,7 @@ def sweep(argv):
         res = dnpr.sweep([obj], names, policy=args.policy, errors=default_errors([obj], args.points),
                          allow_extrapolation=args.allow_extrapolation)
     except (ValueError, FileNotFoundError, PolicyLoadError) as e:
-        sys.exit(f"dnpr sweep: {str(e).replace('allow_extrapolation=True', '--allow-extrapolation')}")
+        _refused("sweep", e)
     for kind, r in res.items():
         print(f"{kind:>12}: " + "  ".join(f"{e:+.3g}:{s:.2f}" for e, s in zip(r["errors"], r["success"])))
     print(f"{time.perf_counter() - t0:.1f} s; plot: {plot_sweep(res, args.png, f'{obj} on {names}')}")
