@@ -17,7 +17,8 @@
 # $OUT/logs.txt beside {a,f,e}_run.tgz (the device returns 8 files at most).
 # RUNS="a" (environment) trains only the runs named, one alone with the whole GPU.
 # A_EXTRA (environment): more overrides for a, after the shared ones (the last of a key
-# wins), e.g. A_EXTRA="ppo.min_log_std=-1.6 env.randomization.target_weights=[1,1,1,1,0.2,0.2]".
+# wins), e.g. A_EXTRA="env.randomization.target_weights=[1,1,1,1,0.2,0.2]" (a std floor,
+# ppo.min_log_std, makes the shipped policy drop every box: BUILD_NOTES "Session 25").
 # DEADLINE (epoch seconds, environment) caps the evaluation: it gets what is left before
 # it, so a call whose training ran long still returns its logs and tarballs in time.
 set -uo pipefail
