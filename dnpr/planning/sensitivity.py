@@ -83,6 +83,11 @@ def _smoothed_scores(env, steps):
     return jax.jit(f)
 
 
+def perturbations(key, samples, scale):
+    """The smoothing draws u [K, 2] ~ N(0, diag(scale^2)), scale [2]."""
+    return jax.random.normal(key, (samples, scale.shape[0])) * scale
+
+
 def antithetic_gradient(plus, minus, u, scale):
     """The smoothing estimate from f(theta + u_k) and f(theta - u_k), each [K], u [K, 2]."""
     return jnp.mean((plus - minus)[:, None] * u / (2 * scale**2), axis=0)
@@ -90,7 +95,7 @@ def antithetic_gradient(plus, minus, u, scale):
 
 def smoothed_gradient(f_batch, theta, scale, samples, key):
     """Antithetic Gaussian-smoothing gradient of f at theta: f_batch maps [K, 2] -> [K]."""
-    u = jax.random.normal(key, (samples, theta.shape[0])) * scale
+    u = perturbations(key, samples, jnp.broadcast_to(jnp.asarray(scale), theta.shape))
     vals = f_batch(jnp.concatenate([theta + u, theta - u]))
     return antithetic_gradient(vals[:samples], vals[samples:], u, scale)
 
@@ -139,12 +144,12 @@ def sensitivity(object, target, policy=None, q5: float = 0.0, method: str = "smo
     else:  # the keys and draws of smoothed_gradient, all executions in one call
         k1, k2 = jax.random.split(jax.random.PRNGKey(seed))
         sc = jnp.broadcast_to(jnp.asarray(sc, jnp.float32), (2,))
-        u_rep, u_phy = (jax.random.normal(k, (samples, 2)) * sc for k in (k1, k2))
+        u_rep, u_phy = (perturbations(k, samples, sc) for k in (k1, k2))
         v = _smoothed_scores(env, T)(policy, params, theta, u_rep, u_phy)
-        K = samples
         score = float(v[0])
-        g_rep = antithetic_gradient(v[1:1 + K], v[1 + K:1 + 2 * K], u_rep, sc)
-        g_phy = antithetic_gradient(v[1 + 2 * K:1 + 3 * K], v[1 + 3 * K:], u_phy, sc)
+        rep_plus, rep_minus, phy_plus, phy_minus = v[1:].reshape(4, samples)
+        g_rep = antithetic_gradient(rep_plus, rep_minus, u_rep, sc)
+        g_phy = antithetic_gradient(phy_plus, phy_minus, u_phy, sc)
     as_dict = lambda g: dict(zip(PARAM_NAMES, np.asarray(g, float).tolist()))
     return {"score": score, "replanning": as_dict(g_rep), "physics": as_dict(g_phy),
             "method": method}
