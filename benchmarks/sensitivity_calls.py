@@ -45,10 +45,12 @@ def main():
         g2 = S.smoothed_gradient(lambda th: phy_b(params, qdd, q, qd, th), theta, sc, K, k2)
         return score, np.concatenate([np.asarray(g1), np.asarray(g2)])
 
+    ways = [(w, n) for w in ("replanning", "physics") for n in ("mass", "friction")]
+    last = {}
+
     def fused():
-        r = dnpr.sensitivity(box, "yaw-90", samples=K)
-        return r["score"], np.array([r[w][n] for w in ("replanning", "physics")
-                                     for n in ("mass", "friction")])
+        r = last["r"] = dnpr.sensitivity(box, "yaw-90", samples=K)
+        return r["score"], np.array([r[w][n] for w, n in ways])
 
     print(f"device: {jax.devices()[0].device_kind}; {K} pairs, {T}-step yaw-90 plan", flush=True)
     print(f"{'path':>12} {'first call [s]':>15} {'after [s]':>10} {'score':>8}  "
@@ -62,6 +64,9 @@ def main():
             score, g = f()
         after = (time.perf_counter() - t0) / args.repeats
         print(f"{name:>12} {first:15.1f} {after:10.3f} {score:8.4f}  {np.round(g, 3)}", flush=True)
+    err = np.array([last["r"]["stderr"][w][n] for w, n in ways])
+    print(f"{'(stderr)':>12} {'':>15} {'':>10} {'':>8}  {np.round(err, 3)}  "
+          "(the API's standard errors over the pairs)", flush=True)
 
 
 if __name__ == "__main__":

@@ -18,8 +18,9 @@ import dnpr
 from dnpr import control, targets
 from dnpr.envs import make_params
 from dnpr.planning.api import resolve_policy
-from dnpr.planning.sensitivity import (_smoothed_scores, central_difference, physics_score,
-                                       smoothed_gradient)
+from dnpr.planning.sensitivity import (_smoothed_scores, antithetic_gradient,
+                                       antithetic_stderr, central_difference, perturbations,
+                                       physics_score, smoothed_gradient)
 
 T = 10
 BATCH = 64  # 32 antithetic pairs of the smoothed estimate
@@ -55,6 +56,28 @@ def test_smoothed_gradient_agrees_with_wide_central_differences(slide):
     assert abs(fd[0]) < 0.2 * fd[1] and abs(sm[0]) < 0.3 * fd[1]
 
 
+def test_antithetic_estimate_of_a_known_quadratic_and_its_standard_error():
+    """f(theta) = g . theta + theta^T A theta / 2 has gradient G = g + A theta, and the
+    antithetic pair cancels the rest of the quadratic: each pair's estimate is
+    (G . u) u / s^2, whose mean is G and whose spread the standard error reports; numpy,
+    not JAX, computes the reference."""
+    g, A = np.array([0.7, -1.3]), np.array([[2.0, 0.5], [0.5, -1.0]])
+    theta, sc = np.array([0.2, 0.5]), np.array([0.02, 0.05])
+    G = g + A @ theta
+    f = lambda th: th @ g + 0.5 * np.einsum("ki,ij,kj->k", th, A, th)
+    for K in (4, 4096):
+        u = np.asarray(perturbations(jax.random.PRNGKey(K), K, jnp.asarray(sc)), np.float64)
+        plus, minus = f(theta + u), f(theta - u)
+        est = np.asarray(antithetic_gradient(plus, minus, u, sc))
+        err = np.asarray(antithetic_stderr(plus, minus, u, sc))
+        terms = (u @ G)[:, None] * u / sc**2
+        np.testing.assert_allclose(est, terms.mean(0), rtol=1e-4, atol=1e-5)
+        np.testing.assert_allclose(err, terms.std(0, ddof=1) / np.sqrt(K), rtol=1e-4, atol=1e-6)
+    # 4096 pairs: the estimate is G within a few standard errors, which are now small
+    assert np.all(np.abs(est - G) < 4 * err) and np.all(err < 0.1 * np.abs(G))
+    assert np.isnan(np.asarray(antithetic_stderr(plus[:1], minus[:1], u[:1], sc))).all()
+
+
 def test_api_sensitivity_runs_every_execution_in_one_call():
     """dnpr.sensitivity's default path (a 10-step plan, 2 pairs: one CPU compile, shared by
     both calls): with no perturbation every one of the 1 + 4K executions is the model's own
@@ -71,5 +94,8 @@ def test_api_sensitivity_runs_every_execution_in_one_call():
     r = dnpr.sensitivity(box, "yaw-90", samples=2, steps=10)
     assert r["method"] == "smoothed" and abs(r["score"] - v[0]) < 1e-5
     grads = [r[way][name] for way in ("replanning", "physics") for name in ("mass", "friction")]
-    print(f"10-step plan, 2 pairs: score {r['score']:.4f}, gradients {np.round(grads, 3)}")
-    assert np.isfinite(grads).all()
+    errs = [r["stderr"][way][name] for way in ("replanning", "physics")
+            for name in ("mass", "friction")]
+    print(f"10-step plan, 2 pairs: score {r['score']:.4f}, gradients {np.round(grads, 3)} "
+          f"+- {np.round(errs, 3)}")
+    assert np.isfinite(grads).all() and np.isfinite(errs).all() and min(errs) >= 0

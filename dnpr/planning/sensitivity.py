@@ -88,9 +88,26 @@ def perturbations(key, samples, scale):
     return jax.random.normal(key, (samples, scale.shape[0])) * scale
 
 
+def antithetic_terms(plus, minus, u, scale):
+    """One estimate per pair [K, 2] from f(theta + u_k) and f(theta - u_k), each [K]."""
+    return (plus - minus)[:, None] * u / (2 * scale**2)
+
+
 def antithetic_gradient(plus, minus, u, scale):
-    """The smoothing estimate from f(theta + u_k) and f(theta - u_k), each [K], u [K, 2]."""
-    return jnp.mean((plus - minus)[:, None] * u / (2 * scale**2), axis=0)
+    """The smoothing estimate: the mean of the pairs' estimates [2]."""
+    return jnp.mean(antithetic_terms(plus, minus, u, scale), axis=0)
+
+
+def antithetic_stderr(plus, minus, u, scale):
+    """The standard error of ``antithetic_gradient`` [2]: the pairs' sample std over
+    sqrt(K) (NaN for one pair). On a contact-rich plan the spread includes the simulation's
+    chaos: float rounding alone moved the model's own score by 0.006 between two batch
+    layouts on a GPU (BUILD_NOTES "Session 26")."""
+    t = antithetic_terms(plus, minus, u, scale)
+    k = t.shape[0]
+    if k < 2:
+        return jnp.full(t.shape[1:], jnp.nan)
+    return jnp.std(t, axis=0, ddof=1) / np.sqrt(k)
 
 
 def smoothed_gradient(f_batch, theta, scale, samples, key):
@@ -114,8 +131,11 @@ def sensitivity(object, target, policy=None, q5: float = 0.0, method: str = "smo
     """d(outcome score)/d(mass, friction), through replanning and through physics.
 
     Returns ``{"score": s, "replanning": {"mass": .., "friction": ..}, "physics": {...},
-    "method": method}``. method: "smoothed" (default; Gaussian smoothing with per-parameter
-    std ``scale`` and ``samples`` antithetic pairs) or "ad" (raw forward-mode AD). An
+    "stderr": {"replanning": {...}, "physics": {...}}, "method": method}``. method:
+    "smoothed" (default; Gaussian smoothing with per-parameter std ``scale`` and
+    ``samples`` antithetic pairs; ``stderr`` is each estimate's standard error over the
+    pairs, NaN for one pair: a component within about two of them of zero is not resolved,
+    so raise ``samples``) or "ad" (raw forward-mode AD; ``stderr`` None). An
     object outside the trained ranges is refused unless ``allow_extrapolation``, as in
     ``dnpr.plan``.
     """
@@ -150,6 +170,12 @@ def sensitivity(object, target, policy=None, q5: float = 0.0, method: str = "smo
         rep_plus, rep_minus, phy_plus, phy_minus = v[1:].reshape(4, samples)
         g_rep = antithetic_gradient(rep_plus, rep_minus, u_rep, sc)
         g_phy = antithetic_gradient(phy_plus, phy_minus, u_phy, sc)
+        stderr = {"replanning": antithetic_stderr(rep_plus, rep_minus, u_rep, sc),
+                  "physics": antithetic_stderr(phy_plus, phy_minus, u_phy, sc)}
     as_dict = lambda g: dict(zip(PARAM_NAMES, np.asarray(g, float).tolist()))
+    if method == "smoothed":
+        stderr = {way: as_dict(e) for way, e in stderr.items()}
+    else:
+        stderr = None
     return {"score": score, "replanning": as_dict(g_rep), "physics": as_dict(g_phy),
-            "method": method}
+            "stderr": stderr, "method": method}
