@@ -87,3 +87,27 @@ def target_index(target) -> int:
     if isinstance(target, str) and target in TARGETS:
         return TARGETS[target]
     raise ValueError(f"unknown target {target!r}; valid targets: {', '.join(TARGETS)}")
+
+
+def slow_tilt_turns(size, friction, target) -> np.ndarray:
+    """Whether a slow tilt of the tray turns boxes [n, 3] (world-aligned sizes) of
+    ``friction`` [n] to ``target`` (name or index): [n] bool, numpy.
+
+    On a tray tilted slowly by theta a resting box slides once tan(theta) > mu and tips
+    over its downhill edge once tan(theta) > b / c (b: half its extent along the tilt, c:
+    half its height), so it tips first only if b / c < mu; a 180-degree turn is two such
+    tips, the second with b / c inverted, so it needs mu > max(b / c, c / b) >= 1. The
+    yaw targets turn about the vertical, by friction, and count as turnable. Everything
+    else needs a dynamic motion: a swing, a flick, or a throw and a catch
+    (``scripts/tipping_rule.py``; BUILD_NOTES "Session 26")."""
+    i = target_index(target)
+    size = np.atleast_2d(np.asarray(size, np.float64))
+    mu = np.asarray(friction, np.float64)
+    axis = TARGET_AXIS[i].astype(np.float64)
+    if abs(axis[2]) > 0.5:
+        return np.ones(size.shape[0], bool)
+    d = np.abs(np.cross(axis, [0.0, 0.0, 1.0]))  # the horizontal tilt direction
+    ratio = (size @ d) / size[:, 2]
+    if abs(abs(TARGET_EULER[i]).max() - math.pi) < 1e-3:  # a half turn: two tips
+        ratio = np.maximum(ratio, 1.0 / ratio)
+    return ratio < mu

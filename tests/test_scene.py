@@ -74,6 +74,29 @@ def test_paper_frame_matches_the_arms_reach_and_joint_axes():
             np.testing.assert_allclose(np.abs(axis(6)), [1, 0, 0], atol=1e-6)
 
 
+def test_slow_tilt_rule_agrees_with_the_open_loop_searches():
+    """targets.slow_tilt_turns against the CEM searches of BUILD_NOTES sessions 6 and 15:
+    the tall boxes they turned (tipping side 0.06 m, height 0.14 m, mu 0.9) pass, the same
+    box at mu 0.3 (one success in 960 rollouts) and the README box (nothing found) do not;
+    no Table I box (mu <= 1) turns 180 degrees by a tilt; yaw turns by friction."""
+    from dnpr import targets
+
+    assert targets.slow_tilt_turns([(0.1, 0.06, 0.14)], [0.9], "pitch-90").tolist() == [True]
+    assert targets.slow_tilt_turns([(0.06, 0.1, 0.14)], [0.9], "roll-90").tolist() == [True]
+    assert targets.slow_tilt_turns([(0.1, 0.06, 0.14)], [0.3], "pitch-90").tolist() == [False]
+    assert targets.slow_tilt_turns([(0.1, 0.08, 0.06)], [0.5], "pitch-90").tolist() == [False]
+    # the tall pitch box is on its wide side for a roll: 0.1 / 0.14 > 0.7
+    assert targets.slow_tilt_turns([(0.1, 0.06, 0.14)], [0.7], "roll-90").tolist() == [False]
+    rng = np.random.default_rng(0)
+    size, mu = rng.uniform(0.05, 0.15, (1000, 3)), rng.uniform(0.1, 1.0, 1000)
+    for name in ("pitch-180", "roll-180"):
+        assert not targets.slow_tilt_turns(size, mu, name).any()
+    for name in ("yaw-90", "yaw+90"):
+        assert targets.slow_tilt_turns(size, mu, name).all()
+    share = targets.slow_tilt_turns(size, mu, "pitch-90").mean()
+    assert 0.1 < share < 0.2  # 15.3% of 100,000 (scripts/tipping_rule.py)
+
+
 def test_no_arm_pose_brings_the_tray_within_a_metre_of_the_floor():
     """A dropped box must always end the episode: |z_tray - z_box_on_floor| > 1 m."""
     scene = get_scene(EnvConfig())

@@ -1,0 +1,46 @@
+"""How many Table I boxes does a slow tilt of the tray turn about a horizontal axis?
+
+A box on a slowly tilted tray tips before it slides only if b / c < mu (half its extent
+along the tilt over half its height; a 180-degree turn needs two tips, so mu > 1): the
+rule of ``dnpr.targets.slow_tilt_turns``, which a CEM search confirmed for a tall box
+(BUILD_NOTES "Session 15"). Every other turn needs a dynamic motion: a swing that carries
+the box over an edge, a flick, or a throw and a catch, as the paper's title says.
+
+Counts, over Table I objects drawn as training draws them (``EnvConfig``'s ranges), the
+share that a slow tilt turns: a bound on what a policy that only tilts can reach, not on
+what the robot can do (impacts and the softness of MJX contacts are ignored).
+
+  python scripts/tipping_rule.py [--n 100000] [--seed 0]
+"""
+
+import argparse
+
+import jax
+import numpy as np
+
+from dnpr import targets
+from dnpr.config import EnvConfig
+from dnpr.envs import sample_params
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--n", type=int, default=100_000)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    cfg = EnvConfig()
+    keys = jax.random.split(jax.random.PRNGKey(args.seed), args.n)
+    p = jax.device_get(jax.vmap(lambda k: sample_params(k, cfg))(keys))
+    size, mu = np.asarray(p.size, np.float64), np.asarray(p.friction, np.float64)
+    r = cfg.randomization
+    print(f"{args.n} Table I objects (size {r.size} m, mu {r.friction}), seed {args.seed}")
+    print(f"{'target':>10} {'a slow tilt turns':>17}")
+    for t in targets.TARGET_LIST:
+        if abs(targets.TARGET_AXIS[targets.target_index(t.name)][2]) > 0.5:
+            print(f"{t.name:>10}   (vertical axis: the tray yaws it by friction)")
+            continue
+        print(f"{t.name:>10} {targets.slow_tilt_turns(size, mu, t.name).mean():17.3f}")
+
+
+if __name__ == "__main__":
+    main()
