@@ -14,6 +14,19 @@ plan (``python -m dnpr replay DIR/<target>.npz --html replay.html`` shows it).
 
   python scripts/feasibility.py --targets yaw-90 pitch-180 --population 48 --iterations 10
 
+``--objects N`` runs the search for N Table I objects (sizes, mass, friction, restitution
+and q5 drawn as training draws them, with ``--seed``) at once, each with its own
+population, one GPU program for all (issue 4's question whether a direction is reachable
+under MJX physics for the objects the policy must handle, not for one hand-picked box):
+it prints the share of objects for which some sample succeeded, by q5 bin and split by
+the slow-tilt rule (``dnpr.targets.slow_tilt_turns``), and ``--save DIR`` writes
+DIR/<target>_demos.npz (every object's best successful plan, else its best: qdd, q, qd,
+the bump weights, ``solved`` and the object fields), demonstrations a policy could be
+cloned from. On a GPU (BUILD_NOTES "Session 26"):
+
+  python3 scripts/feasibility.py --objects 512 --targets pitch-90 roll-90 --steps 36 \
+      --active 20 --bumps 6 --population 64 --elites 8 --iterations 20 --init-std 0.7
+
 Score of one rollout, ``--score reach`` (in [0, 3]): over the last ``--hold-steps``
 steps, the mean of
   (r_Ori + 1) / 4 * (0.3 + 0.7 exp(-d_p / 0.1))   (orientation anywhere, more if caught)
@@ -58,10 +71,11 @@ import numpy as np
 
 from dnpr import targets
 from dnpr.config import EnvConfig
-from dnpr.envs import ur5e
+from dnpr.envs import sample_params, ur5e
 from dnpr.envs.reorient import ReorientEnv, success_measures
 from dnpr.planning.api import Plan
-from dnpr.planning.objects import ObjectModel
+from dnpr.planning.evaluate import Q5_BINS
+from dnpr.planning.objects import ObjectModel, q5_bin
 from dnpr.planning.planner import rollout
 from dnpr.planning.simulate import simulate_params
 
@@ -78,20 +92,23 @@ def bumps(steps, active, k):
     return jnp.asarray(phi, jnp.float32)
 
 
-def make_rollout(env, params, steps, active, k, hold_steps, mode="reach", near=0.5):
+def make_rollout(env, steps, active, k, hold_steps, mode="reach", near=0.5):
+    """(score, plan) over (objects [N], bump weights [N, P, 6, k]), jitted: score -> the
+    score, success, orientation error and distance of each [N, P]; plan(params, theta
+    [6, k]) -> one object's (qdd, q, qd)."""
     phi = bumps(steps, active, k)
     rc = env.cfg.reward
     lo = jnp.asarray(ur5e.JOINT_RANGE[:, 0], jnp.float32)
     hi = jnp.asarray(ur5e.JOINT_RANGE[:, 1], jnp.float32)
 
-    def plan(theta):  # theta [6, k] rad/s -> (qdd [T, 6], q [T+1, 6], qd [T+1, 6])
+    def plan(params, theta):  # theta [6, k] rad/s -> (qdd [T, 6], q [T+1, 6], qd [T+1, 6])
         scale = env.cfg.action_scale * env.cfg.ctrl_dt
         # track the wanted velocity of the next knot: the action that reaches it in one step
         act = lambda q, qd, qdd_prev, v_next: (v_next - qd) / scale
         return rollout(env, params, act, (phi @ theta.T)[1:])
 
-    def score(theta):
-        qdd, q, qd = plan(theta)
+    def score(params, theta):
+        qdd, q, qd = plan(params, theta)
         out = simulate_params(env, params, qdd, q, qd)
         r_all, d_all, a_all = jax.vmap(
             lambda R, p, pt, Rt: success_measures(rc, params, R, p, pt, Rt)
@@ -114,12 +131,76 @@ def make_rollout(env, params, steps, active, k, hold_steps, mode="reach", near=0
         s = jnp.where(jnp.isfinite(s), s, -2.0)
         return s, out.success & ~bad, out.ori_error, out.distance
 
-    return jax.jit(jax.vmap(score)), jax.jit(plan)
+    per_object = jax.vmap(score, in_axes=(None, 0))  # the population of one object
+    return jax.jit(jax.vmap(per_object)), jax.jit(plan)
+
+
+def draw_objects(env, name, n, seed):
+    """n Table I objects with their q5 for target ``name``, drawn as training draws them."""
+    keys = jax.random.split(jax.random.PRNGKey(seed), n)
+    p = jax.vmap(lambda kk: sample_params(kk, env.cfg))(keys)
+    return p.replace(target=jnp.full((n,), targets.target_index(name), jnp.int32))
+
+
+def cem(score, params, n_obj, args, mean, free, key, log):
+    """The cross-entropy method for n_obj objects at once, each with its own population;
+    -> per object: the best (score, theta, success, ori error, d_p) and whether any sample
+    succeeded, with the best-scoring successful theta (the best theta where none did)."""
+    n, k, e = args.population, args.bumps, args.elites
+    std = np.full((n_obj, 6, k), args.init_std, np.float32)
+    best_s = np.full(n_obj, -np.inf)
+    best_theta = np.zeros((n_obj, 6, k), np.float32)
+    best_ok, best_err, best_dist = (np.zeros(n_obj, bool), np.full(n_obj, np.nan),
+                                    np.full(n_obj, np.nan))
+    found, found_s, found_theta = np.zeros(n_obj, bool), np.full(n_obj, -np.inf), best_theta.copy()
+    rows = np.arange(n_obj)
+    t0 = time.time()
+    for it in range(args.iterations):
+        key, sub = jax.random.split(key)
+        theta = mean[:, None] + std[:, None] * np.asarray(jax.random.normal(sub, (n_obj, n, 6, k))) * free
+        theta[:, 0] = mean  # keep the current mean in the population
+        s, ok, err, dist = (np.asarray(x) for x in score(params, jnp.asarray(theta)))
+        order = np.argsort(-s, axis=1)
+        el = np.take_along_axis(theta, order[:, :e, None, None], axis=1)
+        mean = 0.3 * mean + 0.7 * el.mean(1)
+        std = np.maximum(0.3 * std + 0.7 * el.std(1), 0.05)
+        i = order[:, 0]
+        better = s[rows, i] > best_s
+        best_s = np.where(better, s[rows, i], best_s)
+        best_theta[better] = theta[rows, i][better]
+        best_ok = np.where(better, ok[rows, i], best_ok)
+        best_err = np.where(better, err[rows, i], best_err)
+        best_dist = np.where(better, dist[rows, i], best_dist)
+        s_ok = np.where(ok, s, -np.inf)
+        j = np.argmax(s_ok, axis=1)
+        new = s_ok[rows, j] > found_s
+        found_s = np.where(new, s_ok[rows, j], found_s)
+        found_theta[new] = theta[rows, j][new]
+        found |= ok.any(1)
+        log(it, s, ok, order, best_s, best_ok, best_err, best_dist, found, time.time() - t0)
+    found_theta[~found] = best_theta[~found]
+    return best_s, best_theta, best_ok, found, found_theta
+
+
+def summarize(env, name, params, found):
+    """Solved share of the drawn objects, overall, by q5 bin and by the slow-tilt rule."""
+    q5 = np.asarray(params.q5)
+    edges = np.linspace(*env.cfg.randomization.q5, Q5_BINS + 1)
+    bins = q5_bin(q5, edges)
+    tilt = targets.slow_tilt_turns(np.asarray(params.size), np.asarray(params.friction), name)
+    share = lambda sel: f"{found[sel].mean():.3f} of {int(sel.sum())}" if sel.any() else "-"
+    print(f"{name:>9}: open-loop success for {share(np.ones_like(found))} objects; by q5 bin "
+          f"(edges {np.round(edges, 2).tolist()} rad): "
+          + ", ".join(share(bins == b) for b in range(Q5_BINS))
+          + f"; boxes a slow tilt turns {share(tilt)}, the others {share(~tilt)}", flush=True)
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--targets", nargs="*", default=list(targets.TARGETS))
+    ap.add_argument("--objects", type=int, default=0,
+                    help="search for this many Table I objects (and q5) per target at once, "
+                         "drawn with --seed, instead of the one object of --size ... --q5")
     ap.add_argument("--size", nargs=3, type=float, default=[0.1, 0.1, 0.1])
     ap.add_argument("--mass", type=float, default=0.275)
     ap.add_argument("--friction", type=float, default=0.55)
@@ -145,52 +226,71 @@ def main():
     ap.add_argument("--free", choices=("all", "late"), default="all",
                     help="late: search only the second half of the bumps, keep the first "
                          "half at the --init values (a catch for a given toss)")
-    ap.add_argument("--save", default=None, help="directory for the best plan per target")
+    ap.add_argument("--save", default=None,
+                    help="directory for the best plan per target (one object); with "
+                         "--objects, <target>_demos.npz there: every object's best plan")
     args = ap.parse_args()
+    if args.objects < 0 or args.objects > 0 and args.init:
+        raise SystemExit("--objects takes a positive count, and no --init (one object's)")
 
     env = ReorientEnv(EnvConfig())
     n, k = args.population, args.bumps
-    print(f"object size {args.size} m, mass {args.mass} kg, mu {args.friction}, "
-          f"e {args.restitution}, q5 {args.q5}; {args.steps} steps, CEM {args.iterations} x {n}, "
-          f"score {args.score}")
+    n_obj = max(args.objects, 1)
     obj = ObjectModel(tuple(args.size), args.mass, args.friction, args.restitution)
+    what = (f"{n_obj} Table I objects per target (seed {args.seed})" if args.objects else
+            f"object size {args.size} m, mass {args.mass} kg, mu {args.friction}, "
+            f"e {args.restitution}, q5 {args.q5}")
+    print(f"{what}; {args.steps} steps, CEM {args.iterations} x {n}, score {args.score}")
+    score, plan = make_rollout(env, args.steps, args.active, k, args.hold_steps, args.score,
+                               args.near)
     for name in args.targets:
-        params = obj.to_params(targets.target_index(name), args.q5)
-        score, plan = make_rollout(env, params, args.steps, args.active, k, args.hold_steps,
-                                   args.score, args.near)
-        key = jax.random.PRNGKey(args.seed)
-        mean, std = np.zeros((6, k), np.float32), np.full((6, k), args.init_std, np.float32)
+        if args.objects:
+            params = draw_objects(env, name, n_obj, args.seed)
+        else:
+            params = jax.tree.map(lambda x: jnp.asarray(x)[None],
+                                  obj.to_params(targets.target_index(name), args.q5))
+        mean = np.zeros((n_obj, 6, k), np.float32)
         if args.init:
-            mean = np.load(os.path.join(args.init, f"{name}_theta.npy")).astype(np.float32)
-            if mean.shape != (6, k):
-                raise SystemExit(f"--init {args.init}: {name}_theta.npy is {mean.shape}, "
+            init = np.load(os.path.join(args.init, f"{name}_theta.npy")).astype(np.float32)
+            if init.shape != (6, k):
+                raise SystemExit(f"--init {args.init}: {name}_theta.npy is {init.shape}, "
                                  f"--bumps {k} needs (6, {k})")
+            mean[0] = init
         free = np.ones((6, k), np.float32)
         if args.free == "late":
             free[:, : k // 2] = 0.0
-        best = (-np.inf, None, False, np.nan, np.nan)
-        t0 = time.time()
-        for it in range(args.iterations):
-            key, sub = jax.random.split(key)
-            theta = mean + std * np.asarray(jax.random.normal(sub, (n, 6, k))) * free
-            theta[0] = mean  # keep the current mean in the population
-            s, ok, err, dist = (np.asarray(x) for x in score(jnp.asarray(theta)))
-            order = np.argsort(-s)
-            el = theta[order[: args.elites]]
-            mean = 0.3 * mean + 0.7 * el.mean(0)
-            std = np.maximum(0.3 * std + 0.7 * el.std(0), 0.05)
-            i = order[0]
-            if s[i] > best[0]:
-                best = (float(s[i]), theta[i], bool(ok[i]), float(err[i]), float(dist[i]))
-            print(f"{name:>9} it {it + 1:2d}: best {s[i]:6.3f} elite {s[order[:args.elites]].mean():6.3f}"
-                  f"  successes {int(ok.sum()):2d}/{n}  best so far {best[0]:6.3f} "
-                  f"(success {best[2]}, ori error {np.degrees(best[3]):5.1f} deg, "
-                  f"d_p {best[4]:.3f} m)  {time.time() - t0:5.0f} s", flush=True)
-        if args.save:  # a dnpr plan: `python -m dnpr replay DIR/TARGET.npz --html ...`
-            os.makedirs(args.save, exist_ok=True)
-            qdd, q, qd = (np.asarray(x) for x in plan(jnp.asarray(best[1])))
+
+        def log(it, s, ok, order, best_s, best_ok, best_err, best_dist, found, dt):
+            if args.objects:
+                print(f"{name:>9} it {it + 1:2d}: mean best {s.max(1).mean():6.3f}  successes "
+                      f"{int(ok.sum())}/{ok.size}  objects solved so far {int(found.sum())}/"
+                      f"{found.size}  {dt:5.0f} s", flush=True)
+                return
+            i = order[0, 0]
+            print(f"{name:>9} it {it + 1:2d}: best {s[0, i]:6.3f} elite "
+                  f"{s[0, order[0, :args.elites]].mean():6.3f}  successes {int(ok.sum()):2d}/{n}"
+                  f"  best so far {best_s[0]:6.3f} (success {bool(best_ok[0])}, ori error "
+                  f"{np.degrees(best_err[0]):5.1f} deg, d_p {best_dist[0]:.3f} m)  {dt:5.0f} s",
+                  flush=True)
+
+        best_s, best_theta, best_ok, found, found_theta = cem(
+            score, params, n_obj, args, mean, free, jax.random.PRNGKey(args.seed), log)
+        if args.objects:
+            summarize(env, name, params, found)
+        if not args.save:
+            continue
+        os.makedirs(args.save, exist_ok=True)
+        if args.objects:  # every object's best (successful where one was) plan
+            qdd, q, qd = jax.device_get(jax.vmap(plan)(params, jnp.asarray(found_theta)))
+            np.savez_compressed(
+                os.path.join(args.save, f"{name}_demos.npz"), solved=found, theta=found_theta,
+                qdd=qdd, q=q, qd=qd, **{f: np.asarray(getattr(params, f)) for f in
+                                        ("size", "mass", "friction", "restitution", "q5")})
+        else:  # a dnpr plan: `python -m dnpr replay DIR/TARGET.npz --html ...`
+            p0 = jax.tree.map(lambda x: x[0], params)
+            qdd, q, qd = (np.asarray(x) for x in plan(p0, jnp.asarray(best_theta[0])))
             Plan(qdd, q, qd, obj, name, args.q5).save(os.path.join(args.save, f"{name}.npz"))
-            np.save(os.path.join(args.save, f"{name}_theta.npy"), best[1])  # for --init
+            np.save(os.path.join(args.save, f"{name}_theta.npy"), best_theta[0])  # for --init
 
 
 if __name__ == "__main__":
