@@ -136,8 +136,9 @@ def make_rollout(env, steps, active, k, hold_steps, mode="reach", near=0.5):
 
 
 def draw_objects(env, name, n, seed):
-    """n Table I objects with their q5 for target ``name``, drawn as training draws them."""
-    keys = jax.random.split(jax.random.PRNGKey(seed), n)
+    """n Table I objects with their q5 for target ``name``, drawn as training draws them
+    (from a key of their own: the CEM's noise starts at PRNGKey(seed))."""
+    keys = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed), 1), n)
     p = jax.vmap(lambda kk: sample_params(kk, env.cfg))(keys)
     return p.replace(target=jnp.full((n,), targets.target_index(name), jnp.int32))
 
