@@ -19,7 +19,9 @@ and q5 drawn as training draws them, with ``--seed``) at once, each with its own
 population, one GPU program for all (issue 4's question whether a direction is reachable
 under MJX physics for the objects the policy must handle, not for one hand-picked box):
 it prints the share of objects for which some sample succeeded, by q5 bin and split by
-the slow-tilt rule (``dnpr.targets.slow_tilt_turns``), and ``--save DIR`` writes
+the slow-tilt rule (``dnpr.targets.slow_tilt_turns``), and the share solved within
+``--close-deg`` (30) degrees of the target, since the success test's 60 also passes a
+tray held tilted by 30 degrees with the box unturned on it; ``--save DIR`` writes
 DIR/<target>_demos.npz (every object's best successful plan, else its best: qdd, q, qd,
 the bump weights, ``solved`` and the object fields), demonstrations a policy could be
 cloned from. On a GPU (BUILD_NOTES "Session 26"):
@@ -154,6 +156,7 @@ def cem(score, params, n_obj, args, mean, free, key, log):
     best_ok, best_err, best_dist = (np.zeros(n_obj, bool), np.full(n_obj, np.nan),
                                     np.full(n_obj, np.nan))
     found, found_s, found_theta = np.zeros(n_obj, bool), np.full(n_obj, -np.inf), best_theta.copy()
+    close = np.zeros(n_obj, bool)  # a success within --close-deg of the target
     rows = np.arange(n_obj)
     t0 = time.time()
     for it in range(args.iterations):
@@ -178,13 +181,16 @@ def cem(score, params, n_obj, args, mean, free, key, log):
         found_s = np.where(new, s_ok[rows, j], found_s)
         found_theta[new] = theta[rows, j][new]
         found |= ok.any(1)
+        close |= (ok & (err < np.radians(args.close_deg))).any(1)
         log(it, s, ok, order, best_s, best_ok, best_err, best_dist, found, time.time() - t0)
     found_theta[~found] = best_theta[~found]
-    return best_s, best_theta, best_ok, found, found_theta
+    return best_s, best_theta, best_ok, found, found_theta, close
 
 
-def summarize(env, name, params, found):
-    """Solved share of the drawn objects, overall, by q5 bin and by the slow-tilt rule."""
+def summarize(env, name, params, found, close, close_deg):
+    """Solved share of the drawn objects, overall, by q5 bin and by the slow-tilt rule, and
+    the share solved within ``close_deg`` of the target (the paper's test accepts 60: a
+    tray held tilted by 30 degrees passes a 90-degree target, scripts/tipping_rule.py)."""
     q5 = np.asarray(params.q5)
     edges = np.linspace(*env.cfg.randomization.q5, Q5_BINS + 1)
     bins = q5_bin(q5, edges)
@@ -193,7 +199,8 @@ def summarize(env, name, params, found):
     print(f"{name:>9}: open-loop success for {share(np.ones_like(found))} objects; by q5 bin "
           f"(edges {np.round(edges, 2).tolist()} rad): "
           + ", ".join(share(bins == b) for b in range(Q5_BINS))
-          + f"; boxes a slow tilt turns {share(tilt)}, the others {share(~tilt)}", flush=True)
+          + f"; boxes a slow tilt turns {share(tilt)}, the others {share(~tilt)}; within "
+          f"{close_deg:g} degrees of the target: {close.mean():.3f}", flush=True)
 
 
 def main():
@@ -227,6 +234,9 @@ def main():
     ap.add_argument("--free", choices=("all", "late"), default="all",
                     help="late: search only the second half of the bumps, keep the first "
                          "half at the --init values (a catch for a given toss)")
+    ap.add_argument("--close-deg", type=float, default=30.0,
+                    help="--objects: also count the objects solved within this many degrees "
+                         "of the target (the success test allows 60)")
     ap.add_argument("--save", default=None,
                     help="directory for the best plan per target (one object); with "
                          "--objects, <target>_demos.npz there: every object's best plan")
@@ -274,10 +284,10 @@ def main():
                   f"{np.degrees(best_err[0]):5.1f} deg, d_p {best_dist[0]:.3f} m)  {dt:5.0f} s",
                   flush=True)
 
-        best_s, best_theta, best_ok, found, found_theta = cem(
+        best_s, best_theta, best_ok, found, found_theta, close = cem(
             score, params, n_obj, args, mean, free, jax.random.PRNGKey(args.seed), log)
         if args.objects:
-            summarize(env, name, params, found)
+            summarize(env, name, params, found, close, args.close_deg)
         if not args.save:
             continue
         os.makedirs(args.save, exist_ok=True)
