@@ -103,11 +103,20 @@ def slow_tilt_turns(size, friction, target) -> np.ndarray:
     i = target_index(target)
     size = np.atleast_2d(np.asarray(size, np.float64))
     mu = np.asarray(friction, np.float64)
-    axis = TARGET_AXIS[i].astype(np.float64)
-    if abs(axis[2]) > 0.5:
+    turns = horizontal_quarter_turns(i)
+    if turns == 0:
         return np.ones(size.shape[0], bool)
-    d = np.abs(np.cross(axis, [0.0, 0.0, 1.0]))  # the horizontal tilt direction
+    d = np.abs(np.cross(TARGET_AXIS[i].astype(np.float64), [0.0, 0.0, 1.0]))  # tilt direction
     ratio = (size @ d) / size[:, 2]
-    if abs(abs(TARGET_EULER[i]).max() - math.pi) < 1e-3:  # a half turn: two tips
+    if turns == 2:  # a half turn: two tips
         ratio = np.maximum(ratio, 1.0 / ratio)
     return ratio < mu
+
+
+def horizontal_quarter_turns(target) -> int:
+    """How many quarter turns ``target`` (name or index) makes about a horizontal axis:
+    1 or 2, or 0 for the yaw targets (about the vertical)."""
+    i = target_index(target)
+    if abs(TARGET_AXIS[i][2]) > 0.5:
+        return 0
+    return round(float(np.abs(TARGET_EULER[i]).max()) / (math.pi / 2))

@@ -51,12 +51,12 @@ def main():
           f"{np.tan(np.radians(tilt)):.3f}")
     print(f"{'target':>10} {'a slow tilt turns':>17} {'or a held tilt passes':>21}")
     for t in targets.TARGET_LIST:
-        if abs(targets.TARGET_AXIS[targets.target_index(t.name)][2]) > 0.5:
+        quarters = targets.horizontal_quarter_turns(t.name)
+        if quarters == 0:
             print(f"{t.name:>10}   (vertical axis: the tray yaws it by friction)")
             continue
         turns = targets.slow_tilt_turns(size, mu, t.name)
-        half = abs(abs(max(t.euler, key=abs)) - np.pi) < 1e-3
-        held = np.zeros_like(turns) if half else mu > np.tan(np.radians(tilt))
+        held = np.zeros_like(turns) if quarters == 2 else mu > np.tan(np.radians(tilt))
         print(f"{t.name:>10} {turns.mean():17.3f} {(turns | held).mean():21.3f}")
 
 

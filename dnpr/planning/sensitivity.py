@@ -155,12 +155,14 @@ def sensitivity(object, target, policy=None, q5: float = 0.0, method: str = "smo
     params = object.to_params(targets.target_index(target), q5)
     T = horizon(env, steps, allow_extrapolation)
     theta = jnp.array([object.mass, object.friction], jnp.float32)
+    as_dict = lambda g: dict(zip(PARAM_NAMES, np.asarray(g, float).tolist()))
     if method == "ad":
         fns = _compiled(env, T)
         qdd, q, qd = compiled_planner(env, T, False)(policy, params)
         score = float(fns["physics"](params, qdd, q, qd, theta))
         g_rep = fns["replanning_ad"](policy, params, params, theta)
         g_phy = fns["physics_ad"](params, qdd, q, qd, theta)
+        stderr = None
     else:  # the keys and draws of smoothed_gradient, all executions in one call
         k1, k2 = jax.random.split(jax.random.PRNGKey(seed))
         sc = jnp.broadcast_to(jnp.asarray(sc, jnp.float32), (2,))
@@ -170,12 +172,7 @@ def sensitivity(object, target, policy=None, q5: float = 0.0, method: str = "smo
         rep_plus, rep_minus, phy_plus, phy_minus = v[1:].reshape(4, samples)
         g_rep = antithetic_gradient(rep_plus, rep_minus, u_rep, sc)
         g_phy = antithetic_gradient(phy_plus, phy_minus, u_phy, sc)
-        stderr = {"replanning": antithetic_stderr(rep_plus, rep_minus, u_rep, sc),
-                  "physics": antithetic_stderr(phy_plus, phy_minus, u_phy, sc)}
-    as_dict = lambda g: dict(zip(PARAM_NAMES, np.asarray(g, float).tolist()))
-    if method == "smoothed":
-        stderr = {way: as_dict(e) for way, e in stderr.items()}
-    else:
-        stderr = None
+        stderr = {"replanning": as_dict(antithetic_stderr(rep_plus, rep_minus, u_rep, sc)),
+                  "physics": as_dict(antithetic_stderr(phy_plus, phy_minus, u_phy, sc))}
     return {"score": score, "replanning": as_dict(g_rep), "physics": as_dict(g_phy),
             "stderr": stderr, "method": method}
