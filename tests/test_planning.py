@@ -128,6 +128,38 @@ def test_committed_feasibility_plans_load_and_stay_within_ur5e_limits(name):
     assert p.limit_violations() == []
 
 
+@pytest.mark.parametrize("name", ["pitch-90", "roll-90", "pitch-180", "roll-180"])
+def test_committed_table1_search_plans_are_eq1_plans_for_table1_objects(name):
+    """docs/feasibility/table1_512 (the GPU search of BUILD_NOTES session 27): 512 Table I
+    objects with their best plan each; the plans follow eq. (1) from home at q5, and the
+    first solved ones convert to dnpr plans within UR5e limits. Their success is
+    ``scripts/replay_demos.py`` (minutes of MJX), not checked here."""
+    import pathlib
+
+    from dnpr import control
+    from dnpr.config import EnvConfig
+
+    path = pathlib.Path(__file__).parent.parent / "docs" / "feasibility" / "table1_512"
+    d = np.load(path / f"{name}_demos.npz")
+    chex.assert_shape([d["qdd"], d["q"], d["qd"]], [(512, 36, 6), (512, 37, 6), (512, 37, 6)])
+    r = EnvConfig().randomization
+    for field in ("size", "mass", "friction", "restitution", "q5"):
+        lo, hi = getattr(r, field)
+        assert np.all((d[field] >= lo) & (d[field] <= hi)), field
+    q_next, qd_next = control.integrate(d["q"][:, :-1], d["qd"][:, :-1], d["qdd"], 0.05)
+    np.testing.assert_allclose(q_next, d["q"][:, 1:], atol=1e-5)
+    np.testing.assert_allclose(qd_next, d["qd"][:, 1:], atol=1e-5)
+    home = np.tile(dnpr.envs.ur5e.Q_HOME, (512, 1))
+    home[:, 4] = d["q5"]
+    np.testing.assert_allclose(d["q"][:, 0], home, atol=1e-6)
+    assert 0 < d["solved"].sum() < 512
+    for i in np.flatnonzero(d["solved"])[:3]:
+        obj = dnpr.ObjectModel(tuple(d["size"][i]), float(d["mass"][i]),
+                               float(d["friction"][i]), float(d["restitution"][i]))
+        plan = dnpr.Plan(d["qdd"][i], d["q"][i], d["qd"][i], obj, name, float(d["q5"][i]))
+        assert plan.limit_violations() == []
+
+
 def test_bad_input_is_named(shipped, tmp_path):
     with pytest.raises(ValueError, match="mass"):
         dnpr.ObjectModel((0.1, 0.1, 0.1), -0.2)

@@ -1,0 +1,75 @@
+"""Execute the plans of a ``scripts/feasibility.py --objects N --save DIR`` run again, here.
+
+Each ``<target>_demos.npz`` holds, per object, the best plan the search found (qdd, q, qd)
+and the object's fields. This replays every plan (or only those the search marked solved)
+open loop in MJX on its own object, exactly as ``simulate_params`` executes a deployed
+plan, and prints how many succeed, how many within ``--close-deg`` of the target, and how
+many of the search's successes hold up on this machine (the search ran on a GPU, where a
+contact simulation's rounding depends on the batch shape).
+
+  python scripts/replay_demos.py docs/feasibility/table1_512/*_demos.npz --solved-only
+"""
+
+import argparse
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from dnpr import targets
+from dnpr.config import EnvConfig
+from dnpr.envs import make_params
+from dnpr.envs.reorient import ReorientEnv
+from dnpr.planning.simulate import simulate_params
+
+DEMO_SUFFIX = "_demos.npz"
+
+
+def load_demos(path):
+    """-> (target name, ObjectParams [N], qdd [N, T, 6], q, qd [N, T + 1, 6], solved [N])."""
+    base = os.path.basename(path)
+    if not base.endswith(DEMO_SUFFIX):
+        raise SystemExit(f"{path}: not a feasibility.py demos file (<target>{DEMO_SUFFIX})")
+    name = base[: -len(DEMO_SUFFIX)]
+    d = np.load(path)
+    params = jax.vmap(lambda s, m, f, e, q5: make_params(
+        s, m, f, e, q5, targets.target_index(name)))(
+        d["size"], d["mass"], d["friction"], d["restitution"], d["q5"])
+    return name, params, d["qdd"], d["q"], d["qd"], d["solved"]
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("demos", nargs="+", help="<target>_demos.npz files")
+    ap.add_argument("--solved-only", action="store_true",
+                    help="replay only the plans the search marked solved")
+    ap.add_argument("--close-deg", type=float, default=30.0)
+    ap.add_argument("--batch", type=int, default=16, help="plans simulated at once")
+    args = ap.parse_args()
+
+    env = ReorientEnv(EnvConfig())
+    sim = jax.jit(jax.vmap(lambda p, a, q, qd: simulate_params(env, p, a, q, qd)))
+    for path in args.demos:
+        name, params, qdd, q, qd, solved = load_demos(path)
+        idx = np.flatnonzero(solved) if args.solved_only else np.arange(len(solved))
+        ok, err = [], []
+        for lo in range(0, len(idx), args.batch):
+            i = idx[lo: lo + args.batch]
+            pad = np.concatenate([i, np.full(args.batch - len(i), i[0])])  # one compiled shape
+            out = sim(jax.tree.map(lambda x: x[pad], params), jnp.asarray(qdd[pad]),
+                      jnp.asarray(q[pad]), jnp.asarray(qd[pad]))
+            ok.append(np.asarray(out.success)[: len(i)])
+            err.append(np.degrees(np.asarray(out.ori_error))[: len(i)])
+        ok, err = np.concatenate(ok), np.concatenate(err)
+        close = ok & (err < args.close_deg)
+        kept = ok[solved[idx]].sum()
+        print(f"{name:>9}: {len(idx)} plans replayed ({jax.default_backend()}): success "
+              f"{ok.sum()} ({ok.mean():.3f}), within {args.close_deg:g} degrees {close.sum()}; "
+              f"of the search's {int(solved[idx].sum())} successes {kept} succeed here; "
+              f"median end error of the successes {np.median(err[ok]) if ok.any() else np.nan:.1f}"
+              f" degrees", flush=True)
+
+
+if __name__ == "__main__":
+    main()
