@@ -24,10 +24,11 @@ the slow-tilt rule (``dnpr.targets.slow_tilt_turns``), and the share solved with
 tray held tilted by 30 degrees with the box unturned on it; ``--save DIR`` writes
 DIR/<target>_demos.npz (every object's best successful plan, else its best: qdd, q, qd,
 the bump weights, ``solved`` and the object fields), demonstrations a policy could be
-cloned from. On a GPU (BUILD_NOTES "Session 26"):
+cloned from; ``scripts/replay_demos.py`` executes them again. On a GPU (BUILD_NOTES
+"Session 27", 2 minutes per target on an H200; its plans in docs/feasibility/table1_512):
 
   python3 scripts/feasibility.py --objects 512 --targets pitch-90 roll-90 --steps 36 \
-      --active 20 --bumps 6 --population 64 --elites 8 --iterations 20 --init-std 0.7
+      --active 20 --bumps 6 --population 64 --elites 8 --iterations 50 --init-std 0.7
 
 Score of one rollout, ``--score reach`` (in [0, 3]): over the last ``--hold-steps``
 steps, the mean of
