@@ -32,7 +32,12 @@ def load_demos(path):
     if not base.endswith(DEMO_SUFFIX):
         raise SystemExit(f"{path}: not a feasibility.py demos file (<target>{DEMO_SUFFIX})")
     name = base[: -len(DEMO_SUFFIX)]
-    d = np.load(path)
+    fields = ("solved", "qdd", "q", "qd", "size", "mass", "friction", "restitution", "q5")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            d = {k: z[k] for k in fields}
+    except (OSError, ValueError, KeyError, EOFError) as e:
+        raise SystemExit(f"{path}: not a readable feasibility.py demos file ({e})") from None
     params = jax.vmap(lambda s, m, f, e, q5: make_params(
         s, m, f, e, q5, targets.target_index(name)))(
         d["size"], d["mass"], d["friction"], d["restitution"], d["q5"])
@@ -53,6 +58,9 @@ def main():
     for path in args.demos:
         name, params, qdd, q, qd, solved = load_demos(path)
         idx = np.flatnonzero(solved) if args.solved_only else np.arange(len(solved))
+        if len(idx) == 0:
+            print(f"{name:>9}: no plans to replay (the search solved none)")
+            continue
         ok, err = [], []
         for lo in range(0, len(idx), args.batch):
             i = idx[lo: lo + args.batch]
