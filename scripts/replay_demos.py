@@ -5,9 +5,12 @@ and the object's fields. This replays every plan (or only those the search marke
 open loop in MJX on its own object, exactly as ``simulate_params`` executes a deployed
 plan, and prints how many succeed, how many within ``--close-deg`` of the target, and how
 many of the search's successes hold up on this machine (the search ran on a GPU, where a
-contact simulation's rounding depends on the batch shape).
+contact simulation's rounding depends on the batch shape). ``--mass-scale`` and
+``--friction-shift`` execute the plans on objects that differ from the ones planned for
+(mass times S, friction plus D; every combination), as a real box differs from its model.
 
   python scripts/replay_demos.py docs/feasibility/table1_512/*_demos.npz --solved-only
+  python scripts/replay_demos.py DIR/pitch-90_demos.npz --solved-only --mass-scale 0.95 1.05
 """
 
 import argparse
@@ -51,16 +54,18 @@ def main():
                     help="replay only the plans the search marked solved")
     ap.add_argument("--close-deg", type=float, default=30.0)
     ap.add_argument("--batch", type=int, default=16, help="plans simulated at once")
+    ap.add_argument("--mass-scale", nargs="+", type=float, default=[1.0],
+                    help="execute on the object's mass times each of these")
+    ap.add_argument("--friction-shift", nargs="+", type=float, default=[0.0],
+                    help="execute on the object's friction plus each of these (kept >= 0)")
     args = ap.parse_args()
+    if args.batch < 1 or min(args.mass_scale) <= 0:
+        raise SystemExit("--batch takes a positive count and --mass-scale positive factors")
 
     env = ReorientEnv(EnvConfig())
     sim = jax.jit(jax.vmap(lambda p, a, q, qd: simulate_params(env, p, a, q, qd)))
-    for path in args.demos:
-        name, params, qdd, q, qd, solved = load_demos(path)
-        idx = np.flatnonzero(solved) if args.solved_only else np.arange(len(solved))
-        if len(idx) == 0:
-            print(f"{name:>9}: no plans to replay (the search solved none)")
-            continue
+
+    def replay(params, qdd, q, qd, idx):
         ok, err = [], []
         for lo in range(0, len(idx), args.batch):
             i = idx[lo: lo + args.batch]
@@ -69,15 +74,27 @@ def main():
                       jnp.asarray(q[pad]), jnp.asarray(qd[pad]))
             ok.append(np.asarray(out.success)[: len(i)])
             err.append(np.degrees(np.asarray(out.ori_error))[: len(i)])
-        ok, err = np.concatenate(ok), np.concatenate(err)
-        close = ok & (err < args.close_deg)
-        kept = ok[solved[idx]].sum()
-        print(f"{name:>9}: {len(idx)} plans replayed ({jax.default_backend()}): success "
-              f"{ok.sum()} ({ok.mean():.3f}), within {args.close_deg:g} degrees {close.sum()}; "
-              f"of the search's {int(solved[idx].sum())} successes {kept} succeed here; "
-              f"median end error of the successes {np.median(err[ok]) if ok.any() else np.nan:.1f}"
-              f" degrees", flush=True)
+        return np.concatenate(ok), np.concatenate(err)
 
+    for path in args.demos:
+        name, params, qdd, q, qd, solved = load_demos(path)
+        idx = np.flatnonzero(solved) if args.solved_only else np.arange(len(solved))
+        if len(idx) == 0:
+            print(f"{name:>9}: no plans to replay (the search solved none)")
+            continue
+        for scale in args.mass_scale:
+            for shift in args.friction_shift:
+                true = params.replace(mass=params.mass * scale,
+                                      friction=jnp.maximum(params.friction + shift, 0.0))
+                ok, err = replay(true, qdd, q, qd, idx)
+                close = ok & (err < args.close_deg)
+                kept = ok[solved[idx]].sum()
+                med = np.median(err[ok]) if ok.any() else np.nan
+                print(f"{name:>9} mass x{scale:g} friction {shift:+g}: {len(idx)} plans replayed "
+                      f"({jax.default_backend()}): success {ok.sum()} ({ok.mean():.3f}), within "
+                      f"{args.close_deg:g} degrees {close.sum()}; of the search's "
+                      f"{int(solved[idx].sum())} successes {kept} succeed here; median end error "
+                      f"of the successes {med:.1f} degrees", flush=True)
 
 if __name__ == "__main__":
     main()
