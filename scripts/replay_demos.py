@@ -11,6 +11,7 @@ contact simulation's rounding depends on the batch shape). ``--mass-scale`` and
 
   python scripts/replay_demos.py docs/feasibility/table1_512/*_demos.npz --solved-only
   python scripts/replay_demos.py DIR/pitch-90_demos.npz --solved-only --mass-scale 0.95 1.05
+  python scripts/replay_demos.py DIR/pitch-180_demos.npz --solved-only --batch 1 16 45
 """
 
 import argparse
@@ -53,23 +54,25 @@ def main():
     ap.add_argument("--solved-only", action="store_true",
                     help="replay only the plans the search marked solved")
     ap.add_argument("--close-deg", type=float, default=30.0)
-    ap.add_argument("--batch", type=int, default=16, help="plans simulated at once")
+    ap.add_argument("--batch", nargs="+", type=int, default=[16],
+                    help="plans simulated at once; with several, each plan is replayed at each "
+                         "and the outcomes that differ from the first batch size's are counted")
     ap.add_argument("--mass-scale", nargs="+", type=float, default=[1.0],
                     help="execute on the object's mass times each of these")
     ap.add_argument("--friction-shift", nargs="+", type=float, default=[0.0],
                     help="execute on the object's friction plus each of these (kept >= 0)")
     args = ap.parse_args()
-    if args.batch < 1 or min(args.mass_scale) <= 0:
+    if min(args.batch) < 1 or min(args.mass_scale) <= 0:
         raise SystemExit("--batch takes a positive count and --mass-scale positive factors")
 
     env = ReorientEnv(EnvConfig())
     sim = jax.jit(jax.vmap(lambda p, a, q, qd: simulate_params(env, p, a, q, qd)))
 
-    def replay(params, qdd, q, qd, idx):
+    def replay(params, qdd, q, qd, idx, batch):
         ok, err = [], []
-        for lo in range(0, len(idx), args.batch):
-            i = idx[lo: lo + args.batch]
-            pad = np.concatenate([i, np.full(args.batch - len(i), i[0])])  # one compiled shape
+        for lo in range(0, len(idx), batch):
+            i = idx[lo: lo + batch]
+            pad = np.concatenate([i, np.full(batch - len(i), i[0])])  # one compiled shape
             out = sim(jax.tree.map(lambda x: x[pad], params), jnp.asarray(qdd[pad]),
                       jnp.asarray(q[pad]), jnp.asarray(qd[pad]))
             ok.append(np.asarray(out.success)[: len(i)])
@@ -86,15 +89,22 @@ def main():
             for shift in args.friction_shift:
                 true = params.replace(mass=params.mass * scale,
                                       friction=jnp.maximum(params.friction + shift, 0.0))
-                ok, err = replay(true, qdd, q, qd, idx)
-                close = ok & (err < args.close_deg)
-                kept = ok[solved[idx]].sum()
-                med = np.median(err[ok]) if ok.any() else np.nan
-                print(f"{name:>9} mass x{scale:g} friction {shift:+g}: {len(idx)} plans replayed "
-                      f"({jax.default_backend()}): success {ok.sum()} ({ok.mean():.3f}), within "
-                      f"{args.close_deg:g} degrees {close.sum()}; of the search's "
-                      f"{int(solved[idx].sum())} successes {kept} succeed here; median end error "
-                      f"of the successes {med:.1f} degrees", flush=True)
+                first = None
+                for batch in args.batch:
+                    ok, err = replay(true, qdd, q, qd, idx, batch)
+                    close = ok & (err < args.close_deg)
+                    kept = ok[solved[idx]].sum()
+                    med = np.median(err[ok]) if ok.any() else np.nan
+                    first = ok if first is None else first
+                    differ = (f"; {int((ok != first).sum())} outcomes differ from batch "
+                              f"{args.batch[0]}'s" if len(args.batch) > 1 else "")
+                    print(f"{name:>9} mass x{scale:g} friction {shift:+g} batch {batch}: "
+                          f"{len(idx)} plans replayed ({jax.default_backend()}): success "
+                          f"{ok.sum()} ({ok.mean():.3f}), within {args.close_deg:g} degrees "
+                          f"{close.sum()}; of the search's {int(solved[idx].sum())} successes "
+                          f"{kept} succeed here; median end error of the successes {med:.1f} "
+                          f"degrees{differ}", flush=True)
+
 
 if __name__ == "__main__":
     main()
