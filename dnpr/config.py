@@ -104,6 +104,11 @@ class EnvConfig:
     """MJX line-search iterations."""
     cone: str = "pyramidal"
     """Friction cone: 'pyramidal' or 'elliptic'."""
+    matmul_precision: str = "highest"
+    """Precision of the physics' float32 matrix products: 'highest' (full float32 on every
+    backend) or 'default' (the backend's own: TensorFloat-32, 10 mantissa bits, on NVIDIA
+    Ampere and later GPUs, which every GPU run up to session 28 used; a CPU computes float32
+    either way). Policy networks keep the backend's default."""
     contact_timeconst: float = 0.02
     """Box/tray contact time constant [s]; sets stiffness 1/tc^2 (solref is negative)."""
     plastic_speed: float = 0.2
@@ -330,6 +335,9 @@ def validate(cfg: TrainConfig, num_devices: int = 1) -> TrainConfig:
         raise ConfigError("env.kp and env.kd need 6 values, one per joint")
     if cfg.env.cone not in ("pyramidal", "elliptic"):
         raise ConfigError(f"env.cone: '{cfg.env.cone}' is not 'pyramidal' or 'elliptic'")
+    if cfg.env.matmul_precision not in ("highest", "default"):
+        raise ConfigError(f"env.matmul_precision: '{cfg.env.matmul_precision}' is not "
+                          "'highest' or 'default'")
     if cfg.num_envs % num_devices:
         raise ConfigError(
             f"num_envs: {cfg.num_envs} is not divisible by the {num_devices} devices"

@@ -207,5 +207,7 @@ def test_bad_input_is_named(env):
         load_config(None, ["env.randomization.mass=[0.5, 0.05]"])
     with pytest.raises(ConfigError, match="unknown config key 'env.bogus'"):
         load_config(None, ["env.bogus=1"])
+    with pytest.raises(ConfigError, match="env.matmul_precision: 'tf32' is not 'highest' or"):
+        load_config(None, ["env.matmul_precision=tf32"])
     with pytest.raises(TypeError):
         make({"substeps": 6})

@@ -166,3 +166,37 @@ def test_tumbling_box_keeps_its_energy_and_angular_momentum(results, w0):
     assert 0.94 < energy[-1] / energy[0] <= 1.0 + 1e-4, energy[-1] / energy[0]
     assert np.all(energy <= energy[0] * (1.0 + 1e-4))
     assert np.linalg.norm(momentum[-1] - momentum[0]) < 0.04 * np.linalg.norm(momentum[0])
+
+
+def _dot_precisions(fn, *args):
+    import collections
+    import re
+
+    text = jax.jit(fn).lower(*args).as_text()
+    return collections.Counter(re.findall(r"dot_general .*precision = \[(\w+), \w+\]", text))
+
+
+def test_physics_products_ask_for_full_float32():
+    """A GPU of NVIDIA's Ampere generation or later computes a float32 product at JAX's
+    default precision in TensorFloat-32 (10 mantissa bits): the env's step (its auto-reset
+    included) and the deployed plan's simulation, success test included, ask for
+    'highest' in every product (MJX's own box-box collision fixes 'high' in two);
+    ``matmul_precision='default'`` gives the backend its choice again. Lowered, not run."""
+    import dataclasses
+
+    from dnpr.envs.reorient import ReorientEnv
+    from dnpr.planning.simulate import simulate_params
+
+    p = make_params(SIZE, 0.2, 0.5, 0.3)
+    plan = (jnp.zeros((4, 6)), jnp.tile(jnp.asarray(ur5e.Q_HOME, jnp.float32), (5, 1)),
+            jnp.zeros((5, 6)))
+    for prec, other in (("highest", "DEFAULT"), ("default", "HIGHEST")):
+        env = ReorientEnv(dataclasses.replace(EnvConfig(), matmul_precision=prec))
+        counts = {"simulate": _dot_precisions(lambda p, *a: simulate_params(env, p, *a), p, *plan)}
+        if prec == "highest":
+            s = jax.eval_shape(env.reset_with, p)
+            counts["step"] = _dot_precisions(env.step, s, jax.ShapeDtypeStruct((6,), jnp.float32))
+        for name, c in counts.items():
+            print(prec, name, dict(c))
+            assert c[prec.upper()] > 50 and c[other] == 0, (name, c)
+            assert set(c) <= {"HIGHEST", "DEFAULT", "HIGH"}, (name, c)

@@ -7,6 +7,7 @@ env's ``mjx.Model`` differs only in the box/tray fields that ``apply_params`` wr
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
 
@@ -83,6 +84,32 @@ def sample_params(key, cfg: EnvConfig) -> ObjectParams:
     )
 
 
+def physics_precision(cfg: EnvConfig):
+    """Context to trace MJX calls in: their float32 products at ``cfg.matmul_precision``.
+
+    A GPU of NVIDIA's Ampere generation or later computes a float32 matrix product at JAX's
+    default precision in TensorFloat-32 (10 mantissa bits, relative error ~5e-4); the
+    contact solver, the mass matrix and the box's rotations are float32 physics, not
+    network layers, so they ask for 'highest' (full float32, as a CPU computes anyway).
+    'default' leaves the backend's (and any JAX_DEFAULT_MATMUL_PRECISION's) choice.
+    """
+    if cfg.matmul_precision == "highest":
+        return jax.default_matmul_precision("highest")
+    if cfg.matmul_precision == "default":
+        return contextlib.nullcontext()
+    raise ValueError(f"matmul_precision: '{cfg.matmul_precision}' is not 'highest' or 'default'")
+
+
+def at_physics_precision(method):
+    """Decorate a method of an object with a ``cfg`` (EnvConfig): trace it in
+    ``physics_precision(self.cfg)``."""
+    @functools.wraps(method)
+    def traced(self, *args, **kwargs):
+        with physics_precision(self.cfg):
+            return method(self, *args, **kwargs)
+    return traced
+
+
 def restitution_to_damping_ratio(e):
     """Coefficient of restitution -> damping ratio of the contact spring-damper.
 
@@ -136,6 +163,7 @@ class Scene:
         self.tray_root = int(m.body_rootid[self.tray_body])
         self.data0 = mjx.put_data(m, mujoco.MjData(m))
 
+    @at_physics_precision
     def home_tray_pose(self, q5):
         """Tray top-centre position [3] and rotation [3, 3] at home for wrist-2 angle q5."""
         ang = self.q5_zsign * q5
@@ -191,6 +219,7 @@ class Scene:
     def home_q(self, q5):
         return jnp.asarray(ur5e.Q_HOME, jnp.float32).at[4].set(q5)
 
+    @at_physics_precision
     def initial_data(self, model: mjx.Model, p: ObjectParams) -> mjx.Data:
         """Arm at home (q5 from params), box at rest centred on the tray; kinematics done."""
         q = self.home_q(p.q5)
@@ -198,6 +227,11 @@ class Scene:
         qpos = jnp.concatenate([q, box_pos, box_quat])
         data = self.data0.replace(qpos=qpos, qvel=jnp.zeros(self.mj_model.nv),
                                   ctrl=self.pd_ctrl(q, jnp.zeros(6)))
+        return self.kinematics(model, data)
+
+    @at_physics_precision
+    def kinematics(self, model: mjx.Model, data: mjx.Data) -> mjx.Data:
+        """mjx.kinematics at the physics' precision (``physics_precision``)."""
         return mjx.kinematics(model, data)
 
     def pd_ctrl(self, q_ref, qd_ref):
@@ -212,6 +246,7 @@ class Scene:
                                (q_ref, qd_ref))
         return data
 
+    @at_physics_precision
     def substep(self, model: mjx.Model, data: mjx.Data, q_ref, qd_ref) -> mjx.Data:
         """One physics step tracking (q_ref, qd_ref), with the resting-contact damping and
         the box's gyroscopic term made implicit."""

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-from mujoco import mjx
 
 from dnpr.envs.physics import BOX_QVEL, ObjectParams, Scene
 
@@ -22,7 +21,7 @@ def run_probe(scene: Scene, params: ObjectParams, qpos0, q_ref, qd_ref, qvel0=No
     qvel0 = jnp.zeros(scene.mj_model.nv) if qvel0 is None else qvel0
     data = scene.data0.replace(qpos=qpos0, qvel=qvel0,
                                ctrl=scene.pd_ctrl(q_ref[0], qd_ref[0]))
-    data = mjx.kinematics(model, data)
+    data = scene.kinematics(model, data)
 
     def sub(d, ref):
         d = scene.substep(model, d, *ref)

@@ -104,6 +104,7 @@ class ReorientEnv:
     def model_for(self, params: ObjectParams):
         return self.scene.apply_params(self.scene.model, params)
 
+    @physics.at_physics_precision
     def reset_with(self, params: ObjectParams, key=None) -> State:
         """Start an episode for a given object model and target (deterministic)."""
         key = jax.random.PRNGKey(0) if key is None else key
@@ -195,6 +196,7 @@ class ReorientEnv:
         if not isinstance(action, jax.core.Tracer) and not np.all(np.isfinite(action)):
             raise ValueError(f"action contains NaN or inf: {np.asarray(action)}")
 
+    @physics.at_physics_precision
     def step(self, state: State, action, reg_scale=1.0) -> State:
         """Advance 50 ms. ``reg_scale`` in [0, 1] scales the regularization penalties
         (the trainer passes the mean success, paper III-A-4). Auto-resets on done."""

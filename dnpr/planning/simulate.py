@@ -11,9 +11,8 @@ import functools
 import jax
 import jax.numpy as jnp
 from flax import struct
-from mujoco import mjx
 
-from dnpr.envs.physics import ObjectParams
+from dnpr.envs.physics import ObjectParams, physics_precision
 from dnpr.envs.reorient import ReorientEnv, success_measures
 
 REST_SPEED = 0.25  # m/s: box speed relative to the tray below which it counts as resting
@@ -44,7 +43,15 @@ class Outcome:
 
 
 def simulate_params(env: ReorientEnv, true: ObjectParams, qdd, q, qd) -> Outcome:
-    """Execute (qdd [T,6], q [T+1,6], qd [T+1,6]) on the object ``true``; pure, jittable."""
+    """Execute (qdd [T,6], q [T+1,6], qd [T+1,6]) on the object ``true``; pure, jittable.
+
+    Traced at the physics' precision (``physics.physics_precision``), success test included.
+    """
+    with physics_precision(env.cfg):
+        return _simulate_params(env, true, qdd, q, qd)
+
+
+def _simulate_params(env: ReorientEnv, true: ObjectParams, qdd, q, qd) -> Outcome:
     scene, rc = env.scene, env.cfg.reward
     model = env.model_for(true)
     data0 = scene.initial_data(model, true)
@@ -52,7 +59,7 @@ def simulate_params(env: ReorientEnv, true: ObjectParams, qdd, q, qd) -> Outcome
     def read(d):
         # poses of the current qpos: mjx.step leaves the kinematics of the one before the
         # last integration (1/120 s behind), which the drawn arm (q) would not match
-        d = mjx.kinematics(model, d)
+        d = scene.kinematics(model, d)
         p_o, R_o = scene.box_pose(d)
         p_t, R_t = scene.tray_pose(d)
         return p_o, R_o, p_t, R_t, d.qpos[:6]

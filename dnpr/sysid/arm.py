@@ -24,7 +24,7 @@ from mujoco import mjx
 
 from dnpr.config import EnvConfig
 from dnpr.envs import ur5e
-from dnpr.envs.physics import pd_ctrl  # the scene's formula, with traced gains
+from dnpr.envs.physics import at_physics_precision, pd_ctrl  # pd_ctrl: the scene's, traced gains
 from dnpr.sysid.motions import Excitation
 from dnpr.sysid.logs import TrackingLog
 
@@ -61,6 +61,7 @@ class ArmModel:
         self.data0 = mjx.put_data(self.mj_model, mujoco.MjData(self.mj_model))
         self.dt = cfg.physics_dt
 
+    @at_physics_precision
     def simulate(self, kp, kd, q0, qd0, q_ref, qd_ref):
         """Track (q_ref, qd_ref) [K, 6] from (q0, qd0): the state after each physics step.
 
