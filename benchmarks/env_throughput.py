@@ -10,7 +10,6 @@ import argparse
 import time
 
 import jax
-import jax.numpy as jnp
 
 from dnpr.config import load_config
 from dnpr.envs import make

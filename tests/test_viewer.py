@@ -17,7 +17,6 @@ import pytest
 
 import dnpr
 from dnpr import viewer
-from dnpr.planning.api import Plan
 
 BOX = dnpr.ObjectModel((0.1, 0.08, 0.06), 0.2, 0.5, 0.2)
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")

@@ -12,7 +12,6 @@ import math
 import os
 import warnings
 import zipfile
-from typing import Sequence
 
 import jax
 import jax.numpy as jnp
