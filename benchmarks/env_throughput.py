@@ -3,7 +3,8 @@
   python benchmarks/env_throughput.py [--envs 1024 4096 16384] [--steps 20] [key=value ...]
 
 Random actions; a jitted lax.scan of `steps` env steps (auto-reset included), timed after
-one warm-up call. Prints a table; overrides (e.g. env.solver_iterations=8) go to the config.
+one warm-up call. Prints a table; overrides (e.g. env.solver_iterations=8, or
+env.matmul_precision=default for a GPU's TensorFloat-32 products) go to the config.
 """
 
 import argparse
@@ -26,7 +27,8 @@ def main():
     env = make(cfg.env)
     print(f"device: {jax.devices()[0].device_kind} ({jax.default_backend()}), "
           f"physics dt {cfg.env.physics_dt:.5f} s, substeps {cfg.env.substeps}, "
-          f"solver iterations {cfg.env.solver_iterations}, ls {cfg.env.ls_iterations}")
+          f"solver iterations {cfg.env.solver_iterations}, ls {cfg.env.ls_iterations}, "
+          f"physics matmul precision {cfg.env.matmul_precision}")
     rows = []
     for n in args.envs:
 

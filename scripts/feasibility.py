@@ -65,6 +65,7 @@ best bump weights on, ``--free late`` keeps the first half of the bumps, the tos
 """
 
 import argparse
+import dataclasses
 import os
 import time
 
@@ -238,6 +239,9 @@ def main():
     ap.add_argument("--close-deg", type=float, default=30.0,
                     help="--objects: also count the objects solved within this many degrees "
                          "of the target (the success test allows 60)")
+    ap.add_argument("--matmul-precision", choices=("highest", "default"), default="highest",
+                    help="env.matmul_precision: 'default' = a GPU's TensorFloat-32 products "
+                         "(every GPU run up to session 28)")
     ap.add_argument("--save", default=None,
                     help="directory for the best plan per target (one object); with "
                          "--objects, <target>_demos.npz there: every object's best plan")
@@ -245,7 +249,7 @@ def main():
     if args.objects < 0 or args.objects > 0 and args.init:
         raise SystemExit("--objects takes a positive count, and no --init (one object's)")
 
-    env = ReorientEnv(EnvConfig())
+    env = ReorientEnv(dataclasses.replace(EnvConfig(), matmul_precision=args.matmul_precision))
     n, k = args.population, args.bumps
     n_obj = max(args.objects, 1)
     obj = ObjectModel(tuple(args.size), args.mass, args.friction, args.restitution)

@@ -8,6 +8,7 @@ many of the search's successes hold up on this machine (the search ran on a GPU,
 contact simulation's rounding depends on the batch shape). ``--mass-scale`` and
 ``--friction-shift`` execute the plans on objects that differ from the ones planned for
 (mass times S, friction plus D; every combination), as a real box differs from its model.
+``--emulate-tf32`` rounds the physics' float32 products as a GPU's default precision does.
 
   python scripts/replay_demos.py docs/feasibility/table1_512/*_demos.npz --solved-only
   python scripts/replay_demos.py DIR/pitch-90_demos.npz --solved-only --mass-scale 0.95 1.05
@@ -15,6 +16,7 @@ contact simulation's rounding depends on the batch shape). ``--mass-scale`` and
 """
 
 import argparse
+import dataclasses
 import os
 
 import jax
@@ -28,6 +30,43 @@ from dnpr.envs.reorient import ReorientEnv
 from dnpr.planning.simulate import simulate_params
 
 DEMO_SUFFIX = "_demos.npz"
+
+
+def emulate_tf32():
+    """Round both float32 operands of every dot_general traced from now on to TensorFloat-32
+    (10 mantissa bits, round to nearest even; the product then in float32): what an NVIDIA
+    Ampere+ GPU's tensor cores compute for a float32 product at JAX's default precision,
+    here on any backend. An upper bound on the GPU's: XLA may compute a small product
+    elementwise (exact float32) instead. The operands of ``jnp.linalg.solve``'s own
+    products (the box's 3x3 gyroscopic solve) stay float32: its linear-solve rule
+    transposes them."""
+    from jax._src.lax import lax as lax_internal
+
+    bind, active = lax_internal.dot_general_p.bind, [True]
+
+    def to_tf32(x):
+        if getattr(x, "dtype", None) != jnp.float32:
+            return x
+        b = jax.lax.bitcast_convert_type(x, jnp.uint32)
+        b = (b + jnp.uint32(0xFFF) + ((b >> 13) & jnp.uint32(1))) & jnp.uint32(0xFFFFE000)
+        return x + jax.lax.stop_gradient(jax.lax.bitcast_convert_type(b, jnp.float32) - x)
+
+    def rounded_bind(lhs, rhs, **params):
+        if active[0]:
+            lhs, rhs = to_tf32(lhs), to_tf32(rhs)
+        return bind(lhs, rhs, **params)
+
+    solve = jnp.linalg.solve
+
+    def float32_solve(a, b):
+        active[0] = False
+        try:
+            return solve(a, b)
+        finally:
+            active[0] = True
+
+    lax_internal.dot_general_p.bind = rounded_bind
+    jnp.linalg.solve = float32_solve
 
 
 def load_demos(path):
@@ -61,11 +100,20 @@ def main():
                     help="execute on the object's mass times each of these")
     ap.add_argument("--friction-shift", nargs="+", type=float, default=[0.0],
                     help="execute on the object's friction plus each of these (kept >= 0)")
+    ap.add_argument("--matmul-precision", choices=("highest", "default"), default="highest",
+                    help="env.matmul_precision: 'default' = a GPU's TensorFloat-32 products "
+                         "(every GPU run up to session 28)")
+    ap.add_argument("--emulate-tf32", action="store_true",
+                    help="round the physics' float32 products to TensorFloat-32, as a GPU's "
+                         "default precision does (env.matmul_precision='default' on a GPU)")
     args = ap.parse_args()
     if min(args.batch) < 1 or min(args.mass_scale) <= 0:
         raise SystemExit("--batch takes a positive count and --mass-scale positive factors")
 
-    env = ReorientEnv(EnvConfig())
+    if args.emulate_tf32:
+        emulate_tf32()
+    products = "TF32-emulated" if args.emulate_tf32 else f"precision {args.matmul_precision}"
+    env = ReorientEnv(dataclasses.replace(EnvConfig(), matmul_precision=args.matmul_precision))
     sim = jax.jit(jax.vmap(lambda p, a, q, qd: simulate_params(env, p, a, q, qd)))
 
     def replay(params, qdd, q, qd, idx, batch):
@@ -99,10 +147,11 @@ def main():
                     differ = (f"; {int((ok != first).sum())} outcomes differ from batch "
                               f"{args.batch[0]}'s" if len(args.batch) > 1 else "")
                     print(f"{name:>9} mass x{scale:g} friction {shift:+g} batch {batch}: "
-                          f"{len(idx)} plans replayed ({jax.default_backend()}): success "
+                          f"{len(idx)} plans replayed ({jax.default_backend()}, {products}): success "
                           f"{ok.sum()} ({ok.mean():.3f}), within {args.close_deg:g} degrees "
                           f"{close.sum()}; of the search's {int(solved[idx].sum())} successes "
-                          f"{kept} succeed here; median end error of the successes {med:.1f} "
+                          f"{kept} succeed here, of its failures {ok.sum() - kept}; median end "
+                          f"error of the successes {med:.1f} "
                           f"degrees{differ}", flush=True)
 
 
