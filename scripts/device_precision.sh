@@ -6,6 +6,8 @@
 #                                           highest (full float32); ~5 min on an H200
 #   scripts/device_precision.sh --search    session 27's 20-iteration searches again at
 #                                           full float32, 90s then 180s; ~6 min
+#   scripts/device_precision.sh --eval      the shipped policy's 4096-object deployment-mode
+#                                           evaluation (mean actions) at each precision
 # Carry .whl; the tables go to $OUT.
 set -uo pipefail
 [ -d /tmp/site/mujoco ] || python3 -m pip install -q --no-index --no-deps --no-compile \
@@ -24,6 +26,12 @@ for a in "$@"; do
         python3 scripts/replay_demos.py $D/pitch-90_demos.npz $D/roll-90_demos.npz \
           $D/pitch-180_demos.npz $D/roll-180_demos.npz --batch 512 --matmul-precision $prec \
           2>&1 | grep -v warp | tee -a "$OUT/replay.txt"
+      done ;;
+    --eval)
+      for prec in default highest; do
+        python3 -m dnpr eval --n 4096 --seed 12345 --batch 4096 --mean-only \
+          --matmul-precision $prec --json "$OUT/eval_$prec.json" 2>&1 | grep -v warp \
+          | tee -a "$OUT/eval.txt"
       done ;;
     --search)
       common="--objects 512 --steps 36 --active 20 --bumps 6 --population 64 --elites 8

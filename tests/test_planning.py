@@ -447,6 +447,7 @@ def test_evaluation_summary_splits_targets_and_q5_bins():
     (["eval", "--n", "4", "--batch", "-1"], "--batch must be at least 1, got -1"),
     (["eval", "--n", "4", "--checkpoint", "/no/such/export"], "policy export not found"),
     (["eval", "--n", "4", "--json", "/no/such/dir/eval.json"], "its directory does not exist"),
+    (["eval", "--n", "4", "--matmul-precision", "tf32"], "invalid choice: 'tf32'"),
     (["sweep", "--points", "0"], "--points must be at least 1"),
     (["sweep", "--mass", "-2"], "mass must be a positive finite value"),
     (["plan", "--size", "0.1", "0.08", "0.06", "--mass", "0.2", "--friction", "0.5",

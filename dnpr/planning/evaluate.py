@@ -10,6 +10,7 @@ paper's condition at the last step with the box resting on the tray (planning/si
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import time
@@ -92,6 +93,10 @@ def main(argv=None):
     ap.add_argument("--json", default=None, help="write the results here")
     ap.add_argument("--mean-only", action="store_true",
                     help="skip the sampled-action evaluation (one compile instead of two)")
+    ap.add_argument("--matmul-precision", choices=("highest", "default"), default=None,
+                    help="the physics' env.matmul_precision (default: the checkpoint "
+                         "config's); 'default' on a GPU = TensorFloat-32 products, as every "
+                         "GPU evaluation up to session 28")
     args = ap.parse_args(argv)
     for flag in ("n", "batch"):
         if getattr(args, flag) < 1:
@@ -105,6 +110,9 @@ def main(argv=None):
         policy, cfg = read_policy(args.checkpoint or SHIPPED_POLICY)
     except (FileNotFoundError, PolicyLoadError) as e:
         ap.error(f"--checkpoint: {e}")
+    if args.matmul_precision:
+        cfg = dataclasses.replace(cfg, env=dataclasses.replace(
+            cfg.env, matmul_precision=args.matmul_precision))
     t0 = time.perf_counter()
     mean = evaluate(policy, cfg, args.n, args.seed, min(args.batch, args.n))
     smp = None if args.mean_only else evaluate(policy, cfg, args.n, args.seed,
@@ -112,7 +120,8 @@ def main(argv=None):
     col = lambda x: f"{'-':>17}" if x is None else f"{x:>17.3f}"  # sampled: not run -> "-"
     smp_rate = {} if smp is None else {n: v["success"] for n, v in smp["per_target"].items()}
     print(f"deployment-mode evaluation: {args.n} objects from Table I, seed {args.seed}, "
-          f"{jax.devices()[0].device_kind}, {time.perf_counter() - t0:.1f} s")
+          f"{jax.devices()[0].device_kind}, physics matmul precision "
+          f"{cfg.env.matmul_precision}, {time.perf_counter() - t0:.1f} s")
     print(f"{'target':>10} {'n':>6} {'success(mean)':>14} {'success(sampled)':>17} {'drops':>7}")
     for name in targets.TARGETS:
         a = mean["per_target"][name]
@@ -133,7 +142,8 @@ def main(argv=None):
         # which arrays were evaluated, on what: `dnpr ship` and the planner check the
         # fingerprint against the arrays beside the shipped copy of this file
         about = {"checkpoint": args.checkpoint or "shipped", "fingerprint": fingerprint(policy),
-                 "device": jax.devices()[0].device_kind}
+                 "device": jax.devices()[0].device_kind,
+                 "physics_matmul_precision": cfg.env.matmul_precision}
         out = {"policy": about, "mean": mean, **({"sampled": smp} if smp is not None else {})}
         ship.write_eval(args.json, out)  # strict JSON: a rate of no runs is null, not NaN
     return res
