@@ -24,49 +24,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from dnpr import targets
+from dnpr.envs import tf32
 from dnpr.config import EnvConfig
 from dnpr.envs import make_params
 from dnpr.envs.reorient import ReorientEnv
 from dnpr.planning.simulate import simulate_params
 
 DEMO_SUFFIX = "_demos.npz"
-
-
-def emulate_tf32():
-    """Round both float32 operands of every dot_general traced from now on to TensorFloat-32
-    (10 mantissa bits, round to nearest even; the product then in float32): what an NVIDIA
-    Ampere+ GPU's tensor cores compute for a float32 product at JAX's default precision,
-    here on any backend. An upper bound on the GPU's: XLA may compute a small product
-    elementwise (exact float32) instead. The operands of ``jnp.linalg.solve``'s own
-    products (the box's 3x3 gyroscopic solve) stay float32: its linear-solve rule
-    transposes them."""
-    from jax._src.lax import lax as lax_internal
-
-    bind, active = lax_internal.dot_general_p.bind, [True]
-
-    def to_tf32(x):
-        if getattr(x, "dtype", None) != jnp.float32:
-            return x
-        b = jax.lax.bitcast_convert_type(x, jnp.uint32)
-        b = (b + jnp.uint32(0xFFF) + ((b >> 13) & jnp.uint32(1))) & jnp.uint32(0xFFFFE000)
-        return x + jax.lax.stop_gradient(jax.lax.bitcast_convert_type(b, jnp.float32) - x)
-
-    def rounded_bind(lhs, rhs, **params):
-        if active[0]:
-            lhs, rhs = to_tf32(lhs), to_tf32(rhs)
-        return bind(lhs, rhs, **params)
-
-    solve = jnp.linalg.solve
-
-    def float32_solve(a, b):
-        active[0] = False
-        try:
-            return solve(a, b)
-        finally:
-            active[0] = True
-
-    lax_internal.dot_general_p.bind = rounded_bind
-    jnp.linalg.solve = float32_solve
 
 
 def load_demos(path):
@@ -111,7 +75,7 @@ def main():
         raise SystemExit("--batch takes a positive count and --mass-scale positive factors")
 
     if args.emulate_tf32:
-        emulate_tf32()
+        tf32.emulate()
     products = "TF32-emulated" if args.emulate_tf32 else f"precision {args.matmul_precision}"
     env = ReorientEnv(dataclasses.replace(EnvConfig(), matmul_precision=args.matmul_precision))
     sim = jax.jit(jax.vmap(lambda p, a, q, qd: simulate_params(env, p, a, q, qd)))

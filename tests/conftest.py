@@ -20,7 +20,18 @@ from dnpr.envs import make
 _CACHE = "JAX_COMPILATION_CACHE_DIR"
 
 
+def pytest_addoption(parser):
+    parser.addoption("--emulate-tf32", action="store_true",
+                     help="round every float32 matrix product's operands to TensorFloat-32, "
+                          "as an NVIDIA GPU's default precision does (dnpr.envs.tf32): the "
+                          "physics tests under a GPU's arithmetic, on a CPU")
+
+
 def pytest_configure(config):
+    if config.getoption("--emulate-tf32"):
+        from dnpr.envs import tf32
+
+        tf32.emulate()
     if not hasattr(config, "workerinput") and _CACHE not in os.environ:
         # the controller, before xdist starts its workers (they inherit the environment)
         config._dnpr_jax_cache = os.environ[_CACHE] = tempfile.mkdtemp(prefix="dnpr-jax-")

@@ -114,6 +114,7 @@ def _height_above_tray(r):
 def test_drop_settles_with_small_penetration(results, mass):
     r = results[f"drop_m{mass}"]
     settled = -_height_above_tray(r)[-30:]  # last 0.25 s
+    print(f"drop, mass {mass}: penetration {settled.min():.5f}..{settled.max():.5f} m")
     assert np.all(settled < 2e-3), settled.max()
     assert np.all(settled > -1e-3)  # resting, not hovering
     assert np.linalg.norm(r["p_o"][-1, :2] - r["p_t"][-1, :2]) < 5e-3  # stayed put
@@ -125,6 +126,7 @@ def test_bounce_height_rises_with_restitution(results):
         h = _height_above_tray(results[f"bounce_e{e}"])
         first = np.argmax(h < 0.01)  # first impact
         peaks.append(h[first:].max())
+    print("bounce peaks [m] at e 0, 0.5, 0.9:", np.round(peaks, 4))
     assert peaks[0] < 0.01, peaks  # e = 0: no bounce
     assert peaks[0] < peaks[1] < peaks[2], peaks
     assert peaks[2] > 0.05, peaks
@@ -140,13 +142,16 @@ def _slip(r):
 def test_tilted_tray_slides_iff_tan_exceeds_friction(results):
     # tolerance: mu = tan(theta) -+ 0.1 must slide / stick. MuJoCo's soft friction lets a
     # sticking box creep (about 2 mm/s here), so "sticks" means under 5 mm in 1.5 s.
-    assert _slip(results[f"tilt_mu{np.tan(TILT) - 0.1:.2f}"]) > 0.05
-    assert _slip(results[f"tilt_mu{np.tan(TILT) + 0.1:.2f}"]) < 5e-3
+    slide, stick = (_slip(results[f"tilt_mu{np.tan(TILT) + d:.2f}"]) for d in (-0.1, 0.1))
+    print(f"tilted tray: slip {slide:.4f} m below tan, {stick:.4f} m above")
+    assert slide > 0.05
+    assert stick < 5e-3
 
 
 @pytest.mark.parametrize("mass", [0.05, 0.5])
 def test_accelerating_tray_slides_above_mu_g_whatever_the_mass(results, mass):
     stick, slide = _slip(results[f"accel_x0.5_m{mass}"]), _slip(results[f"accel_x2.0_m{mass}"])
+    print(f"accelerating tray, mass {mass}: slip {stick:.4f} m at 0.5 mu g, {slide:.4f} at 2")
     assert stick < 1e-2 and slide > 0.05, (stick, slide)  # soft-friction creep < 1 cm
 
 
@@ -162,6 +167,7 @@ def test_tumbling_box_keeps_its_energy_and_angular_momentum(results, w0):
     w = r["vel"][:, 3:]
     energy = 0.5 * np.sum(inertia * w**2, -1)
     momentum = np.einsum("tij,tj->ti", r["R_o"], inertia * w)  # world frame
+    print(f"tumble {w0} rad/s: energy end/start {energy[-1] / energy[0]:.4f}")
     assert np.all(r["dist"] > 0.3)  # no contact all along
     assert 0.94 < energy[-1] / energy[0] <= 1.0 + 1e-4, energy[-1] / energy[0]
     assert np.all(energy <= energy[0] * (1.0 + 1e-4))
@@ -200,3 +206,14 @@ def test_physics_products_ask_for_full_float32():
             print(prec, name, dict(c))
             assert c[prec.upper()] > 50 and c[other] == 0, (name, c)
             assert set(c) <= {"HIGHEST", "DEFAULT", "HIGH"}, (name, c)
+
+
+def test_tf32_rounding_keeps_10_mantissa_bits():
+    """dnpr.envs.tf32 (the GPU's default float32 products, emulated for measurements:
+    `python -m pytest tests/test_physics.py --emulate-tf32`) rounds to nearest, ties to
+    even, and leaves other dtypes alone."""
+    from dnpr.envs.tf32 import to_tf32
+
+    x = jnp.array([1 + 2**-12, 1 + 2**-11, 1 + 3 * 2**-11, 1 + 2**-10, np.pi, -np.pi], jnp.float32)
+    np.testing.assert_array_equal(to_tf32(x), [1.0, 1.0, 1 + 2**-9, 1 + 2**-10, 3.140625, -3.140625])
+    assert to_tf32(jnp.arange(3)).dtype == jnp.int32
