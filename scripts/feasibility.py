@@ -76,6 +76,7 @@ import numpy as np
 from dnpr import targets
 from dnpr.config import EnvConfig
 from dnpr.envs import sample_params, ur5e
+from dnpr.envs.physics import physics_precision
 from dnpr.envs.reorient import ReorientEnv, success_measures
 from dnpr.planning.api import Plan
 from dnpr.planning.evaluate import Q5_BINS
@@ -135,7 +136,11 @@ def make_rollout(env, steps, active, k, hold_steps, mode="reach", near=0.5):
         s = jnp.where(jnp.isfinite(s), s, -2.0)
         return s, out.success & ~bad, out.ori_error, out.distance
 
-    per_object = jax.vmap(score, in_axes=(None, 0))  # the population of one object
+    def score_at_physics_precision(params, theta):  # the success measures too
+        with physics_precision(env.cfg):
+            return score(params, theta)
+
+    per_object = jax.vmap(score_at_physics_precision, in_axes=(None, 0))  # one object's population
     return jax.jit(jax.vmap(per_object)), jax.jit(plan)
 
 
