@@ -75,6 +75,10 @@ class RewardConfig:
     """Success needs the EE/object distance d_p below this [m]."""
 
 
+MATMUL_PRECISIONS = ("highest", "default")
+"""EnvConfig.matmul_precision's values (dnpr.envs.physics.physics_precision)."""
+
+
 @dataclasses.dataclass(frozen=True)
 class EnvConfig:
     """The reorientation MDP: control, physics and episode settings."""
@@ -335,9 +339,9 @@ def validate(cfg: TrainConfig, num_devices: int = 1) -> TrainConfig:
         raise ConfigError("env.kp and env.kd need 6 values, one per joint")
     if cfg.env.cone not in ("pyramidal", "elliptic"):
         raise ConfigError(f"env.cone: '{cfg.env.cone}' is not 'pyramidal' or 'elliptic'")
-    if cfg.env.matmul_precision not in ("highest", "default"):
+    if cfg.env.matmul_precision not in MATMUL_PRECISIONS:
         raise ConfigError(f"env.matmul_precision: '{cfg.env.matmul_precision}' is not "
-                          "'highest' or 'default'")
+                          + " or ".join(f"'{p}'" for p in MATMUL_PRECISIONS))
     if cfg.num_envs % num_devices:
         raise ConfigError(
             f"num_envs: {cfg.num_envs} is not divisible by the {num_devices} devices"

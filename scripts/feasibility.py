@@ -74,7 +74,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dnpr import targets
-from dnpr.config import EnvConfig
+from dnpr.config import MATMUL_PRECISIONS, EnvConfig
 from dnpr.envs import sample_params, ur5e
 from dnpr.envs.physics import physics_precision
 from dnpr.envs.reorient import ReorientEnv, success_measures
@@ -244,7 +244,7 @@ def main():
     ap.add_argument("--close-deg", type=float, default=30.0,
                     help="--objects: also count the objects solved within this many degrees "
                          "of the target (the success test allows 60)")
-    ap.add_argument("--matmul-precision", choices=("highest", "default"), default="highest",
+    ap.add_argument("--matmul-precision", choices=MATMUL_PRECISIONS, default="highest",
                     help="env.matmul_precision: 'default' = a GPU's TensorFloat-32 products "
                          "(every GPU run up to session 28)")
     ap.add_argument("--save", default=None,

@@ -25,7 +25,7 @@ import numpy as np
 
 from dnpr import targets
 from dnpr.envs import tf32
-from dnpr.config import EnvConfig
+from dnpr.config import MATMUL_PRECISIONS, EnvConfig
 from dnpr.envs import make_params
 from dnpr.envs.reorient import ReorientEnv
 from dnpr.planning.simulate import simulate_params
@@ -64,7 +64,7 @@ def main():
                     help="execute on the object's mass times each of these")
     ap.add_argument("--friction-shift", nargs="+", type=float, default=[0.0],
                     help="execute on the object's friction plus each of these (kept >= 0)")
-    ap.add_argument("--matmul-precision", choices=("highest", "default"), default="highest",
+    ap.add_argument("--matmul-precision", choices=MATMUL_PRECISIONS, default="highest",
                     help="env.matmul_precision: 'default' = a GPU's TensorFloat-32 products "
                          "(every GPU run up to session 28)")
     ap.add_argument("--emulate-tf32", action="store_true",
@@ -77,7 +77,8 @@ def main():
     if args.emulate_tf32:
         tf32.emulate()
     products = "TF32-emulated" if args.emulate_tf32 else f"precision {args.matmul_precision}"
-    env = ReorientEnv(dataclasses.replace(EnvConfig(), matmul_precision=args.matmul_precision))
+    env = ReorientEnv(dataclasses.replace(EnvConfig(),
+                                          matmul_precision=args.matmul_precision))
     sim = jax.jit(jax.vmap(lambda p, a, q, qd: simulate_params(env, p, a, q, qd)))
 
     def replay(params, qdd, q, qd, idx, batch):
@@ -111,9 +112,9 @@ def main():
                     differ = (f"; {int((ok != first).sum())} outcomes differ from batch "
                               f"{args.batch[0]}'s" if len(args.batch) > 1 else "")
                     print(f"{name:>9} mass x{scale:g} friction {shift:+g} batch {batch}: "
-                          f"{len(idx)} plans replayed ({jax.default_backend()}, {products}): success "
-                          f"{ok.sum()} ({ok.mean():.3f}), within {args.close_deg:g} degrees "
-                          f"{close.sum()}; of the search's {int(solved[idx].sum())} successes "
+                          f"{len(idx)} plans replayed ({jax.default_backend()}, {products}): "
+                          f"success {ok.sum()} ({ok.mean():.3f}), within {args.close_deg:g} "
+                          f"degrees {close.sum()}; of the search's {int(solved[idx].sum())} successes "
                           f"{kept} succeed here, of its failures {ok.sum() - kept}; median end "
                           f"error of the successes {med:.1f} "
                           f"degrees{differ}", flush=True)

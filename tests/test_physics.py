@@ -215,5 +215,6 @@ def test_tf32_rounding_keeps_10_mantissa_bits():
     from dnpr.envs.tf32 import to_tf32
 
     x = jnp.array([1 + 2**-12, 1 + 2**-11, 1 + 3 * 2**-11, 1 + 2**-10, np.pi, -np.pi], jnp.float32)
-    np.testing.assert_array_equal(to_tf32(x), [1.0, 1.0, 1 + 2**-9, 1 + 2**-10, 3.140625, -3.140625])
+    np.testing.assert_array_equal(to_tf32(x),
+                                  [1.0, 1.0, 1 + 2**-9, 1 + 2**-10, 3.140625, -3.140625])
     assert to_tf32(jnp.arange(3)).dtype == jnp.int32

@@ -19,7 +19,7 @@ from flax import struct
 from mujoco import mjx
 
 from dnpr import control
-from dnpr.config import EnvConfig
+from dnpr.config import MATMUL_PRECISIONS, EnvConfig
 from dnpr.envs import ur5e
 
 ARM_DOF = 6
@@ -97,7 +97,8 @@ def physics_precision(cfg: EnvConfig):
         return jax.default_matmul_precision("highest")
     if cfg.matmul_precision == "default":
         return contextlib.nullcontext()
-    raise ValueError(f"matmul_precision: '{cfg.matmul_precision}' is not 'highest' or 'default'")
+    raise ValueError(f"matmul_precision: '{cfg.matmul_precision}' is not one of "
+                     f"{MATMUL_PRECISIONS}")
 
 
 def at_physics_precision(method):

@@ -22,6 +22,7 @@ import numpy as np
 from dnpr import ship, targets
 from dnpr.agents.policy import PolicyLoadError
 from dnpr.agents.policy import load_policy as read_policy
+from dnpr.config import MATMUL_PRECISIONS
 from dnpr.envs import sample_params
 from dnpr.planning.api import SHIPPED_POLICY, resolve_policy
 from dnpr.planning.objects import q5_bin
@@ -93,7 +94,7 @@ def main(argv=None):
     ap.add_argument("--json", default=None, help="write the results here")
     ap.add_argument("--mean-only", action="store_true",
                     help="skip the sampled-action evaluation (one compile instead of two)")
-    ap.add_argument("--matmul-precision", choices=("highest", "default"), default=None,
+    ap.add_argument("--matmul-precision", choices=MATMUL_PRECISIONS, default=None,
                     help="the physics' env.matmul_precision (default: the checkpoint "
                          "config's); 'default' on a GPU = TensorFloat-32 products, as every "
                          "GPU evaluation up to session 28")
