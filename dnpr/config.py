@@ -25,12 +25,15 @@ Range = tuple[float, float]
 
 @dataclasses.dataclass(frozen=True)
 class RandomizationConfig:
-    """Per-episode sampling ranges (paper Table I), each drawn uniformly."""
+    """Per-episode sampling ranges (paper Table I), each drawn uniformly unless stated."""
 
     size: Range = (0.05, 0.15)
     """Box width/length/height [m], each drawn independently."""
     mass: Range = (0.05, 0.5)
     """Box mass [kg]."""
+    mass_distribution: str = "uniform"
+    """How the mass is drawn within ``mass``: 'uniform' (Table I) or 'log_uniform' (the
+    authors' code)."""
     friction: Range = (0.1, 1.0)
     """Object/tray friction; one coefficient used as both mu_s and mu_k."""
     restitution: Range = (0.0, 1.0)
@@ -43,10 +46,18 @@ class RandomizationConfig:
     training curriculum may favour unsolved directions; evaluation always draws uniformly."""
 
 
+REWARD_VARIANTS = ("paper", "authors")
+"""RewardConfig.variant's values (dnpr.envs.rewards)."""
+
+
 @dataclasses.dataclass(frozen=True)
 class RewardConfig:
-    """Reward weights (paper Table III) and success-kernel constants."""
+    """Reward weights (paper Table III), success-kernel constants and the success test."""
 
+    variant: str = "paper"
+    """'paper': Table III with these weights; 'authors': the reward of the authors' code,
+    with its curriculum on the mean episode step (dnpr.envs.rewards; its constants are
+    theirs and fixed, only the success test below is shared)."""
     live: float = 1.0
     """Constant survival reward r_L."""
     ori: float = 1.0
@@ -69,20 +80,37 @@ class RewardConfig:
     """Logistic kernel K(x) = 1 / (exp(a x) + b + exp(-a x)): sharpness a."""
     kernel_b: float = 2.0
     """Logistic kernel offset b (K(0) = 1 / (2 + b))."""
-    ori_threshold: float = 2.0
-    """Success needs r_Ori above this (trace 2.0 = 60 degrees)."""
+    axis_cos_threshold: float = 0.5
+    """Success needs the box's z and y axes each within arccos(this) of the goal's (0.5:
+    60 degrees), both in the target frame (the authors' test; the paper's r_Ori > 2 bounds
+    the whole rotation by 60 degrees instead)."""
     dist_threshold: float = 0.1
     """Success needs the EE/object distance d_p below this [m]."""
 
 
 MATMUL_PRECISIONS = ("highest", "default")
 """EnvConfig.matmul_precision's values (dnpr.envs.physics.physics_precision)."""
+TARGET_FRAMES = ("tray", "world")
+"""EnvConfig.targets_frame's values."""
 
 
 @dataclasses.dataclass(frozen=True)
 class EnvConfig:
     """The reorientation MDP: control, physics and episode settings."""
 
+    base_yaw: float = math.pi
+    """The robot base's turn about the vertical from the UR DH base frame [rad]: pi (ROS
+    base_link, the authors') has the arm reach along world +X at shoulder pan 0, so the world
+    is the frame of the paper's target Euler angles."""
+    home: tuple[float, ...] = (0.0, -math.pi / 4, math.pi / 2, -math.pi / 4, 0.0, 0.0)
+    """Home joint angles [rad] (the authors': tray out in front, elbow mid-range); joints
+    2+3+4 must sum to 0 (tray horizontal for every q5); joint 5 is replaced by the drawn q5."""
+    targets_frame: str = "tray"
+    """'tray': the box starts aligned with the tray, and the goal, r_Rot's axis U and the
+    success test turn with the tray (the authors' code); 'world': the box starts aligned
+    with the robot base and the targets are fixed in the world (kept for comparison). The
+    tray frame: x along the tray (the flange axis), z its normal; at home it is the world
+    frame for q5 = pi/2 (tray straight out along +X) and yawed +90 degrees for q5 = 0."""
     ctrl_dt: float = 0.05
     """Policy period [s] (20 Hz); eq. (1) integrates over this."""
     substeps: int = 6
@@ -111,8 +139,8 @@ class EnvConfig:
     matmul_precision: str = "highest"
     """Precision of the physics' float32 matrix products: 'highest' (full float32 on every
     backend) or 'default' (the backend's own: TensorFloat-32, 10 mantissa bits, on NVIDIA
-    Ampere and later GPUs, which every GPU run up to session 28 used; a CPU computes float32
-    either way). Policy networks keep the backend's default."""
+    Ampere and later GPUs, which the GPU runs before this option used; a CPU computes
+    float32 either way). Policy networks keep the backend's default."""
     contact_timeconst: float = 0.02
     """Box/tray contact time constant [s]; sets stiffness 1/tc^2 (solref is negative)."""
     plastic_speed: float = 0.2
@@ -129,6 +157,9 @@ class EnvConfig:
     """Compensate arm gravity in the actuators, as the UR controller does."""
     drop_height: float = 1.0
     """Early termination when |z_EE - z_O| exceeds this [m]."""
+    drop_below: float | None = None
+    """Early termination also when the box centre is more than this [m] below the tray top
+    (the authors': 0.1; None: the paper, only ``drop_height``)."""
     randomization: RandomizationConfig = RandomizationConfig()
     reward: RewardConfig = RewardConfig()
 
@@ -217,7 +248,7 @@ class TrainConfig:
     """Scale regularization penalties by the running mean success reward (paper III-A-4)."""
     reg_scale_min: float = 0.0
     """Floor of that scale (0: the paper). A departure for runs where the unregularized arm
-    flails until it flings the box away (BUILD_NOTES.md, session 2's GPU run)."""
+    flails until it flings the box away (BUILD_NOTES.md, the first GPU runs)."""
     env: EnvConfig = EnvConfig()
     ppo: PPOConfig = PPOConfig()
 
@@ -339,6 +370,29 @@ def validate(cfg: TrainConfig, num_devices: int = 1) -> TrainConfig:
         raise ConfigError("env.kp and env.kd need 6 values, one per joint")
     if cfg.env.cone not in ("pyramidal", "elliptic"):
         raise ConfigError(f"env.cone: '{cfg.env.cone}' is not 'pyramidal' or 'elliptic'")
+    if r.mass_distribution not in ("uniform", "log_uniform"):
+        raise ConfigError(f"env.randomization.mass_distribution: '{r.mass_distribution}' is "
+                          "not 'uniform' or 'log_uniform'")
+    if cfg.env.targets_frame not in TARGET_FRAMES:
+        raise ConfigError(f"env.targets_frame: '{cfg.env.targets_frame}' is not "
+                          + " or ".join(f"'{p}'" for p in TARGET_FRAMES))
+    if cfg.env.reward.variant not in REWARD_VARIANTS:
+        raise ConfigError(f"env.reward.variant: '{cfg.env.reward.variant}' is not "
+                          + " or ".join(f"'{p}'" for p in REWARD_VARIANTS))
+    home = cfg.env.home
+    if len(home) != 6 or not all(math.isfinite(x) for x in home):
+        raise ConfigError(f"env.home: {tuple(home)} must be 6 finite joint angles [rad]")
+    if abs(home[1] + home[2] + home[3]) > 1e-6:
+        raise ConfigError(f"env.home: joints 2+3+4 sum to {home[1] + home[2] + home[3]:.6g}, "
+                          "not 0: the tray would not be horizontal")
+    if not math.isfinite(cfg.env.base_yaw):
+        raise ConfigError(f"env.base_yaw: {cfg.env.base_yaw} is not finite")
+    d = cfg.env.drop_below
+    if d is not None and (isinstance(d, bool) or not isinstance(d, (int, float)) or not d > 0):
+        raise ConfigError(f"env.drop_below: {d!r} is not a positive distance or null")
+    if not 0.0 < cfg.env.reward.axis_cos_threshold < 1.0:
+        raise ConfigError(f"env.reward.axis_cos_threshold: {cfg.env.reward.axis_cos_threshold}"
+                          " is not within (0, 1)")
     if cfg.env.matmul_precision not in MATMUL_PRECISIONS:
         raise ConfigError(f"env.matmul_precision: '{cfg.env.matmul_precision}' is not "
                           + " or ".join(f"'{p}'" for p in MATMUL_PRECISIONS))

@@ -1,24 +1,24 @@
 """The six target reorientations (paper Fig. 1 and Table IV): the one table of them.
 
-Each target is a rotation of the box from its initial (world-aligned) pose, given as the
-paper's roll-pitch-yaw Euler angles (what the actor observes, e.g. [-pi/2, 0, 0] for the
--90 degree roll), and the axis ``U`` used by the rotation reward r_Rot: for a negative
-rotation about X/Y/Z, U is +X/+Y/+Z, so r_Rot rewards turning the box the requested way;
-for the positive yaw U is -Z.
+Each target is a rotation of the box from its initial pose, given as the paper's
+roll-pitch-yaw Euler angles (what the actor observes, e.g. [-pi/2, 0, 0] for the -90 degree
+roll), and the axis ``U`` used by the rotation reward r_Rot: for a negative rotation about
+X/Y/Z, U is +X/+Y/+Z, so r_Rot rewards turning the box the requested way; for the positive
+yaw U is -Z.
 
-The angles and axes are in the paper's frame, which is taken here to differ from this
-scene's world frame by ``PAPER_TO_WORLD``, a quarter turn about the vertical: the arm
-reaches from its base along world -Y and along the paper's -X (the UR controller's base
-convention, shoulder pan 0 as in the authors' home pose in shared/DESIGN.md). This is an
-assumption, chosen because with it joints 2-4 turn the tray about the paper's Y (pitch) at
-every q5, and the randomized q5 is what gives wrist 3 a share of the turn about its X, as
-the paper randomizes q5 "to facilitate learning of X-axis rotation (-90 degree roll)".
-The paper never states the arm's direction. The alternatives: the identity (before session
-14; q5 then gives the X turn only longer lever arms) and the opposite quarter turn (the ROS
-base_link convention, where the same home reaches along +X; pitch-90 would then tip the
-box's top toward the robot). The world-frame tables below (``TARGET_ROTATION``,
-``TARGET_AXIS``) are what the reward, the success test and the viewer use (BUILD_NOTES
-"Session 14").
+Angles and axes are in the target frame (``EnvConfig.targets_frame``): by default the
+tray's own, x along the tray (the flange axis), z its normal. At home with q5 = pi/2 it is
+the world frame, where the arm and the tray reach along world +X (``dnpr.envs.ur5e``): -90
+pitch (about +Y) tips the box's top toward the robot, -90 roll (about +X, the tray's long
+axis) toward world +Y. q5 = 0 yaws the tray to point along +Y ("a perpendicular
+configuration, with the tray pointing along the Y-axis", paper III-A-1), where the lifting
+joints turn it about its own X. The box starts aligned with the tray and the goal, U and
+the success test turn with it, as in the authors' code
+(shared/reference/authors-implementation.md).
+
+``MIRRORS``: the +90 pitch and roll, which the paper found infeasible. They are no training
+targets (the policy observes only the six); the open-loop search (scripts/feasibility.py)
+uses them to settle which sense of each turn the arm can throw.
 """
 
 from __future__ import annotations
@@ -45,19 +45,18 @@ TARGET_LIST: tuple[Target, ...] = (
     Target("yaw-90", (0.0, 0.0, -_PI / 2), (0.0, 0.0, 1.0)),
     Target("yaw+90", (0.0, 0.0, _PI / 2), (0.0, 0.0, -1.0)),
 )
+MIRRORS: tuple[Target, ...] = (
+    Target("pitch+90", (0.0, _PI / 2, 0.0), (0.0, -1.0, 0.0)),
+    Target("roll+90", (_PI / 2, 0.0, 0.0), (-1.0, 0.0, 0.0)),
+)
 TARGETS: dict[str, int] = {t.name: i for i, t in enumerate(TARGET_LIST)}
-"""Target name -> index into the tables below."""
+"""Target name -> index into the tables below (the six the policy learns)."""
 NUM_TARGETS = len(TARGET_LIST)
+ALL_TARGETS: dict[str, int] = {t.name: i for i, t in enumerate(TARGET_LIST + MIRRORS)}
+"""The six and their mirrors: indices 0..5 as ``TARGETS``, then the mirrors."""
 
-TARGET_EULER = np.array([t.euler for t in TARGET_LIST], np.float32)  # [6, 3], paper frame
-
-PAPER_TO_WORLD = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]], np.float32)
-"""Columns: the paper's X, Y, Z axes in world coordinates (X_paper = +Y, Y_paper = -X)."""
-ARM_REACH_PAPER = np.array([-1.0, 0.0, 0.0], np.float32)
-"""The direction the arm reaches from its base at home, in the paper's frame (tested
-against the scene's kinematics in tests/test_scene.py)."""
-
-TARGET_AXIS = np.array([t.axis for t in TARGET_LIST], np.float32) @ PAPER_TO_WORLD.T  # [6, 3], world
+TARGET_EULER = np.array([t.euler for t in TARGET_LIST + MIRRORS], np.float32)  # [8, 3]
+TARGET_AXIS = np.array([t.axis for t in TARGET_LIST + MIRRORS], np.float32)  # [8, 3]
 
 
 def euler_to_matrix(rpy, xp=jnp):
@@ -74,23 +73,24 @@ def euler_to_matrix(rpy, xp=jnp):
 
 # In numpy (float32, the same bits as the jnp version on CPU): importing dnpr must not start
 # a JAX backend, or ``jax.distributed.initialize`` (dnpr train --coordinator) would refuse.
-TARGET_ROTATION = (PAPER_TO_WORLD @ euler_to_matrix(TARGET_EULER, np)
-                   @ PAPER_TO_WORLD.T).astype(np.float32)  # [6, 3, 3], world frame
+TARGET_ROTATION = euler_to_matrix(TARGET_EULER, np).astype(np.float32)  # [8, 3, 3]
 
 
-def target_index(target) -> int:
-    """Name or index -> index; unknown names raise ValueError listing the valid ones."""
+def target_index(target, mirrors: bool = False) -> int:
+    """Name or index -> index; unknown names raise ValueError listing the valid ones.
+    ``mirrors``: also accept the +90 pitch and roll (the open-loop search's)."""
+    names = ALL_TARGETS if mirrors else TARGETS
     if isinstance(target, (int, np.integer)) and not isinstance(target, bool):
-        if 0 <= int(target) < NUM_TARGETS:
+        if 0 <= int(target) < len(names):
             return int(target)
-        raise ValueError(f"target index {target} out of range 0..{NUM_TARGETS - 1}")
-    if isinstance(target, str) and target in TARGETS:
-        return TARGETS[target]
-    raise ValueError(f"unknown target {target!r}; valid targets: {', '.join(TARGETS)}")
+        raise ValueError(f"target index {target} out of range 0..{len(names) - 1}")
+    if isinstance(target, str) and target in names:
+        return names[target]
+    raise ValueError(f"unknown target {target!r}; valid targets: {', '.join(names)}")
 
 
 def slow_tilt_turns(size, friction, target) -> np.ndarray:
-    """Whether a slow tilt of the tray turns boxes [n, 3] (world-aligned sizes) of
+    """Whether a slow tilt of the tray turns boxes [n, 3] (sizes along the target frame) of
     ``friction`` [n] to ``target`` (name or index): [n] bool, numpy.
 
     On a tray tilted slowly by theta a resting box slides once tan(theta) > mu and tips
@@ -99,8 +99,8 @@ def slow_tilt_turns(size, friction, target) -> np.ndarray:
     tips, the second with b / c inverted, so it needs mu > max(b / c, c / b) >= 1. The
     yaw targets turn about the vertical, by friction, and count as turnable. Everything
     else needs a dynamic motion: a swing, a flick, or a throw and a catch
-    (``scripts/tipping_rule.py``; BUILD_NOTES "Session 26")."""
-    i = target_index(target)
+    (``scripts/tipping_rule.py``; BUILD_NOTES "Feasibility")."""
+    i = target_index(target, mirrors=True)
     size = np.atleast_2d(np.asarray(size, np.float64))
     mu = np.asarray(friction, np.float64)
     turns = horizontal_quarter_turns(i)
@@ -116,7 +116,7 @@ def slow_tilt_turns(size, friction, target) -> np.ndarray:
 def horizontal_quarter_turns(target) -> int:
     """How many quarter turns ``target`` (name or index) makes about a horizontal axis:
     1 or 2, or 0 for the yaw targets (about the vertical)."""
-    i = target_index(target)
+    i = target_index(target, mirrors=True)
     if abs(TARGET_AXIS[i][2]) > 0.5:
         return 0
     return round(float(np.abs(TARGET_EULER[i]).max()) / (math.pi / 2))

@@ -69,11 +69,25 @@ _GEOM_PLANE, _GEOM_SPHERE, _GEOM_CAPSULE, _GEOM_ELLIPSOID, _GEOM_CYLINDER, _GEOM
 
 
 # --------------------------------------------------------------------------- inputs
-def _model():
-    from dnpr.config import EnvConfig
+def _scene():
+    """The shipped policy's scene (its base, home and target frame), as ``simulate``'s."""
     from dnpr.envs.physics import get_scene
+    from dnpr.planning.api import shipped_env_config
 
-    return get_scene(EnvConfig()).mj_model
+    return get_scene(shipped_env_config())
+
+
+def _model():
+    return _scene().mj_model
+
+
+def goal_rotations(target, tray_rot) -> np.ndarray:
+    """The goal orientation [..., 3, 3] for the tray rotations ``tray_rot`` [..., 3, 3]: the
+    target's rotation in the scene's target frame (turning with the tray by default)."""
+    from dnpr import targets
+
+    frame = np.asarray(_scene().target_frame(np.asarray(tray_rot, np.float32)), float)
+    return frame @ targets.TARGET_ROTATION[targets.target_index(target)].astype(float)
 
 
 def _finite(name, x):
@@ -212,10 +226,16 @@ def _frames(plan, outcome, fps, model):
         mujoco.mj_kinematics(model, data)
         return np.array(data.site_xpos[site]), np.array(data.site_xmat[site]).reshape(3, 3)
 
-    p0, R0 = tray(q[0])  # the box starts world-aligned, centred on the tray (physics.Scene)
-    start = p0 + R0[:, 2] * 0.5 * plan.object.size[2]
+    # the box at its start pose, centred on the tray (physics.Scene.initial_box_pose)
+    from dnpr.envs.physics import make_params
+
+    start, quat = (np.asarray(x, float) for x in _scene().initial_box_pose(
+        make_params(plan.object.size, plan.object.mass, plan.object.friction,
+                    plan.object.restitution, plan.q5)))
+    R_start = np.zeros(9)
+    mujoco.mju_quat2Mat(R_start, quat)
     box_p = np.repeat(start[None], len(t), 0)
-    box_R = np.repeat(np.eye(3)[None], len(t), 0)
+    box_R = np.repeat(R_start.reshape(1, 3, 3), len(t), 0)
     return np.asarray(t), q, (box_p, box_R), tray(q[-1]), False
 
 
@@ -391,7 +411,7 @@ def _draw(vis, plan, outcome, fps, play, camera, until=None, box_size=None):
             _draw_geom(root["bodies"][name][gname], model, g)
 
     if plan is not None:  # the target ghost at the final tray's resting place
-        R_goal = targets.TARGET_ROTATION[targets.target_index(plan.target)].astype(float)
+        R_goal = goal_rotations(plan.target, tray_R)
         normal = tray_R[:, 2]
         lift = 0.5 * np.sum(np.abs(normal @ R_goal) * box_size)
         ghost = root["target"]
@@ -539,11 +559,9 @@ def plot_joints(plan, path: str, hz: float = 120) -> str:
 
 def orientation_error(outcome, target) -> np.ndarray:
     """Angle [rad] from the box rotation to the target's, at every 20 Hz knot."""
-    from dnpr import targets
-
-    R_goal = targets.TARGET_ROTATION[targets.target_index(target)].astype(float)
+    R_goal = goal_rotations(target, outcome.tray_rot)
     R = np.asarray(outcome.box_rot, float)
-    cos = (np.einsum("tij,ij->t", R, R_goal) - 1.0) / 2.0
+    cos = (np.einsum("tij,tij->t", R, R_goal) - 1.0) / 2.0
     return np.arccos(np.clip(cos, -1.0, 1.0))
 
 
@@ -551,7 +569,7 @@ def plot_orientation_error(outcome, target, path: str, dt: float = 0.05) -> str:
     """Angle between the box and the target orientation over time -> PNG path.
 
     ``target``: a target name or index, or the Plan (its target and step are used). The
-    success threshold (trace 2 = 60 degrees) is drawn.
+    success threshold (each of the box's z and y axes within 60 degrees) is drawn.
     """
     from dnpr.config import RewardConfig
     from dnpr.planning.api import Plan
@@ -563,7 +581,7 @@ def plot_orientation_error(outcome, target, path: str, dt: float = 0.05) -> str:
         raise ValueError("plot_orientation_error takes an Outcome (a Plan has no box motion)")
     err = np.degrees(orientation_error(outcome, target))
     t = np.arange(len(err)) * dt
-    thr = np.degrees(np.arccos((RewardConfig().ori_threshold - 1.0) / 2.0))
+    thr = np.degrees(np.arccos(RewardConfig().axis_cos_threshold))
     fig = _figure(figsize=(7, 3.2))
     ax = fig.subplots()
     ax.plot(t, err, lw=1.4, color="tab:orange", label="box to target")

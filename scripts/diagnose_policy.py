@@ -11,7 +11,6 @@ import numpy as np
 
 from dnpr import targets
 from dnpr.envs import sample_params, ur5e
-from dnpr.envs.reorient import success_measures
 from dnpr.planning.api import resolve_policy
 from dnpr.planning.planner import compiled_planner
 from dnpr.planning.simulate import compiled_plan_and_simulate
@@ -51,8 +50,7 @@ def main():
     out = compiled_plan_and_simulate(env)(policy, params, params)
     dz = np.abs(np.asarray(out.box_pos)[..., 2] - np.asarray(out.tray_pos)[..., 2])
     lost = first(dz > env.cfg.drop_height)
-    rc = env.cfg.reward
-    succ = jax.vmap(jax.vmap(lambda p, a, b, c, d: success_measures(rc, p, a, b, c, d)[2],
+    succ = jax.vmap(jax.vmap(lambda p, a, b, c, d: env.success_measures(p, a, b, c, d)["alpha"],
                              in_axes=(None, 0, 0, 0, 0)))(
         params, out.box_rot, out.box_pos, out.tray_pos, out.tray_rot)
     first_succ = first(np.asarray(succ))

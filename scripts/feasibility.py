@@ -20,12 +20,15 @@ population, one GPU program for all (issue 4's question whether a direction is r
 under MJX physics for the objects the policy must handle, not for one hand-picked box):
 it prints the share of objects for which some sample succeeded, by q5 bin and split by
 the slow-tilt rule (``dnpr.targets.slow_tilt_turns``), and the share solved within
-``--close-deg`` (30) degrees of the target, since the success test's 60 also passes a
-tray held tilted by 30 degrees with the box unturned on it; ``--save DIR`` writes
+``--close-deg`` (30) degrees of the target (with world-frame targets, ``--set
+env.targets_frame=world``, the success test's 60 also passes a tray held tilted by 30
+degrees with the box unturned on it; tray-frame targets, the default, never do);
+``--save DIR`` writes
 DIR/<target>_demos.npz (every object's best successful plan, else its best: qdd, q, qd,
 the bump weights, ``solved`` and the object fields), demonstrations a policy could be
 cloned from; ``scripts/replay_demos.py`` executes them again. On a GPU (BUILD_NOTES
-"Session 27", 2 minutes per target on an H200; its plans in docs/feasibility/table1_512):
+"Feasibility"; 2 minutes per target on an H200 at TF32 for the world-frame search of
+docs/feasibility/table1_512):
 
   python3 scripts/feasibility.py --objects 512 --targets pitch-90 roll-90 --steps 36 \
       --active 20 --bumps 6 --population 64 --elites 8 --iterations 50 --init-std 0.7
@@ -47,10 +50,8 @@ and each degree it turns in the air before the catch adds. ``--near`` sets the 0
 ``--score toss`` (in [0, 2]) is that largest turn near the tray alone, caught or not. Both
 count a turn of the tray itself too: d_p is measured from the resting place in the tray's
 frame, so a box pressed onto a tray that the arm swings through a full roll scores as if
-it had flipped (what the staged search below found; BUILD_NOTES, session 13, where the
-target was called roll-180: a half turn about world X, pitch-180's end pose since
-session 14 put the targets in the paper's frame, dnpr/targets.py; scores use only the
-end pose, so the search is the same up to float rounding of the goal matrix).
+it had flipped (what the staged search below found with world-frame targets; BUILD_NOTES
+"Feasibility").
 
 A toss and its catch are hard to find at once; in stages (``--save``/``--init`` pass the
 best bump weights on, ``--free late`` keeps the first half of the bumps, the toss, fixed):
@@ -65,7 +66,6 @@ best bump weights on, ``--free late`` keeps the first half of the bumps, the tos
 """
 
 import argparse
-import dataclasses
 import os
 import time
 
@@ -74,10 +74,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from dnpr import targets
-from dnpr.config import MATMUL_PRECISIONS, EnvConfig
+from dnpr.config import MATMUL_PRECISIONS, load_config
 from dnpr.envs import sample_params, ur5e
 from dnpr.envs.physics import physics_precision
-from dnpr.envs.reorient import ReorientEnv, success_measures
+from dnpr.envs.reorient import ReorientEnv
 from dnpr.planning.api import Plan
 from dnpr.planning.evaluate import Q5_BINS
 from dnpr.planning.objects import ObjectModel, q5_bin
@@ -102,7 +102,6 @@ def make_rollout(env, steps, active, k, hold_steps, mode="reach", near=0.5):
     score, success, orientation error and distance of each [N, P]; plan(params, theta
     [6, k]) -> one object's (qdd, q, qd)."""
     phi = bumps(steps, active, k)
-    rc = env.cfg.reward
     lo = jnp.asarray(ur5e.JOINT_RANGE[:, 0], jnp.float32)
     hi = jnp.asarray(ur5e.JOINT_RANGE[:, 1], jnp.float32)
 
@@ -115,9 +114,9 @@ def make_rollout(env, steps, active, k, hold_steps, mode="reach", near=0.5):
     def score(params, theta):
         qdd, q, qd = plan(params, theta)
         out = simulate_params(env, params, qdd, q, qd)
-        r_all, d_all, a_all = jax.vmap(
-            lambda R, p, pt, Rt: success_measures(rc, params, R, p, pt, Rt)
-        )(out.box_rot, out.box_pos, out.tray_pos, out.tray_rot)
+        m = jax.vmap(lambda R, p, pt, Rt: env.success_measures(params, R, p, pt, Rt))(
+            out.box_rot, out.box_pos, out.tray_pos, out.tray_rot)
+        r_all, d_all, a_all = m["r_ori"], m["d_p"], m["alpha"]
         r_ori, d_p, alpha = r_all[-hold_steps:], d_all[-hold_steps:], a_all[-hold_steps:]
         # the largest turn while the box is within `near` of its resting place on the tray
         flight = jnp.max(jnp.where(d_all < near, (r_all + 1.0) / 2.0, 0.0))
@@ -149,7 +148,7 @@ def draw_objects(env, name, n, seed):
     (from a key of their own: the CEM's noise starts at PRNGKey(seed))."""
     keys = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed), 1), n)
     p = jax.vmap(lambda kk: sample_params(kk, env.cfg))(keys)
-    return p.replace(target=jnp.full((n,), targets.target_index(name), jnp.int32))
+    return p.replace(target=jnp.full((n,), targets.target_index(name, mirrors=True), jnp.int32))
 
 
 def cem(score, params, n_obj, args, mean, free, key, log):
@@ -212,7 +211,11 @@ def summarize(env, name, params, found, close, close_deg):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--targets", nargs="*", default=list(targets.TARGETS))
+    ap.add_argument("--targets", nargs="*", default=list(targets.TARGETS),
+                    help="target names; also the mirrors pitch+90 and roll+90 (dnpr.targets)")
+    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="env config overrides as for dnpr train, e.g. 'env.home=[1.5708, -1.9, "
+                         "2.0, -0.1, 0, 0]' (a home pose) or env.targets_frame=world")
     ap.add_argument("--objects", type=int, default=0,
                     help="search for this many Table I objects (and q5) per target at once, "
                          "drawn with --seed, instead of the one object of --size ... --q5")
@@ -246,7 +249,7 @@ def main():
                          "of the target (the success test allows 60)")
     ap.add_argument("--matmul-precision", choices=MATMUL_PRECISIONS, default="highest",
                     help="env.matmul_precision: 'default' = a GPU's TensorFloat-32 products "
-                         "(every GPU run up to session 28)")
+                         "(the GPU runs before full float32 was asked for)")
     ap.add_argument("--save", default=None,
                     help="directory for the best plan per target (one object); with "
                          "--objects, <target>_demos.npz there: every object's best plan")
@@ -254,7 +257,8 @@ def main():
     if args.objects < 0 or args.objects > 0 and args.init:
         raise SystemExit("--objects takes a positive count, and no --init (one object's)")
 
-    env = ReorientEnv(dataclasses.replace(EnvConfig(), matmul_precision=args.matmul_precision))
+    cfg = load_config(None, [f"env.matmul_precision={args.matmul_precision}"] + list(args.set))
+    env = ReorientEnv(cfg.env)
     n, k = args.population, args.bumps
     n_obj = max(args.objects, 1)
     obj = ObjectModel(tuple(args.size), args.mass, args.friction, args.restitution)
@@ -269,7 +273,7 @@ def main():
             params = draw_objects(env, name, n_obj, args.seed)
         else:
             params = jax.tree.map(lambda x: jnp.asarray(x)[None],
-                                  obj.to_params(targets.target_index(name), args.q5))
+                                  obj.to_params(targets.target_index(name, mirrors=True), args.q5))
         mean = np.zeros((n_obj, 6, k), np.float32)
         if args.init:
             init = np.load(os.path.join(args.init, f"{name}_theta.npy")).astype(np.float32)

@@ -7,7 +7,7 @@ rule of ``dnpr.targets.slow_tilt_turns``, which a CEM search confirmed for a tal
 the box over an edge, a flick, or a throw and a catch, as the paper's title says.
 
 The paper's success test is looser than a full turn: the box must end within
-arccos((r_Ori_th - 1) / 2) = 60 degrees of the target (``RewardConfig.ori_threshold``
+arccos((r_Ori_th - 1) / 2) = 60 degrees of the target (``RewardConfig.axis_cos_threshold``
 2.0) and rest on the tray (d_p < 0.1 m). So for a 90-degree target a tray held tilted by
 90 - 60 = 30 degrees or more passes with the box on it unturned relative to the tray, if
 the box neither slides (mu > tan 30 degrees) nor tips; the second column counts those
@@ -44,7 +44,7 @@ def main():
     r = cfg.randomization
     print(f"{args.n} Table I objects (size {r.size} m, mu {r.friction}), seed {args.seed}")
     # the smallest error the test accepts -> the tilt a held box needs for a quarter turn
-    max_err = np.degrees(np.arccos((cfg.reward.ori_threshold - 1.0) / 2.0))
+    max_err = np.degrees(np.arccos(cfg.reward.axis_cos_threshold))
     tilt = 90.0 - max_err
     print(f"success test: within {max_err:.0f} degrees of the target, so a held tilt of "
           f"{tilt:.0f} degrees passes a 90-degree target if mu > tan({tilt:.0f} deg) = "

@@ -9,7 +9,7 @@ import pytest
 from dnpr import targets
 from dnpr.config import ConfigError, load_config
 from dnpr.envs import make, make_params
-from dnpr.envs.reorient import kernel, orientation_reward, rotation_reward
+from dnpr.envs.rewards import kernel, orientation_reward, rotation_reward
 
 N = 4  # envs per batch in every compiled call of this module
 
@@ -102,23 +102,83 @@ def test_bouncy_box_comes_to_rest(env, step_batch):
 def test_targets_table():
     assert list(targets.TARGETS) == ["pitch-90", "pitch-180", "roll-90", "roll-180", "yaw-90", "yaw+90"]
     R = targets.TARGET_ROTATION
-    np.testing.assert_allclose(np.einsum("nij,nkj->nik", R, R), np.tile(np.eye(3), (6, 1, 1)), atol=1e-6)
-    top = lambda name: R[targets.TARGETS[name]] @ [0, 0, 1]
-    # world frame: the arm reaches from its base along world -Y (the paper's -X). pitch-90
-    # (the paper's -90 about its Y = world -X) turns the top to world -Y, roll-90 to world -X
-    np.testing.assert_allclose(top("pitch-90"), [0, -1, 0], atol=1e-6)
-    np.testing.assert_allclose(top("roll-90"), [-1, 0, 0], atol=1e-6)
+    np.testing.assert_allclose(np.einsum("nij,nkj->nik", R, R), np.tile(np.eye(3), (8, 1, 1)), atol=1e-6)
+    top = lambda name: R[targets.ALL_TARGETS[name]] @ [0, 0, 1]
+    # the tray frame (the world's at q5 = pi/2, arm and tray along +X): pitch-90 (-90 about
+    # +Y) turns the top toward the robot (-X), roll-90 (-90 about +X) toward +Y
+    np.testing.assert_allclose(top("pitch-90"), [-1, 0, 0], atol=1e-6)
+    np.testing.assert_allclose(top("pitch+90"), [1, 0, 0], atol=1e-6)
+    np.testing.assert_allclose(top("roll-90"), [0, 1, 0], atol=1e-6)
+    np.testing.assert_allclose(top("roll+90"), [0, -1, 0], atol=1e-6)
     np.testing.assert_allclose(top("pitch-180"), [0, 0, -1], atol=1e-6)
     np.testing.assert_allclose(R[targets.TARGETS["yaw-90"]] @ [1, 0, 0], [0, -1, 0], atol=1e-6)
     # the actor observes the paper's Euler angles, e.g. [-pi/2, 0, 0] for the -90 roll
     np.testing.assert_allclose(targets.TARGET_EULER[targets.TARGETS["roll-90"]], [-np.pi / 2, 0, 0])
-    # r_Rot rewards a first small turn toward every target (its U in the same frame)
-    F = targets.PAPER_TO_WORLD
-    for i, t in enumerate(targets.TARGET_LIST):
-        R_eps = F @ targets.euler_to_matrix(0.01 * targets.TARGET_EULER[i], np) @ F.T
-        assert float(rotation_reward(jnp.asarray(R_eps), jnp.eye(3), targets.TARGET_AXIS[i])) > 0.019, t.name
     with pytest.raises(ValueError, match="valid targets: pitch-90"):
         targets.target_index("pitch+90")
+    assert targets.target_index("pitch+90", mirrors=True) == 6
+
+
+def _tilted(angle, axis):
+    """A rotation [3, 3] by ``angle`` about the unit ``axis``."""
+    axis = np.asarray(axis, np.float64) / np.linalg.norm(axis)
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return (np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K).astype(np.float32)
+
+
+TILTS = [_tilted(0.0, [0, 0, 1]), _tilted(np.radians(40), [0, 1, 0]),
+         _tilted(np.radians(-40), [1, 0.3, 0]), _tilted(np.radians(50), [0, 0, 1])
+         @ _tilted(np.radians(35), [1, -1, 0])]
+
+
+def _resting(env, R_ee, R_box, size=(0.1, 0.08, 0.06)):
+    """(p_obj, p_ee) of a box of rotation R_box resting centred on a tray at R_ee."""
+    from dnpr.envs.rewards import resting_offset
+
+    p_ee = jnp.array([0.6, 0.2, 0.3])
+    normal = jnp.asarray(R_ee)[:, 2]
+    return p_ee + normal * resting_offset(jnp.asarray(R_box), jnp.asarray(size), normal), p_ee
+
+
+def test_tray_frame_success_is_exactly_the_target_and_no_held_tilt(env):
+    """Tray-relative targets: a box set by hand to target i's pose relative to a tilted tray
+    passes target i and no other; a box held unturned on a tilted tray passes none. With
+    world-frame targets a tray held 40 degrees tilted passes pitch-90 (the loophole)."""
+    for R_ee in TILTS:
+        for i in range(len(targets.ALL_TARGETS)):
+            R_box = R_ee @ targets.TARGET_ROTATION[i]
+            p_o, p_ee = _resting(env, R_ee, R_box)
+            for j in range(len(targets.ALL_TARGETS)):
+                p = make_params((0.1, 0.08, 0.06), 0.2, 0.5, 0.0, 0.0, j)
+                ok = bool(env.success_measures(p, jnp.asarray(R_box), p_o, p_ee,
+                                               jnp.asarray(R_ee))["alpha"])
+                assert ok == (i == j), (i, j, R_ee)
+        p_o, p_ee = _resting(env, R_ee, R_ee)  # unturned on the tilted tray
+        for j in range(targets.NUM_TARGETS):
+            p = make_params((0.1, 0.08, 0.06), 0.2, 0.5, 0.0, 0.0, j)
+            assert not bool(env.success_measures(p, jnp.asarray(R_ee), p_o, p_ee,
+                                                 jnp.asarray(R_ee))["alpha"])
+    world = make(load_config(None, ["env.targets_frame=world", "env.base_yaw=0"]).env)
+    R_ee = _tilted(np.radians(-40), [0, 1, 0])  # far edge lifted 40 degrees, box held on it
+    p_o, p_ee = _resting(world, R_ee, R_ee)
+    p = make_params((0.1, 0.08, 0.06), 0.2, 0.5, 0.0, 0.0, targets.TARGETS["pitch-90"])
+    assert bool(world.success_measures(p, jnp.asarray(R_ee), p_o, p_ee, jnp.asarray(R_ee))["alpha"])
+
+
+def test_rotation_reward_rewards_a_small_turn_toward_each_target(env):
+    """r_Rot (paper, all axes; authors, the axes perpendicular to U) is positive for a first
+    small turn toward every target, relative to a tilted tray, and negative the other way."""
+    from dnpr.envs.rewards import perpendicular_columns
+
+    for R_ee in TILTS:
+        for i, t in enumerate(targets.TARGET_LIST + targets.MIRRORS):
+            step = targets.euler_to_matrix(0.01 * targets.TARGET_EULER[i], np)
+            U_local = jnp.asarray(targets.TARGET_AXIS[i])
+            U = jnp.asarray(R_ee) @ U_local
+            for cols in ((1.0, 1.0, 1.0), perpendicular_columns(U_local)):
+                fwd = rotation_reward(jnp.asarray(R_ee @ step), jnp.asarray(R_ee), U, cols)
+                back = rotation_reward(jnp.asarray(R_ee @ step.T), jnp.asarray(R_ee), U, cols)
+                assert float(fwd) > 0.019 and float(back) < -0.019, t.name
 
 
 def test_target_weights_shape_the_draw_and_uniform_is_randint():
@@ -172,17 +232,20 @@ def test_reward_terms_by_hand():
 def test_reward_weights_and_success_by_hand(env):
     rc = env.cfg.reward
     p = make_params((0.1, 0.1, 0.1), 0.2, 0.5, 0.0, 0.0, targets.TARGETS["yaw-90"])
-    R_goal = jnp.asarray(targets.TARGET_ROTATION[p.target])
+    R_goal = jnp.asarray(targets.TARGET_ROTATION[p.target])  # the tray at R = I
     p_ee = jnp.array([0.4, -0.2, 0.4])
     p_o = p_ee + jnp.array([0.03, 0.04, 0.05])  # resting, 5 cm off centre in xy
     q = env.scene.home_q(0.0) + 0.1
     qd = jnp.full(6, 0.2)
-    a, a_prev = jnp.full(6, 0.5), jnp.full(6, 0.25)
-    t = env.reward_terms(p, R_goal, R_goal, p_o, p_ee, jnp.eye(3), q, qd, a, a_prev)
+    sc = env.cfg.action_scale
+    qdd, qdd_prev = jnp.full(6, 0.5) * sc, jnp.full(6, 0.25) * sc
+    terms = lambda R_o, sig: env.reward_terms(p, R_o, R_goal, p_o, p_ee, jnp.eye(3), q, qd, qdd,
+                                              qdd_prev, q, 5, sig)
+    t = terms(R_goal, 0.5)
     assert float(t["ori"]) == pytest.approx(3.0)
     assert float(t["pos"]) == pytest.approx(-0.05, rel=1e-5)
     assert float(t["distance"]) == pytest.approx(0.05, rel=1e-5)
-    assert float(t["is_success"]) == 1.0
+    assert float(t["is_success"]) == 1.0 and float(t["episode_step"]) == 5.0
     k = 1 / (np.exp(0.5) + 2 + np.exp(-0.5))
     assert float(t["success"]) == pytest.approx(0.25 * k, rel=1e-5)
     assert float(t["joint_pos"]) == pytest.approx(-0.1 * np.sqrt(6), rel=1e-5)
@@ -192,9 +255,45 @@ def test_reward_weights_and_success_by_hand(env):
                + 0.5 * (rc.joint_pos * t["joint_pos"] + rc.joint_vel * t["joint_vel"]
                         + rc.action * t["action"] + rc.action_rate * t["action_rate"]))
     assert total == pytest.approx(float(by_hand), rel=1e-5)
-    # 70 degrees off: no success
-    t2 = env.reward_terms(p, _rz(70 / 180 * np.pi) @ R_goal, R_goal, p_o, p_ee, jnp.eye(3), q, qd, a, a_prev)
-    assert float(t2["is_success"]) == 0.0
+    # 70 degrees off about z: no success (the y axis is out of its 60 degrees)
+    assert float(terms(_rz(70 / 180 * np.pi) @ R_goal, 0.5)["is_success"]) == 0.0
+    assert float(terms(_rz(50 / 180 * np.pi) @ R_goal, 0.5)["is_success"]) == 1.0
+
+
+def test_authors_reward_and_curriculum_by_hand():
+    """The authors' variant: every term of the note's formula, L1 norms, sech kernel, the
+    batch signals [rho, mean step] and the curriculum s."""
+    from dnpr.envs.rewards import curriculum
+
+    env = make(load_config("configs/authors.yaml").env)
+    assert env.cfg.episode_length == 96 and env.cfg.reward.variant == "authors"
+    assert float(curriculum(0.0, 96)) == pytest.approx(0.1)
+    assert float(curriculum(24.0, 96)) == pytest.approx(0.1 + 0.9 * 0.55)
+    assert float(curriculum(48.0, 96)) == pytest.approx(1.0)
+    p = make_params((0.1, 0.1, 0.1), 0.2, 0.5, 0.0, np.pi / 2, targets.TARGETS["yaw-90"])
+    R_goal = jnp.asarray(targets.TARGET_ROTATION[p.target])
+    p_ee = jnp.array([0.4, -0.2, 0.4])
+    p_o = p_ee + jnp.array([0.03, 0.04, 0.05])
+    q0 = env.scene.home_q(p.q5)
+    q_meas = q0 + 0.01
+    sc = env.cfg.action_scale
+    qdd, qdd_prev = jnp.full(6, 0.5) * sc, jnp.full(6, 0.25) * sc
+    rho, mean_step = 0.3, 24.0
+    t = env.reward_terms(p, R_goal, R_goal, p_o, p_ee, jnp.eye(3), q0, q0 * 0, qdd, qdd_prev,
+                         q_meas, 5, jnp.array([rho, mean_step]))
+    s = 0.1 + 0.9 * 0.55
+    joint = 1 - 0.06
+    sech = 1 / np.cosh(0.05 / 0.05)
+    pen = 6 * 20 + 6 * 10 + 10 * 6 * 0.5 + 10 * 6 * 0.25
+    want = {"live": 2.0, "rho": 10 * rho, "joint_pos": 5 * s * joint,
+            "joint_pos_success": 20 * s * joint, "pos": s * (1 - 0.05 / 0.2), "rot": 0.0,
+            "ori": s * np.pi, "success": 100 * s * sech * np.pi, "penalty": -s * rho * pen}
+    for name, v in want.items():
+        assert float(t[name]) == pytest.approx(v, rel=1e-4, abs=1e-5), name
+    assert float(env.total_reward(t, None)) == pytest.approx(sum(want.values()), rel=1e-4)
+    assert float(t["reg_signal"]) == pytest.approx(sech, rel=1e-4)
+    metrics = {"reg_signal": jnp.array([1.0, 0.0]), "episode_step": jnp.array([10.0, 30.0])}
+    np.testing.assert_allclose(env.batch_signals(metrics), [0.5, 20.0])
 
 
 def test_bad_input_is_named(env):
@@ -211,3 +310,10 @@ def test_bad_input_is_named(env):
         load_config(None, ["env.matmul_precision=tf32"])
     with pytest.raises(TypeError):
         make({"substeps": 6})
+    for bad, match in (("env.targets_frame=base", "env.targets_frame"),
+                       ("env.reward.variant=mine", "env.reward.variant"),
+                       ("env.home=[0, -1, 1, 0.5, 0, 0]", "sum to"),
+                       ("env.drop_below=-0.1", "env.drop_below"),
+                       ("env.randomization.mass_distribution=normal", "mass_distribution")):
+        with pytest.raises(ConfigError, match=match):
+            load_config(None, [bad])

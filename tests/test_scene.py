@@ -19,8 +19,9 @@ def test_flange_matches_dh_forward_kinematics():
         d.qpos[:6] = q
         mujoco.mj_kinematics(m, d)
         T = ur5e.dh_fk(q)
-        assert np.linalg.norm(d.site_xpos[sid] - T[:3, 3]) < 1e-3
-        assert np.abs(d.site_xmat[sid].reshape(3, 3) - T[:3, :3]).max() < 1e-6
+        B = ur5e.base_rotation(EnvConfig().base_yaw)  # the DH base frame in the world
+        assert np.linalg.norm(d.site_xpos[sid] - B @ T[:3, 3]) < 1e-3
+        assert np.abs(d.site_xmat[sid].reshape(3, 3) - B @ T[:3, :3]).max() < 1e-6
 
 
 def test_model_parameters_are_the_ur5e():
@@ -47,46 +48,57 @@ def test_home_tray_is_horizontal_for_every_q5():
         pos, R_an = scene.home_tray_pose(q5)  # the analytic pose used at reset
         np.testing.assert_allclose(pos, d.site_xpos[scene.tray_site], atol=1e-6)
         np.testing.assert_allclose(R_an, R, atol=1e-6)
-    # q5 = 0 points the tray along +X, q5 = pi/2 along -Y
-    np.testing.assert_allclose(scene.home_tray_pose(0.0)[1][:, 0], [1, 0, 0], atol=1e-6)
-    np.testing.assert_allclose(scene.home_tray_pose(np.pi / 2)[1][:, 0], [0, -1, 0], atol=1e-6)
+    # q5 = 0 points the tray along world +Y, q5 = pi/2 along +X (straight out)
+    np.testing.assert_allclose(scene.home_tray_pose(0.0)[1][:, 0], [0, 1, 0], atol=1e-6)
+    np.testing.assert_allclose(scene.home_tray_pose(np.pi / 2)[1][:, 0], [1, 0, 0], atol=1e-6)
 
 
-def test_paper_frame_matches_the_arms_reach_and_joint_axes():
-    """targets.PAPER_TO_WORLD: the arm reaches along the paper's -X, joints 2-4 turn about
-    the paper's Y at every q5, and wrist 3 about the paper's X at q5 = pi/2."""
+def test_world_frame_is_the_papers_the_arm_reaches_along_plus_x():
+    """At shoulder pan 0 the arm reaches along world +X (ROS base_link); joints 2-4 turn about
+    world Y at every q5; wrist 3 (the tray's long axis) about Y at q5 = 0 and about X at
+    q5 = pi/2, where the tray frame (the targets') is the world frame. The legacy
+    conventions (configs/legacy_conventions.yaml) reach along -X: the paper's frame as
+    they read it."""
+    from dnpr.config import load_config
+
+    for cfg, reach_want in ((EnvConfig(), [1, 0]),
+                            (load_config("configs/legacy_conventions.yaml").env, [-1, 0])):
+        scene = get_scene(cfg)
+        m = scene.mj_model
+        d = mujoco.MjData(m)
+        for q5 in (0.0, np.pi / 2):
+            d.qpos[:6] = scene.home_q(q5)
+            mujoco.mj_kinematics(m, d)
+            wrist = d.xpos[m.body("link4").id]  # wrist 1, where the arm's reach ends
+            np.testing.assert_allclose(wrist[:2] / np.linalg.norm(wrist[:2]), reach_want,
+                                       atol=0.35)
+            if cfg.targets_frame != "tray":
+                continue
+            axis = lambda i: d.xmat[m.body(f"link{i}").id].reshape(3, 3)[:, 2]
+            for i in (2, 3, 4):
+                np.testing.assert_allclose(np.abs(axis(i)), [0, 1, 0], atol=1e-6)
+            np.testing.assert_allclose(np.abs(axis(6)), [0, 1, 0] if q5 == 0 else [1, 0, 0],
+                                       atol=1e-6)
+            frame = np.asarray(scene.target_frame(scene.home_tray_pose(q5)[1]))
+            want = np.eye(3) if q5 else np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1.0]])
+            np.testing.assert_allclose(frame, want, atol=1e-6)
+
+
+def test_slow_tilt_rule_follows_the_tipping_edge():
+    """targets.slow_tilt_turns: pitch (about the tray frame's Y) tips a box over its x
+    half-extent, roll over its y one; a box tips before it slides iff that half-extent over
+    half its height is below mu; no Table I box (mu <= 1) turns 180 degrees by a tilt; yaw
+    turns by friction."""
     from dnpr import targets
 
-    scene = get_scene(EnvConfig())
-    m = scene.mj_model
-    d = mujoco.MjData(m)
-    to_paper = targets.PAPER_TO_WORLD.T
-    for q5 in (0.0, np.pi / 2):
-        d.qpos[:6] = scene.home_q(q5)
-        mujoco.mj_kinematics(m, d)
-        wrist = d.xpos[m.body("link4").id]  # wrist 1, where the arm's reach ends
-        reach = wrist[:2] / np.linalg.norm(wrist[:2])
-        np.testing.assert_allclose(to_paper[:2, :2] @ reach, targets.ARM_REACH_PAPER[:2], atol=1e-6)
-        axis = lambda i: to_paper @ d.xmat[m.body(f"link{i}").id].reshape(3, 3)[:, 2]
-        for i in (2, 3, 4):
-            np.testing.assert_allclose(np.abs(axis(i)), [0, 1, 0], atol=1e-6)
-        if q5 == np.pi / 2:
-            np.testing.assert_allclose(np.abs(axis(6)), [1, 0, 0], atol=1e-6)
-
-
-def test_slow_tilt_rule_agrees_with_the_open_loop_searches():
-    """targets.slow_tilt_turns against the CEM searches of BUILD_NOTES sessions 6 and 15:
-    the tall boxes they turned (tipping side 0.06 m, height 0.14 m, mu 0.9) pass, the same
-    box at mu 0.3 (one success in 960 rollouts) and the README box (nothing found) do not;
-    no Table I box (mu <= 1) turns 180 degrees by a tilt; yaw turns by friction."""
-    from dnpr import targets
-
-    assert targets.slow_tilt_turns([(0.1, 0.06, 0.14)], [0.9], "pitch-90").tolist() == [True]
-    assert targets.slow_tilt_turns([(0.06, 0.1, 0.14)], [0.9], "roll-90").tolist() == [True]
-    assert targets.slow_tilt_turns([(0.1, 0.06, 0.14)], [0.3], "pitch-90").tolist() == [False]
+    tall = [(0.06, 0.1, 0.14)]  # 0.06 / 0.14 = 0.43 along x, 0.71 along y
+    assert targets.slow_tilt_turns(tall, [0.5], "pitch-90").tolist() == [True]
+    assert targets.slow_tilt_turns(tall, [0.5], "roll-90").tolist() == [False]
+    assert targets.slow_tilt_turns(tall, [0.8], "roll-90").tolist() == [True]
+    assert targets.slow_tilt_turns(tall, [0.3], "pitch-90").tolist() == [False]
     assert targets.slow_tilt_turns([(0.1, 0.08, 0.06)], [0.5], "pitch-90").tolist() == [False]
-    # the tall pitch box is on its wide side for a roll: 0.1 / 0.14 > 0.7
-    assert targets.slow_tilt_turns([(0.1, 0.06, 0.14)], [0.7], "roll-90").tolist() == [False]
+    assert (targets.slow_tilt_turns(tall, [0.5], "pitch+90").tolist()
+            == targets.slow_tilt_turns(tall, [0.5], "pitch-90").tolist())
     rng = np.random.default_rng(0)
     size, mu = rng.uniform(0.05, 0.15, (1000, 3)), rng.uniform(0.1, 1.0, 1000)
     for name in ("pitch-180", "roll-180"):

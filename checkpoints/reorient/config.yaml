@@ -9,6 +9,15 @@ checkpoint_env_state: false
 reg_success_scale: true
 reg_scale_min: 0.25
 env:
+  base_yaw: -1.5707963267948966
+  home:
+  - 1.5707963267948966
+  - -1.9
+  - 2.0
+  - -0.1
+  - 0.0
+  - 0.0
+  targets_frame: world
   ctrl_dt: 0.05
   substeps: 6
   episode_length: 100
@@ -74,8 +83,8 @@ env:
     action_rate: 1.0
     kernel_a: 10.0
     kernel_b: 2.0
-    ori_threshold: 2.0
     dist_threshold: 0.1
+    axis_cos_threshold: 0.5
 ppo:
   actor_hidden:
   - 512

@@ -39,6 +39,7 @@ class TrainState:
 
     env_state, episode_length [B] (steps so far), episode_return [B]: sharded over 'data'.
     key: raw uint32 PRNG key [2]; update: [] int32 updates done; reg_scale: [] multiplier
+    (or the env's batch signals, e.g. [2])
     passed to ``env.step``; lr: [] current learning rate.
     """
 
@@ -172,8 +173,13 @@ def _build(cfg: TrainConfig, env, mesh: Mesh) -> TrainFns:
     v_step = jax.vmap(env.step, in_axes=(0, 0, None))
 
     def reg_scale_of(metrics) -> jax.Array:
-        """The regularization scale from a batch of env metrics: the mean ``reg_signal``
-        (paper III-A-4) floored at ``reg_scale_min``; 1 without the signal or the option."""
+        """The regularization scale from a batch of env metrics: the env's own
+        ``batch_signals`` where it has them (the authors' reward: [rho, mean episode step]),
+        else the mean ``reg_signal`` (paper III-A-4) floored at ``reg_scale_min``; 1 without
+        the signal or the option."""
+        own = env.batch_signals(metrics) if hasattr(env, "batch_signals") else None
+        if own is not None:
+            return jnp.asarray(own, jnp.float32)
         if not (cfg.reg_success_scale and "reg_signal" in metrics):
             return jnp.ones((), jnp.float32)
         reg = jnp.maximum(jnp.mean(metrics["reg_signal"]), cfg.reg_scale_min)

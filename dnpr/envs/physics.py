@@ -18,7 +18,7 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
-from dnpr import control
+from dnpr import control, targets
 from dnpr.config import MATMUL_PRECISIONS, EnvConfig
 from dnpr.envs import ur5e
 
@@ -68,13 +68,17 @@ def sample_target(key, weights):
 
 
 def sample_params(key, cfg: EnvConfig) -> ObjectParams:
-    """Draw one object and episode set-up from the Table I ranges of ``cfg``."""
+    """Draw one object and episode set-up from the ranges of ``cfg`` (Table I's by default)."""
     r = cfg.randomization
     k = jax.random.split(key, 6)
     u = lambda kk, rng, shape=(): jax.random.uniform(kk, shape, minval=rng[0], maxval=rng[1])
+    if r.mass_distribution == "log_uniform":
+        mass = jnp.exp(u(k[1], (math.log(r.mass[0]), math.log(r.mass[1]))))
+    else:
+        mass = u(k[1], r.mass)
     return ObjectParams(
         size=u(k[0], r.size, (3,)),
-        mass=u(k[1], r.mass),
+        mass=mass,
         friction=u(k[2], r.friction),
         restitution=u(k[3], r.restitution),
         q5=u(k[4], r.q5),
@@ -152,7 +156,8 @@ class Scene:
             raise AssertionError("the box's principal axes must be its body axes")
         # tray pose at home with q5 = 0, and the wrist-2 axis it turns about as q5 changes
         d = mujoco.MjData(m)
-        d.qpos[:6] = ur5e.Q_HOME
+        d.qpos[:6] = np.asarray(cfg.home, float)
+        d.qpos[4] = 0.0
         mujoco.mj_kinematics(m, d)
         self.tray_pos0 = np.array(d.site_xpos[self.tray_site])
         self.tray_rot0 = np.array(d.site_xmat[self.tray_site]).reshape(3, 3)
@@ -161,6 +166,12 @@ class Scene:
         if abs(abs(axis[2]) - 1) > 1e-9:
             raise AssertionError("home pose must point the wrist-2 axis vertically")
         self.q5_zsign = float(np.sign(axis[2]))  # q5 turns the tray about this sign of z
+        self.tray_frames = cfg.targets_frame == "tray"
+        self.tray_yaw0 = float(np.arctan2(self.tray_rot0[1, 0], self.tray_rot0[0, 0]))
+        # the box's start orientation in the target frame: aligned with it ('tray'), or with
+        # the robot base while the frame is the world's ('world')
+        self.box_offset = (np.eye(3) if self.tray_frames
+                           else ur5e.base_rotation(cfg.base_yaw)).astype(np.float32)
         self.tray_root = int(m.body_rootid[self.tray_body])
         self.data0 = mjx.put_data(m, mujoco.MjData(m))
 
@@ -172,6 +183,22 @@ class Scene:
         Rz = jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         pos = self.wrist2_point + Rz @ (self.tray_pos0 - self.wrist2_point)
         return pos, Rz @ self.tray_rot0
+
+    def target_frame(self, R_tray):
+        """The frame of the targets [.., 3, 3] for the tray's rotation ``R_tray`` [.., 3, 3]
+        (its top-centre site: x along the tray, the flange axis; z its normal): in 'tray'
+        mode the tray's own (the world's at home with q5 = pi/2, the tray straight out along
+        +X), in 'world' mode the identity."""
+        if self.tray_frames:
+            return R_tray
+        return jnp.broadcast_to(jnp.eye(3, dtype=R_tray.dtype), R_tray.shape)
+
+    def goal_rotation(self, R_tray, target):
+        """The box orientation [3, 3] that meets ``target`` (an index into
+        ``targets.TARGET_ROTATION``) while the tray is at ``R_tray``: the target's rotation
+        in the target frame, applied to the box's start orientation there."""
+        R_target = jnp.asarray(targets.TARGET_ROTATION)[target]
+        return self.target_frame(R_tray) @ R_target @ jnp.asarray(self.box_offset)
 
     def apply_params(self, model: mjx.Model, p: ObjectParams) -> mjx.Model:
         """Write one object's size, mass, inertia, COM, friction and restitution into the model.
@@ -212,13 +239,18 @@ class Scene:
         )
 
     def initial_box_pose(self, p: ObjectParams):
-        """Box centre resting on the tray at home: position [3], identity quaternion [4]."""
+        """Box centre resting on the tray at home: position [3] and quaternion [4]: aligned
+        with the tray in 'tray' mode (box x along the tray), with the robot base in 'world'
+        mode."""
         pos, R = self.home_tray_pose(p.q5)
         offset = R[:, 0] * p.placement[0] + R[:, 1] * p.placement[1]
-        return pos + offset + R[:, 2] * (0.5 * p.size[2]), jnp.array([1.0, 0.0, 0.0, 0.0])
+        yaw = (self.q5_zsign * p.q5 + self.tray_yaw0 if self.tray_frames
+               else jnp.asarray(self.cfg.base_yaw))
+        quat = jnp.stack([jnp.cos(0.5 * yaw), 0.0 * yaw, 0.0 * yaw, jnp.sin(0.5 * yaw)])
+        return pos + offset + R[:, 2] * (0.5 * p.size[2]), quat
 
     def home_q(self, q5):
-        return jnp.asarray(ur5e.Q_HOME, jnp.float32).at[4].set(q5)
+        return jnp.asarray(self.cfg.home, jnp.float32).at[4].set(q5)
 
     @at_physics_precision
     def initial_data(self, model: mjx.Model, p: ObjectParams) -> mjx.Data:

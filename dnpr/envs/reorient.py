@@ -18,9 +18,10 @@ import numpy as np
 
 from dnpr import control, targets
 from dnpr.config import EnvConfig
-from dnpr.envs import physics, ur5e
+from dnpr.envs import physics, rewards, ur5e
 from dnpr.envs.base import State
 from dnpr.envs.physics import ObjectParams
+from dnpr.envs.rewards import kernel, orientation_reward, rotation_reward  # noqa: F401 (API)
 
 ACTOR_OBS = 29
 CRITIC_OBS = 59
@@ -30,41 +31,6 @@ ACTION_SIZE = 6
 def rot6(R):
     """First two columns of a rotation matrix [..., 3, 3] -> [..., 6]."""
     return jnp.concatenate([R[..., :, 0], R[..., :, 1]], -1)
-
-
-def kernel(x, a, b):
-    """Logistic kernel K(x) = 1 / (exp(a x) + b + exp(-a x)) (paper, after Allshire et al.)."""
-    ax = jnp.clip(a * x, -50.0, 50.0)
-    return 1.0 / (jnp.exp(ax) + b + jnp.exp(-ax))
-
-
-def orientation_reward(R_obj, R_goal):
-    """r_Ori = sum of per-axis cosine similarities = trace(R_obj^T R_goal), in [-1, 3]."""
-    return jnp.sum(R_obj * R_goal, axis=(-2, -1))
-
-
-def rotation_reward(R_obj, R_prev, axis):
-    """r_Rot = sum_i (R_t[:, i] x R_{t-1}[:, i]) . U: ~ 2 x (angle turned about -U)."""
-    return jnp.sum(jnp.cross(R_obj, R_prev, axis=-2) * axis[..., :, None], axis=(-2, -1))
-
-
-def resting_offset(R_obj, size, normal):
-    """Half-extent of the box along ``normal``: its centre's height when lying on the tray."""
-    return 0.5 * jnp.sum(jnp.abs(normal @ R_obj) * size, -1)
-
-
-def success_measures(rc, params: ObjectParams, R_obj, p_obj, p_ee, R_ee):
-    """The paper's success test: (r_Ori, d_p, alpha) with alpha = r_Ori > th and d_p < th.
-
-    d_p is the distance of the box centre from where it would rest, centred, on the tray
-    in its current orientation (tray top + half-extent along the tray normal).
-    """
-    R_goal = jnp.asarray(targets.TARGET_ROTATION)[params.target]
-    r_ori = orientation_reward(R_obj, R_goal)
-    normal = R_ee[:, 2]
-    d_p = jnp.linalg.norm(p_obj - (p_ee + normal * resting_offset(R_obj, params.size, normal)))
-    alpha = (r_ori > rc.ori_threshold) & (d_p < rc.dist_threshold)
-    return r_ori, d_p, alpha
 
 
 class ReorientEnv:
@@ -143,49 +109,64 @@ class ReorientEnv:
                                c.action_delta)
 
     # ------------------------------------------------------------------ reward
-    metric_names = (
-        "live", "ori", "rot", "pos", "success", "joint_pos", "joint_vel", "action",
-        "action_rate", "is_success", "ori_similarity", "distance", "reg_signal",
-        "dropped", "out_of_range", "diverged", "group",
-    )
     episode_groups = tuple(t.name for t in targets.TARGET_LIST)
     """The trainer reports success and episode length per target (metric ``group``)."""
-    _reg_terms = ("joint_pos", "joint_vel", "action", "action_rate")
 
-    def reward_terms(self, params, R_o, R_prev, p_o, p_ee, R_ee, q, qd, a, a_prev):
-        """Raw Table III terms (unweighted) and the success measures, as a dict of scalars."""
-        rc = self.cfg.reward
-        U = jnp.asarray(targets.TARGET_AXIS)[params.target]
-        r_ori, d_p, alpha = success_measures(rc, params, R_o, p_o, p_ee, R_ee)
-        alpha = alpha.astype(jnp.float32)
-        dist_xy = jnp.linalg.norm((p_o - p_ee)[:2])
-        k_ori = kernel(3.0 - r_ori, rc.kernel_a, rc.kernel_b)
-        k_pos = kernel(dist_xy, rc.kernel_a, rc.kernel_b)
-        succ = alpha * k_ori * k_pos
+    @property
+    def metric_names(self) -> tuple[str, ...]:
+        terms = (rewards.AUTHORS_TERMS if self.cfg.reward.variant == "authors"
+                 else rewards.PAPER_TERMS + rewards.PAPER_PENALTIES)
+        return terms + rewards.DIAGNOSTICS + ("dropped", "out_of_range", "diverged", "group")
+
+    def success_measures(self, params: ObjectParams, R_obj, p_obj, p_ee, R_ee):
+        """The success test (``rewards.success_measures``) in this env's target frame."""
+        return rewards.success_measures(self.cfg.reward,
+                                        self.scene.goal_rotation(R_ee, params.target),
+                                        params.size, R_obj, p_obj, p_ee, R_ee)
+
+    def reward_terms(self, params, R_o, R_prev, p_o, p_ee, R_ee, q, qd, qdd, qdd_prev,
+                     q_meas, step, signals):
+        """Raw reward terms of the configured variant and the diagnostics, as scalars;
+        ``signals``: ``step``'s ``reg_scale`` (see there)."""
+        rc, cfg = self.cfg.reward, self.cfg
+        s = self.success_measures(params, R_o, p_o, p_ee, R_ee)
+        frame = self.scene.target_frame(R_ee)
+        U_local = jnp.asarray(targets.TARGET_AXIS)[params.target]
+        U = frame @ U_local
+        U_box = jnp.asarray(self.scene.box_offset).T @ U_local  # U on the box's start axes
+        q0 = self.scene.home_q(params.q5)
+        a, a_prev = qdd / cfg.action_scale, qdd_prev / cfg.action_scale
+        if rc.variant == "authors":
+            sig = jnp.asarray(signals, jnp.float32)
+            if sig.ndim:
+                rho, curr = sig[0], rewards.curriculum(sig[1], cfg.episode_length)
+            else:  # a plain scale (evaluation, tests): rho = it, the curriculum done
+                rho, curr = sig, jnp.ones(())
+            R_target = jnp.asarray(targets.TARGET_ROTATION)[params.target]
+            terms = rewards.authors_terms(s, U, U_box, R_target, R_o, R_prev, p_o, p_ee, q_meas, q0,
+                                          qdd, qdd_prev, a, a_prev, rho, curr)
+        else:
+            terms = rewards.paper_terms(rc, s, U, R_o, R_prev, p_o, p_ee, q, q0, qd, a, a_prev)
         return {
-            "live": jnp.ones(()),
-            "ori": r_ori,
-            "rot": rotation_reward(R_o, R_prev, U),
-            "pos": -dist_xy,
-            "success": succ,
-            "joint_pos": -jnp.linalg.norm(q - self.scene.home_q(params.q5)),
-            "joint_vel": -jnp.linalg.norm(qd),
-            "action": -jnp.linalg.norm(a),
-            "action_rate": -jnp.linalg.norm(a - a_prev),
-            "is_success": alpha,
-            "ori_similarity": r_ori / 3.0,
-            "distance": d_p,
-            "reg_signal": succ * (2.0 + rc.kernel_b) ** 2,  # success kernel scaled to [0, 1]
+            **terms,
+            "is_success": s["alpha"].astype(jnp.float32),
+            "ori_similarity": s["r_ori"] / 3.0,
+            "distance": s["d_p"],
+            "episode_step": jnp.asarray(step, jnp.float32),
         }
 
-    def total_reward(self, terms, reg_scale):
-        rc = self.cfg.reward
-        total = 0.0
-        for name in ("live", "ori", "rot", "pos", "success"):
-            total = total + getattr(rc, name) * terms[name]
-        for name in self._reg_terms:
-            total = total + reg_scale * getattr(rc, name) * terms[name]
-        return total
+    def total_reward(self, terms, signals):
+        if self.cfg.reward.variant == "authors":
+            return rewards.authors_total(terms)
+        return rewards.paper_total(self.cfg.reward, terms, signals)
+
+    def batch_signals(self, metrics):
+        """What the trainer passes to ``step`` as ``reg_scale`` from a batch of metrics:
+        None for the paper variant (the trainer's mean success kernel), the batch means of
+        the success signal and the episode step [2] for the authors'."""
+        if self.cfg.reward.variant != "authors":
+            return None
+        return jnp.stack([jnp.mean(metrics["reg_signal"]), jnp.mean(metrics["episode_step"])])
 
     # ------------------------------------------------------------------ step
     def _check_action(self, action):
@@ -198,13 +179,14 @@ class ReorientEnv:
 
     @physics.at_physics_precision
     def step(self, state: State, action, reg_scale=1.0) -> State:
-        """Advance 50 ms. ``reg_scale`` in [0, 1] scales the regularization penalties
-        (the trainer passes the mean success, paper III-A-4). Auto-resets on done."""
+        """Advance 50 ms; auto-resets on done. ``reg_scale``: the paper variant's scale in
+        [0, 1] of the regularization penalties (the trainer passes the mean success, paper
+        III-A-4); the authors' variant takes [rho, mean episode step] (``batch_signals``)
+        or a plain rho."""
         self._check_action(action)
         cfg, info = self.cfg, state.info
         params = info["params"]
         model = self.model_for(params)
-        a_prev = info["qdd"] / cfg.action_scale
         qdd, q, qd = self.command(params, info["q"], info["qd"], info["qdd"], action)
         _, R_prev = self.scene.box_pose(state.data)
         data = self.scene.step(model, state.data, info["q"], info["qd"], qdd)
@@ -212,10 +194,13 @@ class ReorientEnv:
         a = qdd / cfg.action_scale
         p_ee, R_ee = self.scene.tray_pose(data)
         p_o, R_o = self.scene.box_pose(data)
-        terms = self.reward_terms(params, R_o, R_prev, p_o, p_ee, R_ee, q, qd, a, a_prev)
+        terms = self.reward_terms(params, R_o, R_prev, p_o, p_ee, R_ee, q, qd, qdd, info["qdd"],
+                                  data.qpos[:6], step, reg_scale)
         reward = self.total_reward(terms, reg_scale)
         finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
         dropped = jnp.abs(p_ee[2] - p_o[2]) > cfg.drop_height
+        if cfg.drop_below is not None:  # the box fell off the tray's edge
+            dropped = dropped | (p_o[2] < p_ee[2] - cfg.drop_below)
         # the planned q (the PD targets) has no limits, only the simulated joints do: a plan
         # that leaves the UR5e's ranges ends the episode, so every trained plan stays executable
         out_of_range = jnp.any(q < self._q_lo) | jnp.any(q > self._q_hi)

@@ -6,11 +6,18 @@ Body frames follow the DH convention: body ``link{i}`` sits in DH frame i-1 and 
 joint i about its z axis; its child is placed by Tz(d_i) Tx(a_i) Rx(alpha_i). So the MJCF
 flange pose equals the DH forward kinematics by construction (tests/test_scene.py checks).
 
-Home pose (``Q_HOME``): joint 2+3+4 sum to zero, which points the wrist-2 axis straight down;
-the flange is then horizontal, and the tray, a plate whose surface contains the flange axis
-and extends 0.31 m along it, is horizontal for every joint-5 angle. Joint 5 in (0, pi/2) yaws
-the tray from pointing along world +X to pointing along world -Y (paper III-A-1's randomized
-q5; in the paper's frame of dnpr/targets.py, from its -Y to its -X).
+World frame: the robot's base is turned by ``BASE_YAW`` (pi) about the vertical from the DH
+base frame, as the ROS ``base_link`` convention does, so at shoulder pan 0 the arm reaches
+along world +X. That is the frame of the authors' code and of the paper's target Euler
+angles (``dnpr.targets``): no frame-mapping table is needed.
+
+Home pose (``Q_HOME``, the authors'): pan 0, lift -pi/4, elbow pi/2, wrist 1 -pi/4; joints
+2+3+4 sum to zero, which points the wrist-2 axis straight down, so the flange is horizontal
+and the tray, a plate whose surface contains the flange axis and extends 0.31 m along it, is
+horizontal for every joint-5 angle. At q5 = pi/2 the tray points along world +X (straight
+out; its frame is then the world's), at q5 = 0 along world +Y: paper III-A-1's randomized
+q5, "a perpendicular configuration, with the tray pointing along the Y-axis"
+(tests/test_scene.py).
 """
 
 from __future__ import annotations
@@ -18,6 +25,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from dnpr.config import EnvConfig
 
 # --- Universal Robots UR5e, "DH parameters for calculations of kinematics and dynamics" ---
 DH_D = np.array([0.1625, 0.0, 0.0, 0.1333, 0.0997, 0.0996])
@@ -54,8 +63,12 @@ MAX_JOINT_SPEED = math.pi  # rad/s (UR5e, every joint)
 ARMATURE = 0.1  # kg m^2, reflected rotor inertia per joint (as MuJoCo Menagerie's UR5e)
 
 # --- the scene of this project ---
-Q_HOME = np.array([math.pi / 2, -1.9, 2.0, -0.1, 0.0, 0.0])
-"""Home pose; joint 5 is replaced by the randomized q5 at reset."""
+BASE_YAW = EnvConfig.base_yaw
+"""The base's turn about the vertical from the DH base frame [rad] (``EnvConfig.base_yaw``:
+pi, ROS base_link, the arm reaching along world +X at pan 0)."""
+Q_HOME = np.array(EnvConfig.home)
+"""The default home pose (``EnvConfig.home``, the authors'); joint 5 is replaced by the
+randomized q5 at reset."""
 TRAY_LENGTH = 0.30  # along the flange axis [m]
 TRAY_WIDTH = 0.30
 TRAY_THICKNESS = 0.03  # collision slab below the top surface (thick against tunnelling)
@@ -83,8 +96,15 @@ def dh_transform(theta, d, a, alpha, xp=np):
     )
 
 
+def base_rotation(yaw):
+    """The base's rotation [3, 3] in the world: ``yaw`` about the vertical (numpy)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
 def dh_fk(q, xp=np):
-    """Flange pose in the base frame from the DH table: q [6] -> 4x4 (numpy or jax.numpy)."""
+    """Flange pose in the DH base frame from the DH table: q [6] -> 4x4 (numpy or jax.numpy);
+    the world pose is ``base_rotation(cfg.base_yaw)`` times it."""
     T = xp.eye(4)
     for i in range(6):
         T = T @ dh_transform(q[i], DH_D[i], DH_A[i], DH_ALPHA[i], xp)
@@ -150,7 +170,8 @@ def scene_mjcf(cfg) -> str:
         r, length, axis = LINK_CYLINDER[i]
         inertia = _cylinder_inertia(LINK_MASS[i], r, length, axis)
         parent_pos = (0, 0, 0) if i == 0 else np.array([DH_A[i - 1], 0.0, DH_D[i - 1]])
-        parent_quat = (1, 0, 0, 0) if i == 0 else _quat(_rot_x(DH_ALPHA[i - 1]))
+        parent_quat = (_quat(base_rotation(cfg.base_yaw)) if i == 0
+                       else _quat(_rot_x(DH_ALPHA[i - 1])))
         lo, hi = JOINT_RANGE[i]
         geoms = "".join(
             f'<geom type="capsule" fromto="{_fmt(a)} {_fmt(b)}" size="{rad}" class="visual"/>'

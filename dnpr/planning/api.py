@@ -116,6 +116,13 @@ def _env(env_cfg):
     return make(uniform_targets(env_cfg))
 
 
+@functools.lru_cache(maxsize=1)
+def shipped_env_config():
+    """The env the shipped policy was trained in (its conventions: base, home, target
+    frame), read from its export: the default of ``simulate`` and the viewer."""
+    return load_policy(None)[1].env
+
+
 def horizon(env, steps, allow_extrapolation: bool = False) -> int:
     """The ``steps`` argument of the planning API -> the number of 20 Hz steps to plan (None:
     the training episode's length); anything but a positive whole number is refused, and so
@@ -306,12 +313,20 @@ def simulate(plans, true_object: ObjectModel | None = None, placement_offset=(0.
     """Execute plan(s) open loop in MJX on the true object (default: the planned one).
 
     Returns an Outcome (batched with a leading axis when given a list of plans).
+    ``env_cfg``: the env to execute in; None: the shipped policy's (``shipped_env_config``).
+    A plan that does not start at that env's home is refused.
     """
     single = isinstance(plans, Plan)
     plans = [plans] if single else list(plans)
-    env = _env(env_cfg)
+    env = _env(shipped_env_config() if env_cfg is None else env_cfg)
     if not plans or not all(isinstance(p, Plan) for p in plans):
         raise TypeError("simulate() takes a Plan or a non-empty list of Plan")
+    for i, p in enumerate(plans):
+        home = np.asarray(env.scene.home_q(p.q5))
+        if not np.allclose(np.asarray(p.q[0], float), home, atol=1e-4):
+            raise ValueError(f"plan {i} ({p.target}) starts at q {np.round(p.q[0], 4).tolist()}, "
+                             f"not at this env's home {np.round(home, 4).tolist()}: simulate it "
+                             "with env_cfg= the env of the policy that made it")
     if true_object is not None and not isinstance(true_object, ObjectModel):
         raise TypeError(f"true_object must be an ObjectModel or None, got {true_object!r}")
     for i, p in enumerate(plans):
@@ -331,5 +346,6 @@ def simulate(plans, true_object: ObjectModel | None = None, placement_offset=(0.
     return jax.tree.map(lambda x: x[0], out) if single else out
 
 
-__all__ = ["Plan", "Outcome", "plan", "simulate", "load_policy", "SHIPPED_POLICY",
+__all__ = ["Plan", "Outcome", "plan", "simulate", "load_policy", "shipped_env_config",
+           "SHIPPED_POLICY",
            "UnsolvedTargetWarning"]

@@ -13,7 +13,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from dnpr.envs.physics import ObjectParams, physics_precision
-from dnpr.envs.reorient import ReorientEnv, success_measures
+from dnpr.envs.reorient import ReorientEnv
 
 REST_SPEED = 0.25  # m/s: box speed relative to the tray below which it counts as resting
 
@@ -22,8 +22,8 @@ REST_SPEED = 0.25  # m/s: box speed relative to the tray below which it counts a
 class Outcome:
     """Result of executing one plan (leading batch axes allowed).
 
-    success: [] bool, the paper's success condition at the last step with the box resting on
-      the tray.  ori_error: [] final angle to the target orientation [rad].
+    success: [] bool, the success test at the last step with the box resting on the tray.
+      ori_error: [] final angle to the target orientation (in the target frame) [rad].
     distance: [] final d_p [m].  score: [] smooth outcome in (-inf, 1]: orientation cosine
       similarity minus d_p / d_p_threshold (used for sensitivity gradients).
     box_pos [T+1, 3], box_rot [T+1, 3, 3], tray_pos [T+1, 3], tray_rot [T+1, 3, 3],
@@ -72,10 +72,10 @@ def _simulate_params(env: ReorientEnv, true: ObjectParams, qdd, q, qd) -> Outcom
     d_end, traj = jax.lax.scan(body, data0, knots)
     traj = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), read(data0), traj)
     box_pos, box_rot, tray_pos, tray_rot, q_sim = traj
-    r_ori, dist, alpha = success_measures(rc, true, box_rot[-1], box_pos[-1], tray_pos[-1],
-                                          tray_rot[-1])
+    s = env.success_measures(true, box_rot[-1], box_pos[-1], tray_pos[-1], tray_rot[-1])
+    r_ori, dist = s["r_ori"], s["d_p"]
     v_rel = scene.box_velocity(d_end)[:3] - scene.tray_velocity(d_end)[:3]
-    success = alpha & (jnp.linalg.norm(v_rel) < REST_SPEED)
+    success = s["alpha"] & (jnp.linalg.norm(v_rel) < REST_SPEED)
     terminated = jnp.any(jnp.abs(box_pos[:, 2] - tray_pos[:, 2]) > env.cfg.drop_height)
     cos = jnp.clip((r_ori - 1.0) / 2.0, -1.0, 1.0)
     return Outcome(

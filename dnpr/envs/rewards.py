@@ -1,0 +1,164 @@
+"""Reward terms and the success test of the reorientation MDP, as pure functions.
+
+Two variants (``RewardConfig.variant``), each a dict of named raw terms that the env logs
+as metrics:
+
+- ``paper``: Table III, weighted by ``RewardConfig``; the regularization penalties are
+  scaled by the batch's mean success kernel (paper III-A-4).
+- ``authors``: the reward of the authors' code (shared/reference/authors-implementation.md)
+  with its fixed constants and its curriculum s on the batch's mean episode step.
+
+Both read the box's orientation relative to the target frame K (``Scene.target_frame``):
+the goal is K R_target (``Scene.goal_rotation``), r_Rot's axis is K U, and success compares
+the box's z and y axes with the goal's.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax.numpy as jnp
+
+PAPER_TERMS = ("live", "ori", "rot", "pos", "success")
+PAPER_PENALTIES = ("joint_pos", "joint_vel", "action", "action_rate")
+AUTHORS_TERMS = ("live", "rho", "joint_pos", "joint_pos_success", "pos", "rot", "ori",
+                 "success", "penalty")
+DIAGNOSTICS = ("is_success", "ori_similarity", "distance", "reg_signal", "episode_step")
+
+# the authors' constants (their code, not the paper's Table III)
+AUTHORS_KERNEL_WIDTH = 0.05  # K(x) = sech(x / 0.05)
+AUTHORS_POS_SCALE = 0.2  # (1 - d_xy / 0.2)
+AUTHORS_CURRICULUM_FLOOR = 0.1  # s = 0.1 + 0.9 min(1, 1.1 mean_step / (episode_length / 2))
+AUTHORS_CURRICULUM_GAIN = 1.1
+
+
+def kernel(x, a, b):
+    """Logistic kernel K(x) = 1 / (exp(a x) + b + exp(-a x)) (paper, after Allshire et al.)."""
+    ax = jnp.clip(a * x, -50.0, 50.0)
+    return 1.0 / (jnp.exp(ax) + b + jnp.exp(-ax))
+
+
+def sech_kernel(x, width=AUTHORS_KERNEL_WIDTH):
+    """The authors' kernel sech(x / width), 1 at 0."""
+    return 1.0 / jnp.cosh(jnp.clip(x / width, -50.0, 50.0))
+
+
+def orientation_reward(R_obj, R_goal):
+    """r_Ori = sum of per-axis cosine similarities = trace(R_obj^T R_goal), in [-1, 3]."""
+    return jnp.sum(R_obj * R_goal, axis=(-2, -1))
+
+
+def rotation_reward(R_obj, R_prev, axis, columns=(1.0, 1.0, 1.0)):
+    """r_Rot = sum_i w_i (R_t[:, i] x R_{t-1}[:, i]) . U: ~ 2 x (angle turned about -U) with
+    all three columns; ``columns`` weights the box axes (the authors sum only those
+    perpendicular to U)."""
+    w = jnp.asarray(columns, R_obj.dtype)
+    per_axis = jnp.sum(jnp.cross(R_obj, R_prev, axis=-2) * axis[..., :, None], axis=-2)
+    return jnp.sum(per_axis * w, -1)
+
+
+def perpendicular_columns(U_box):
+    """1 for the box axes perpendicular to ``U_box`` [3] (U on the box's start axes), else 0."""
+    return (jnp.abs(U_box) < 0.5).astype(jnp.float32)
+
+
+def geodesic_angle(R_a, R_b):
+    """The angle [rad] of the rotation between two orientations [.., 3, 3]."""
+    cos = jnp.clip((orientation_reward(R_a, R_b) - 1.0) / 2.0, -1.0, 1.0)
+    return jnp.arccos(cos)
+
+
+def resting_offset(R_obj, size, normal):
+    """Half-extent of the box along ``normal``: its centre's height when lying on the tray."""
+    return 0.5 * jnp.sum(jnp.abs(normal @ R_obj) * size, -1)
+
+
+def success_measures(rc, R_goal, size, R_obj, p_obj, p_ee, R_ee):
+    """The success test against the goal orientation ``R_goal`` [3, 3]
+    (``Scene.goal_rotation``: the target in the target frame): a dict of scalars.
+
+    ``r_ori`` = trace(R_obj^T R_goal); ``cos_z``, ``cos_y``: cosines between the box's z and
+    y axes and the goal's; ``d_p``: the distance of the box centre
+    from where it would rest, centred, on the tray in its current orientation (tray top +
+    half-extent along the tray normal); ``alpha``: cos_z and cos_y above
+    ``rc.axis_cos_threshold`` and d_p below ``rc.dist_threshold``.
+    """
+    cos_z = jnp.dot(R_obj[:, 2], R_goal[:, 2])
+    cos_y = jnp.dot(R_obj[:, 1], R_goal[:, 1])
+    normal = R_ee[:, 2]
+    d_p = jnp.linalg.norm(p_obj - (p_ee + normal * resting_offset(R_obj, size, normal)))
+    th = rc.axis_cos_threshold
+    alpha = (cos_z > th) & (cos_y > th) & (d_p < rc.dist_threshold)
+    return {"r_ori": orientation_reward(R_obj, R_goal), "cos_z": cos_z, "cos_y": cos_y,
+            "d_p": d_p, "alpha": alpha}
+
+
+def paper_terms(rc, s, U, R_o, R_prev, p_o, p_ee, q, q0, qd, a, a_prev):
+    """Raw Table III terms from the success measures ``s`` and the target-frame axis U."""
+    alpha = s["alpha"].astype(jnp.float32)
+    dist_xy = jnp.linalg.norm((p_o - p_ee)[:2])
+    succ = alpha * kernel(3.0 - s["r_ori"], rc.kernel_a, rc.kernel_b) * kernel(
+        dist_xy, rc.kernel_a, rc.kernel_b)
+    return {
+        "live": jnp.ones(()),
+        "ori": s["r_ori"],
+        "rot": rotation_reward(R_o, R_prev, U),
+        "pos": -dist_xy,
+        "success": succ,
+        "joint_pos": -jnp.linalg.norm(q - q0),
+        "joint_vel": -jnp.linalg.norm(qd),
+        "action": -jnp.linalg.norm(a),
+        "action_rate": -jnp.linalg.norm(a - a_prev),
+        "reg_signal": succ * (2.0 + rc.kernel_b) ** 2,  # success kernel scaled to [0, 1]
+    }
+
+
+def paper_total(rc, terms, reg_scale):
+    total = 0.0
+    for name in PAPER_TERMS:
+        total = total + getattr(rc, name) * terms[name]
+    for name in PAPER_PENALTIES:
+        total = total + reg_scale * getattr(rc, name) * terms[name]
+    return total
+
+
+def curriculum(mean_step, episode_length):
+    """The authors' s = 0.1 + 0.9 min(1, 1.1 mean_step / (episode_length / 2)): rewards
+    other than the live one are scaled down while episodes are short (boxes dropped)."""
+    ramp = jnp.minimum(1.0, AUTHORS_CURRICULUM_GAIN * mean_step / (0.5 * episode_length))
+    return AUTHORS_CURRICULUM_FLOOR + (1.0 - AUTHORS_CURRICULUM_FLOOR) * ramp
+
+
+def authors_terms(s, U, U_box, R_target, R_o, R_prev, p_o, p_ee, q_meas, q0, qdd, qdd_prev,
+                  a, a_prev, rho, curr):
+    """The authors' reward terms, each already weighted (their constants); ``rho`` the
+    batch's mean success signal, ``curr`` the curriculum factor s. Sum = the reward.
+
+    theta_err is measured, as in their code, to the target's rotation fixed in the world
+    (``R_target``), not turned with the tray as the success test's goal is: the two agree
+    at q5 = pi/2 only (at q5 = 0 they are a quarter turn apart)."""
+    alpha = s["alpha"].astype(jnp.float32)
+    d_xy = jnp.linalg.norm((p_o - p_ee)[:2])
+    theta_err = geodesic_angle(R_o, R_target)
+    k_pos = sech_kernel(d_xy)
+    joint = 1.0 - jnp.sum(jnp.abs(q_meas - q0))
+    r_rot = rotation_reward(R_o, R_prev, U, perpendicular_columns(U_box))
+    penalty = (jnp.sum(jnp.abs(qdd)) + jnp.sum(jnp.abs(qdd - qdd_prev))
+               + 10.0 * jnp.sum(jnp.abs(a)) + 10.0 * jnp.sum(jnp.abs(a - a_prev)))
+    return {
+        "live": 2.0 * jnp.ones(()),
+        "rho": 10.0 * rho * jnp.ones(()),
+        "joint_pos": 5.0 * curr * joint,
+        "joint_pos_success": 20.0 * curr * alpha * joint,
+        "pos": curr * (1.0 - d_xy / AUTHORS_POS_SCALE),
+        "rot": 5.0 * curr * r_rot,
+        "ori": curr * (math.pi - theta_err),
+        "success": 100.0 * curr * alpha * k_pos * (math.pi - theta_err),
+        "penalty": -curr * rho * penalty,
+        # the per-env success signal whose batch mean is the next update's rho
+        "reg_signal": alpha * k_pos * jnp.maximum(s["cos_z"], 0.0) * jnp.maximum(s["cos_y"], 0.0),
+    }
+
+
+def authors_total(terms):
+    return sum(terms[name] for name in AUTHORS_TERMS)
