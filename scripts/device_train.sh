@@ -9,6 +9,7 @@
 # --from-shipped continues the train state committed in checkpoints/reorient/train_state.
 # Both continue the checkpoint's own config (not configs/gpu.yaml): the overrides given
 # need only name the fields that change, and a field outside train.RESUMABLE_FIELDS is refused.
+# CONFIG=path (environment) is a fresh run's config (default configs/authors.yaml).
 # RUN=name (environment) uses runs/name and $OUT/name_run.tgz instead of gpu: two chunks of
 # different settings in one call. While it trains, the run directory is also tarred into
 # $OUT/name_run.tgz every SNAPSHOT_S seconds (default 60; the last complete snapshot
@@ -49,9 +50,9 @@ snapshot() {  # complete archives only: write aside ($1), then rename over the l
 }
 ( while sleep "${SNAPSHOT_S:-60}"; do snapshot "$OUT/${run}_run.part"; done ) &
 saver=$!
-# a fresh run starts from configs/gpu.yaml; a resumed one from its checkpoint's own config
-# (overrides then name only what changes: train.RESUMABLE_FIELDS)
-config=(--config configs/gpu.yaml); [ ${#resume[@]} -gt 0 ] && config=()
+# a fresh run starts from $CONFIG (default configs/authors.yaml); a resumed one from its
+# checkpoint's own config (overrides then name only what changes: train.RESUMABLE_FIELDS)
+config=(--config "${CONFIG:-configs/authors.yaml}"); [ ${#resume[@]} -gt 0 ] && config=()
 timeout -k 60 -s INT "$secs" python3 -m dnpr train "${config[@]}" \
   --run-dir runs/$run "${resume[@]}" --no-progress "$@" 2>&1 | grep -v warp | tail -40 \
   > "$OUT/${run}_log.txt"
@@ -65,7 +66,7 @@ if not rows:  # stopped inside its first update (compile included): nothing to t
     raise SystemExit("no update finished in this chunk; metrics.csv has no rows")
 keys = ["update", "env_steps", "wall_time", "episode_success", "env/is_success", "env/rot", "episode_length", "env/ori_similarity",
         "env/distance", "env/dropped", "env/out_of_range", "reward", "approx_kl", "lr",
-        "explained_variance", "terminated_rate"]
+        "explained_variance", "terminated_rate", "signal/rho", "signal/mean_step"]
 keys += [k for k in rows[-1] if k.startswith("success/")]
 print(" ".join(f"{k.split('/')[-1]:>12}" for k in keys))
 for r in rows[:: max(1, len(rows) // 25)] + rows[-1:]:

@@ -151,6 +151,13 @@ def make_train(cfg: TrainConfig, env, mesh: Mesh | None = None) -> TrainFns:
     return _CACHE[key]
 
 
+def _signal_metrics(signals, names) -> dict:
+    """The reward's batch signals as scalar metrics: ``reg_scale``, or one per name."""
+    if jnp.ndim(signals) == 0:
+        return {"reg_scale": signals}
+    return {f"signal/{n}": signals[i] for i, n in enumerate(names)}
+
+
 def _build(cfg: TrainConfig, env, mesh: Mesh) -> TrainFns:
     ppo, B, T = cfg.ppo, cfg.num_envs, cfg.ppo.horizon
     n_samples, n_mb = B * T, ppo.num_minibatches
@@ -369,7 +376,7 @@ def _build(cfg: TrainConfig, env, mesh: Mesh) -> TrainFns:
             episode_length=mean_or_nan(jnp.sum(traj.episode_length.astype(jnp.float32))),
             episode_return=mean_or_nan(jnp.sum(traj.episode_return)),
             episodes=n_done,
-            reg_scale=ts.reg_scale,
+            **_signal_metrics(ts.reg_scale, getattr(env, "batch_signal_names", ())),
             value_mean=value_stats.mean,
             value_std=jnp.sqrt(value_stats.var),
         )

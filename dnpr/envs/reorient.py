@@ -160,6 +160,11 @@ class ReorientEnv:
             return rewards.authors_total(terms)
         return rewards.paper_total(self.cfg.reward, terms, signals)
 
+    @property
+    def batch_signal_names(self) -> tuple[str, ...]:
+        """Names of ``batch_signals``' entries (the trainer logs them as signal/NAME)."""
+        return ("rho", "mean_step") if self.cfg.reward.variant == "authors" else ()
+
     def batch_signals(self, metrics):
         """What the trainer passes to ``step`` as ``reg_scale`` from a batch of metrics:
         None for the paper variant (the trainer's mean success kernel), the batch means of

@@ -2,9 +2,10 @@
 
     python -m dnpr eval --checkpoint checkpoints/reorient --n 4096 --seed 12345
 
-Objects, targets and q5 are drawn from Table I (the policy's config ranges) with a seed that
-training never uses (training seeds PRNGKey(cfg.seed) for its own draws); success is the
-paper's condition at the last step with the box resting on the tray (planning/simulate.py).
+Objects, targets and q5 are drawn from the policy's config ranges (``--ranges table1`` or
+``authors`` for others) with a seed that training never uses (training seeds
+PRNGKey(cfg.seed) for its own draws); success is the success test at the last step with the
+box resting on the tray (planning/simulate.py).
 """
 
 from __future__ import annotations
@@ -51,11 +52,31 @@ def evaluate(policy, train_cfg, n: int, seed: int, batch: int = 1024, sampled: b
     return {"n": int(n), "seed": int(seed), "mode": "sampled" if sampled else "mean", **res}
 
 
+OBJECT_RANGES = ("size", "mass", "mass_distribution", "friction", "restitution")
+"""The object fields of RandomizationConfig that ``--ranges`` replaces."""
+
+
+def with_object_ranges(train_cfg, ranges: str):
+    """``train_cfg`` with its object ranges replaced by Table I's ('table1', the
+    RandomizationConfig defaults) or the authors' code's ('authors', configs/authors.yaml)."""
+    from dnpr.config import RandomizationConfig, load_config
+
+    if ranges == "table1":
+        src = RandomizationConfig()
+    elif ranges == "authors":
+        here = os.path.dirname(os.path.abspath(__file__))
+        src = load_config(os.path.join(here, "..", "..", "configs", "authors.yaml")).env.randomization
+    else:
+        raise ValueError(f"ranges: '{ranges}' is not 'table1' or 'authors'")
+    r = dataclasses.replace(train_cfg.env.randomization,
+                            **{f: getattr(src, f) for f in OBJECT_RANGES})
+    return dataclasses.replace(train_cfg, env=dataclasses.replace(train_cfg.env, randomization=r))
+
+
 Q5_BINS = 4
 """Per-target success is also split by the initial wrist-2 angle q5 into this many equal
-bins of the trained range: joints 2-4 turn the tray about the paper's Y (pitch) at every
-q5, while a turn about its X (roll) comes from wrist 3 alone, at a rate of at most
-|qd_6| sin(q5) (``scripts/tray_jacobian.py``), so roll success should rise with q5."""
+bins of the trained range: joints 2-4 turn the tray about world Y at every q5, which is
+the tray frame's Y (pitch) at q5 = pi/2 and its X (roll) at q5 = 0 (dnpr.targets)."""
 
 
 def summarize(target, success, terminated, ori_error, distance, q5, q5_range=(0.0, math.pi / 2)):
@@ -96,8 +117,12 @@ def main(argv=None):
                     help="skip the sampled-action evaluation (one compile instead of two)")
     ap.add_argument("--matmul-precision", choices=MATMUL_PRECISIONS, default=None,
                     help="the physics' env.matmul_precision (default: the checkpoint "
-                         "config's); 'default' on a GPU = TensorFloat-32 products, as every "
-                         "GPU evaluation up to session 28")
+                         "config's); 'default' on a GPU = TensorFloat-32 products, as the "
+                         "GPU evaluations before full float32 was asked for")
+    ap.add_argument("--ranges", choices=("policy", "table1", "authors"), default="policy",
+                    help="where the objects are drawn from: the policy's training ranges "
+                         "(default), the paper's Table I, or the authors' code's "
+                         "(configs/authors.yaml)")
     args = ap.parse_args(argv)
     for flag in ("n", "batch"):
         if getattr(args, flag) < 1:
@@ -114,13 +139,15 @@ def main(argv=None):
     if args.matmul_precision:
         cfg = dataclasses.replace(cfg, env=dataclasses.replace(
             cfg.env, matmul_precision=args.matmul_precision))
+    if args.ranges != "policy":
+        cfg = with_object_ranges(cfg, args.ranges)
     t0 = time.perf_counter()
     mean = evaluate(policy, cfg, args.n, args.seed, min(args.batch, args.n))
     smp = None if args.mean_only else evaluate(policy, cfg, args.n, args.seed,
                                                min(args.batch, args.n), sampled=True)
     col = lambda x: f"{'-':>17}" if x is None else f"{x:>17.3f}"  # sampled: not run -> "-"
     smp_rate = {} if smp is None else {n: v["success"] for n, v in smp["per_target"].items()}
-    print(f"deployment-mode evaluation: {args.n} objects from Table I, seed {args.seed}, "
+    print(f"deployment-mode evaluation: {args.n} objects ({args.ranges} ranges), seed {args.seed}, "
           f"{jax.devices()[0].device_kind}, physics matmul precision "
           f"{cfg.env.matmul_precision}, {time.perf_counter() - t0:.1f} s")
     print(f"{'target':>10} {'n':>6} {'success(mean)':>14} {'success(sampled)':>17} {'drops':>7}")
@@ -144,7 +171,8 @@ def main(argv=None):
         # fingerprint against the arrays beside the shipped copy of this file
         about = {"checkpoint": args.checkpoint or "shipped", "fingerprint": fingerprint(policy),
                  "device": jax.devices()[0].device_kind,
-                 "physics_matmul_precision": cfg.env.matmul_precision}
+                 "physics_matmul_precision": cfg.env.matmul_precision,
+                 "object_ranges": args.ranges}
         out = {"policy": about, "mean": mean, **({"sampled": smp} if smp is not None else {})}
         ship.write_eval(args.json, out)  # strict JSON: a rate of no runs is null, not NaN
     return res
