@@ -212,6 +212,9 @@ class Plan:
                                     self.object.mass, hz, override_limits, "plan")
 
     def save(self, path: str) -> str:
+        """Write the plan as .npz (the suffix added if missing, as numpy does); returns the
+        path written."""
+        path = npz_path(path)
         o = self.object
         np.savez(path, qdd=self.qdd, q=self.q, qd=self.qd, size=np.array(o.size),
                  mass=o.mass, friction=o.friction, restitution=o.restitution,
@@ -222,6 +225,11 @@ class Plan:
     def load(cls, path: str) -> "Plan":
         if not os.path.exists(path):
             raise FileNotFoundError(f"no plan file at {path}")
+        if os.path.isdir(path):
+            raise ValueError(f"{path} is a directory, not a dnpr plan")
+        if not zipfile.is_zipfile(path):  # (numpy would offer to unpickle it)
+            raise ValueError(f"{path} is not a dnpr plan: not an .npz archive (a plan is "
+                             "written by `dnpr plan --out` or Plan.save)")
         try:
             with np.load(path, allow_pickle=False) as z:
                 f = {k: z[k] for k in z.files}
@@ -254,12 +262,26 @@ class Plan:
         return next((k for k in ("qdd", "q", "qd")
                      if not np.all(np.isfinite(getattr(self, k)))), None)
 
+    def __repr__(self) -> str:
+        o = self.object
+        return (f"Plan({self.target}, {self.duration:.2f} s = {self.qdd.shape[0]} x "
+                f"{self.dt * 1000:g} ms, box {' x '.join(f'{x:g}' for x in o.size)} m "
+                f"{o.mass:g} kg mu {o.friction:g} e {o.restitution:g}, q5 {self.q5:.2f} rad, "
+                f"peak joint speed {np.abs(self.qd).max():.2f} rad/s; arrays .qdd "
+                f"{list(self.qdd.shape)}, .q .qd {list(self.q.shape)})")
+
     def summary(self) -> str:
         peak_qd = np.abs(self.qd).max(0)
         return (f"plan for {self.target}: {self.qdd.shape[0]} steps x {self.dt * 1000:.0f} ms = "
                 f"{self.duration:.2f} s; object size {self.object.size} m, mass {self.object.mass} kg, "
                 f"mu {self.object.friction}, e {self.object.restitution}; peak |qd| per joint "
                 f"[{', '.join(f'{v:.2f}' for v in peak_qd)}] rad/s")
+
+
+def npz_path(path) -> str:
+    """The file ``np.savez`` writes for ``path``: ``.npz`` appended unless it ends so."""
+    path = os.fspath(path)
+    return path if path.endswith(".npz") else path + ".npz"
 
 
 def plan(object, target, policy=None, q5: float = 0.0, allow_extrapolation: bool = False,

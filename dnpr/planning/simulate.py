@@ -10,6 +10,7 @@ import functools
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 from dnpr.envs.physics import ObjectParams, physics_precision
@@ -28,6 +29,10 @@ class Outcome:
       similarity minus d_p / d_p_threshold (used for sensitivity gradients).
     box_pos [T+1, 3], box_rot [T+1, 3, 3], tray_pos [T+1, 3], tray_rot [T+1, 3, 3],
     q [T+1, 6] (simulated joints) at 20 Hz; terminated: [] bool, the box fell away.
+    target: [] int, the index of the target in ``dnpr.TARGETS``; dt: the knots' step [s].
+
+    ``repr`` (what ``print`` and a notebook show) is one line: target, success, final error,
+    d_p, dropped, duration, peak joint speed; the arrays are its attributes.
     """
 
     success: jax.Array
@@ -40,6 +45,38 @@ class Outcome:
     tray_rot: jax.Array
     q: jax.Array
     terminated: jax.Array
+    target: jax.Array
+    dt: float = struct.field(pytree_node=False)
+
+    def __repr__(self) -> str:
+        if any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(self)):
+            return f"Outcome(traced, success {self.success})"
+        return f"Outcome({self.summary()}; arrays {ARRAYS})"
+
+    def summary(self) -> str:
+        """One line: what the execution came to (a batched Outcome: counts and medians)."""
+        from dnpr.targets import TARGET_LIST
+
+        success, dropped = np.asarray(self.success), np.asarray(self.terminated)
+        err = np.degrees(np.asarray(self.ori_error, float))
+        dist = np.asarray(self.distance, float)
+        q = np.asarray(self.q, float)
+        steps = q.shape[-2] - 1
+        duration = f"{steps * self.dt:.2f} s"
+        if success.ndim:
+            return (f"{success.size} runs {list(success.shape)}: {int(success.sum())} succeeded, "
+                    f"{int(dropped.sum())} dropped, median final orientation error "
+                    f"{np.nanmedian(err):.1f} deg, median d_p {np.nanmedian(dist):.3f} m, "
+                    f"{duration} each; one run: jax.tree.map(lambda x: x[i], outcome)")
+        speed = np.abs(np.diff(q, axis=0)).max() / self.dt if steps else 0.0
+        return (f"{TARGET_LIST[int(self.target)].name}: "
+                f"{'success' if success else 'failure'}, final orientation error "
+                f"{float(err):.1f} deg, d_p {float(dist):.3f} m, "
+                f"{'dropped' if dropped else 'not dropped'}, {duration}, peak joint speed "
+                f"{speed:.2f} rad/s (mean over a {self.dt * 1000:g} ms step)")
+
+
+ARRAYS = ".box_pos .box_rot .tray_pos .tray_rot .q (at the knots), .success .ori_error .distance"
 
 
 def simulate_params(env: ReorientEnv, true: ObjectParams, qdd, q, qd) -> Outcome:
@@ -89,6 +126,8 @@ def _simulate_params(env: ReorientEnv, true: ObjectParams, qdd, q, qd) -> Outcom
         tray_rot=tray_rot,
         q=q_sim,
         terminated=terminated,
+        target=true.target,
+        dt=env.cfg.ctrl_dt,
     )
 
 
