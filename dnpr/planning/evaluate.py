@@ -19,7 +19,7 @@ import chex
 import jax
 import numpy as np
 
-from dnpr import ship, targets
+from dnpr import console, ship, targets
 from dnpr.agents.policy import PolicyLoadError
 from dnpr.agents.policy import load_policy as read_policy
 from dnpr.config import MATMUL_PRECISIONS
@@ -29,8 +29,11 @@ from dnpr.planning.objects import q5_bin
 from dnpr.planning.simulate import plan_and_simulate
 
 
-def evaluate(policy, train_cfg, n: int, seed: int, batch: int = 1024, sampled: bool = False):
-    """Success per target (over n objects) for mean-action (or sampled) plans -> dict."""
+def evaluate(policy, train_cfg, n: int, seed: int, batch: int = 1024, sampled: bool = False,
+             progress: bool = False):
+    """Success per target (over n objects) for mean-action (or sampled) plans -> dict.
+
+    ``progress``: a progress bar over the batches on stderr (the first one compiles)."""
     _, env = resolve_policy((policy, train_cfg))
 
     @jax.jit
@@ -43,10 +46,14 @@ def evaluate(policy, train_cfg, n: int, seed: int, batch: int = 1024, sampled: b
 
     cols = [[] for _ in range(6)]
     key = jax.random.PRNGKey(seed)
-    for _ in range(-(-n // batch)):
-        key, k = jax.random.split(key)
-        for c, v in zip(cols, jax.device_get(run(k))):
-            c.append(np.asarray(v))
+    what = "sampled" if sampled else "mean-action"
+    with console.bar(-(-n // batch), f"{what} plans (the first batch compiles)", "batch",
+                     progress) as bar:
+        for _ in range(-(-n // batch)):
+            key, k = jax.random.split(key)
+            for c, v in zip(cols, jax.device_get(run(k))):
+                c.append(np.asarray(v))
+            bar.update(1)
     res = summarize(*(np.concatenate(c)[:n] for c in cols), q5_range=env.cfg.randomization.q5)
     return {"n": int(n), "seed": int(seed), "mode": "sampled" if sampled else "mean", **res}
 
@@ -86,25 +93,32 @@ def summarize(target, success, terminated, ori_error, distance, q5, q5_range=(0.
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="dnpr eval", description="Deployment-mode evaluation.")
-    ap.add_argument("--checkpoint", default=None, help="policy export dir (default: shipped)")
-    ap.add_argument("--n", type=int, default=4096)
-    ap.add_argument("--seed", type=int, default=12345)
-    ap.add_argument("--batch", type=int, default=1024)
-    ap.add_argument("--json", default=None, help="write the results here")
+    ap = console.parser("dnpr eval", "Deployment-mode evaluation: plan for objects, targets "
+                        "and initial wrist angles drawn from Table I (the policy's config "
+                        "ranges) and execute each plan open loop in MJX; prints the success "
+                        "per target and per q5 bin.", console.EXIT_CODES_HELP)
+    ap.add_argument("--checkpoint", default=None,
+                    help="policy export directory (default: the shipped checkpoints/reorient)")
+    ap.add_argument("--n", type=int, default=4096, help="number of objects drawn")
+    ap.add_argument("--seed", type=int, default=12345,
+                    help="seed of the draw (training never uses it)")
+    ap.add_argument("--batch", type=int, default=1024,
+                    help="objects planned and simulated per device call")
+    ap.add_argument("--json", default=None, help="write the results here (default: not written)")
     ap.add_argument("--mean-only", action="store_true",
                     help="skip the sampled-action evaluation (one compile instead of two)")
     ap.add_argument("--matmul-precision", choices=MATMUL_PRECISIONS, default=None,
                     help="the physics' env.matmul_precision (default: the checkpoint "
-                         "config's); 'default' on a GPU = TensorFloat-32 products, as every "
-                         "GPU evaluation up to session 28")
+                         "config's); 'default' on a GPU = TensorFloat-32 products")
+    console.add_quiet(ap)
     args = ap.parse_args(argv)
+    console.set_quiet(args.quiet)
     for flag in ("n", "batch"):
         if getattr(args, flag) < 1:
             ap.error(f"--{flag} must be at least 1, got {getattr(args, flag)}")
-    if args.json and not os.path.isdir(os.path.dirname(os.path.abspath(args.json))):
-        # found now, not after the whole evaluation has run
-        ap.error(f"--json {args.json}: its directory does not exist")
+    why = args.json is not None and console.output_problem(args.json)
+    if why:  # found now, not after the whole evaluation has run
+        ap.error(f"--json {args.json}: {why}")
     try:
         # the arrays alone: an evaluation beside them, even a corrupt one, is what this
         # command replaces, so it is not read
@@ -115,9 +129,10 @@ def main(argv=None):
         cfg = dataclasses.replace(cfg, env=dataclasses.replace(
             cfg.env, matmul_precision=args.matmul_precision))
     t0 = time.perf_counter()
-    mean = evaluate(policy, cfg, args.n, args.seed, min(args.batch, args.n))
-    smp = None if args.mean_only else evaluate(policy, cfg, args.n, args.seed,
-                                               min(args.batch, args.n), sampled=True)
+    batch = min(args.batch, args.n)
+    mean = evaluate(policy, cfg, args.n, args.seed, batch, progress=True)
+    smp = None if args.mean_only else evaluate(policy, cfg, args.n, args.seed, batch,
+                                               sampled=True, progress=True)
     col = lambda x: f"{'-':>17}" if x is None else f"{x:>17.3f}"  # sampled: not run -> "-"
     smp_rate = {} if smp is None else {n: v["success"] for n, v in smp["per_target"].items()}
     print(f"deployment-mode evaluation: {args.n} objects from Table I, seed {args.seed}, "

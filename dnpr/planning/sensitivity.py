@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from dnpr import targets
+from dnpr import console, targets
 from dnpr.envs.physics import ObjectParams
 from dnpr.planning.objects import ObjectModel, check_inputs
 from dnpr.planning.planner import compiled_planner, plan_params
@@ -127,7 +127,7 @@ def central_difference(f_batch, theta, eps):
 
 def sensitivity(object, target, policy=None, q5: float = 0.0, method: str = "smoothed",
                 scale=(0.02, 0.05), samples: int = 16, seed: int = 0, steps: int | None = None,
-                allow_extrapolation: bool = False):
+                allow_extrapolation: bool = False, progress: bool = False):
     """d(outcome score)/d(mass, friction), through replanning and through physics.
 
     Returns ``{"score": s, "replanning": {"mass": .., "friction": ..}, "physics": {...},
@@ -137,7 +137,9 @@ def sensitivity(object, target, policy=None, q5: float = 0.0, method: str = "smo
     pairs, NaN for one pair: a component within about two of them of zero is not resolved,
     so raise ``samples``) or "ad" (raw forward-mode AD; ``stderr`` None). An
     object outside the trained ranges is refused unless ``allow_extrapolation``, as in
-    ``dnpr.plan``.
+    ``dnpr.plan``. ``progress``: say on stderr what runs while it compiles and runs (a
+    bar over the four calls of "ad"; "smoothed" is one call, by design: the simulation's
+    scan runs once for all its executions).
     """
     from dnpr.planning.api import horizon, resolve_policy
 
@@ -158,16 +160,25 @@ def sensitivity(object, target, policy=None, q5: float = 0.0, method: str = "smo
     as_dict = lambda g: dict(zip(PARAM_NAMES, np.asarray(g, float).tolist()))
     if method == "ad":
         fns = _compiled(env, T)
-        qdd, q, qd = compiled_planner(env, T, False)(policy, params)
-        score = float(fns["physics"](params, qdd, q, qd, theta))
-        g_rep = fns["replanning_ad"](policy, params, params, theta)
-        g_phy = fns["physics_ad"](params, qdd, q, qd, theta)
+        with console.bar(4, "sensitivity, forward-mode AD (each call compiles once)", "call",
+                         progress) as bar:
+            qdd, q, qd = compiled_planner(env, T, False)(policy, params)
+            bar.update(1)
+            score = float(fns["physics"](params, qdd, q, qd, theta))
+            bar.update(1)
+            g_rep = jax.block_until_ready(fns["replanning_ad"](policy, params, params, theta))
+            bar.update(1)
+            g_phy = jax.block_until_ready(fns["physics_ad"](params, qdd, q, qd, theta))
+            bar.update(1)
         stderr = None
     else:  # the keys and draws of smoothed_gradient, all executions in one call
         k1, k2 = jax.random.split(jax.random.PRNGKey(seed))
         sc = jnp.broadcast_to(jnp.asarray(sc, jnp.float32), (2,))
         u_rep, u_phy = (perturbations(k, samples, sc) for k in (k1, k2))
-        v = _smoothed_scores(env, T)(policy, params, theta, u_rep, u_phy)
+        t0 = console.stage(f"sensitivity, smoothed: {1 + 2 * samples} plans, {1 + 4 * samples} "
+                           "simulations in one call (compiling it, first call only)", progress)
+        v = jax.block_until_ready(_smoothed_scores(env, T)(policy, params, theta, u_rep, u_phy))
+        console.done("sensitivity", t0, progress)
         score = float(v[0])
         rep_plus, rep_minus, phy_plus, phy_minus = v[1:].reshape(4, samples)
         g_rep = antithetic_gradient(rep_plus, rep_minus, u_rep, sc)

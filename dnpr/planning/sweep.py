@@ -7,7 +7,9 @@ runs open loop on the *true* one:
 - placement: the box really sits this far [m] off the tray centre (along the tray's x);
 - com: the true centre of mass is this far [m] from the centroid (along the box's x).
 
-All plans and simulations of a sweep run as one batch (vmap): on a GPU thousands at once.
+The plans and simulations of one kind of error run as one batch (vmap; on a GPU thousands
+at once), padded to the largest kind's batch so that all kinds share one compile; a progress
+bar can count the kinds.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from dnpr import targets
+from dnpr import console, targets
 from dnpr.planning.objects import TRAY_HALF, ObjectModel, check_inputs
 from dnpr.planning.simulate import compiled_plan_and_simulate
 
@@ -100,12 +102,14 @@ def _cases(truth, kind, errors):
 
 
 def sweep(objects, target_names, policy=None, errors: dict | None = None, q5: float = 0.0,
-          allow_extrapolation: bool = False):
+          allow_extrapolation: bool = False, progress: bool = False):
     """Success rate per error value per kind, over ``objects`` x ``target_names``.
 
     Ground truths outside the trained ranges are refused unless ``allow_extrapolation``
     (then warned about), as in ``dnpr.plan``; the modelled values a sweep derives from them
     may leave those ranges, which is what it measures.
+
+    ``progress``: a progress bar over the kinds on stderr (the first one compiles).
 
     Returns {kind: {"errors": [E], "success": [E] (mean over objects and targets)}}.
     """
@@ -120,24 +124,24 @@ def sweep(objects, target_names, policy=None, errors: dict | None = None, q5: fl
     policy, env = resolve_policy(policy)
     check_inputs(objects, q5, env.cfg.randomization, allow_extrapolation)
     errors = _check_errors(default_errors(objects) if errors is None else errors, objects)
-    models, trues, index = [], [], []
-    for kind, errs in errors.items():
-        for obj in objects:
-            for name in target_names:
-                truth = obj.to_params(targets.target_index(name), q5)
-                m, t = _cases(truth, kind, errs)
-                models.append(m)
-                trues.append(t)
-                index.append(kind)
     cat = lambda xs: jax.tree.map(lambda *a: jnp.concatenate(a), *xs)
-    model, true = cat(models), cat(trues)
-
-    outcome = compiled_plan_and_simulate(env)(policy, model, true)
-    success = np.asarray(jax.device_get(outcome.success), float)
-    out, start = {}, 0
+    batches = {}
     for kind, errs in errors.items():
-        n = len(errs) * len(objects) * len(target_names)
-        out[kind] = {"errors": np.asarray(errs),
-                     "success": success[start:start + n].reshape(-1, len(errs)).mean(0)}
-        start += n
+        cases = [_cases(obj.to_params(targets.target_index(name), q5), kind, errs)
+                 for obj in objects for name in target_names]
+        batches[kind] = (cat([m for m, _ in cases]), cat([t for _, t in cases]))
+    size = max(len(errs) for errs in errors.values()) * len(objects) * len(target_names)
+    pad = lambda tree: jax.tree.map(lambda a: jnp.concatenate(
+        [a, jnp.repeat(a[-1:], size - a.shape[0], 0)]), tree)  # one shape, one compile
+    run = compiled_plan_and_simulate(env)
+    out = {}
+    with console.bar(len(batches), "sweep (the first kind compiles)", "kind", progress) as bar:
+        for kind, (model, true) in batches.items():
+            n = len(errors[kind]) * len(objects) * len(target_names)
+            success = np.asarray(jax.device_get(run(policy, pad(model), pad(true)).success),
+                                 float)[:n]
+            out[kind] = {"errors": np.asarray(errors[kind]),
+                         "success": success.reshape(-1, len(errors[kind])).mean(0)}
+            bar.set_postfix(kind=kind)
+            bar.update(1)
     return out

@@ -1,0 +1,121 @@
+"""What every ``dnpr`` command shares: exit codes, one-line refusals, output paths checked
+before any work, help text with defaults, and progress on stderr (``--quiet`` silences it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import textwrap
+import time
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_CODES = (
+    (EXIT_OK, "success (plan --simulate, replay: the simulated plan succeeded; eval: the "
+              "evaluation ran, its success rates are the result)"),
+    (EXIT_FAILED, "the plan failed: in simulation (plan --simulate, replay; the requested "
+                  "files are still written) or over a UR5e limit (plan --csv)"),
+    (EXIT_BAD_INPUT, "bad input, refused before any work: a bad number or name, a missing "
+                     "file, a file that is not what it should be, an output path that "
+                     "cannot be written"),
+)
+"""The exit statuses of ``dnpr plan``, ``replay`` and ``eval`` (their --help and the README)."""
+
+EXIT_CODES_HELP = "exit status:\n" + "\n".join(
+    textwrap.fill(text, 88, initial_indent=f"  {c}  ", subsequent_indent="     ")
+    for c, text in EXIT_CODES)
+
+_quiet = False
+
+
+def refuse(prog: str, message: str, code: int = EXIT_BAD_INPUT):
+    """Exit with ``prog: message`` as one line on stderr and status ``code``. The SystemExit
+    also carries the line (``str(e)``), for callers that catch it."""
+    line = f"{prog}: {message}"
+    print(line, file=sys.stderr, flush=True)
+    e = SystemExit(line)
+    e.code = code
+    raise e
+
+
+def output_problem(path: str) -> str | None:
+    """Why ``path`` cannot be written as a file (checked before the work that makes it), or
+    None. Nothing is created."""
+    path = os.fspath(path)
+    if not path:
+        return "an empty path"
+    if os.path.isdir(path):
+        return "is a directory"
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        return f"no directory {folder} to write {os.path.basename(path)} into"
+    if not os.access(folder, os.W_OK | os.X_OK):
+        return f"directory {folder} is not writable"
+    if os.path.exists(path) and not os.access(path, os.W_OK):
+        return "exists and is not writable"
+    return None
+
+
+def check_outputs(prog: str, paths: dict) -> None:
+    """Refuse (status 2) the first of ``{flag: path}`` (None: not asked for) that cannot be
+    written, naming the flag and the path."""
+    for flag, path in paths.items():
+        why = path is not None and output_problem(path)
+        if why:
+            refuse(prog, f"{flag} {path}: {why}")
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Descriptions and epilogs as written; each option's help ends with its default
+    (unless it has none, or its help already names one)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        default = action.default
+        if (default is None or default is False or default is argparse.SUPPRESS
+                or "default" in text
+                or action.option_strings == [] and action.nargs in ("*", "?")):
+            return text
+        if isinstance(default, (list, tuple)):
+            default = " ".join(str(x) for x in default)
+        return f"{text} (default: {default})"
+
+
+def parser(prog: str, description: str, epilog: str | None = None) -> argparse.ArgumentParser:
+    """An ArgumentParser with ``HelpFormatter``; ``description`` (a docstring will do) is
+    refilled, ``epilog`` shown as written."""
+    return argparse.ArgumentParser(prog=prog, description=textwrap.fill(" ".join(
+        description.split()), 88), epilog=epilog, formatter_class=HelpFormatter)
+
+
+def add_quiet(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("--quiet", "-q", action="store_true",
+                    help="no stage lines or progress bars on stderr (results still print)")
+
+
+def set_quiet(quiet: bool) -> None:
+    global _quiet
+    _quiet = bool(quiet)
+
+
+def stage(line: str, enabled: bool = True) -> float:
+    """Print one stage line to stderr (unless quiet or not ``enabled``) before a long step;
+    returns the time, for ``done``."""
+    if enabled and not _quiet:
+        print(f"{line} ...", file=sys.stderr, flush=True)
+    return time.perf_counter()
+
+
+def done(what: str, t0: float, enabled: bool = True) -> None:
+    """``what in S s`` on stderr (unless quiet or not ``enabled``), after ``stage``'s step."""
+    if enabled and not _quiet:
+        print(f"{what} in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
+
+
+def bar(total: int, desc: str, unit: str, enabled: bool = True):
+    """A tqdm progress bar on stderr, off when quiet or not ``enabled``."""
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=desc, unit=unit, disable=_quiet or not enabled,
+                dynamic_ncols=True, file=sys.stderr)
