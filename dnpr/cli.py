@@ -1,27 +1,81 @@
-"""Command line: ``python -m dnpr plan|replay|eval|train|plot-curves|ship|demo ...``."""
+"""Command line: ``dnpr COMMAND [options]`` (or ``python -m dnpr``); ``dnpr --help`` lists
+the commands, ``dnpr COMMAND --help`` their options. Exit statuses: ``dnpr.console``."""
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
 import sys
 import time
 import warnings
 
+from dnpr import console
+from dnpr.console import EXIT_BAD_INPUT, EXIT_CODES_HELP, EXIT_FAILED, EXIT_OK, refuse
+from dnpr.targets import TARGETS
+
+TARGET_HELP = "target rotation: " + ", ".join(TARGETS)
+POLICY_HELP = "policy export directory (default: the shipped checkpoints/reorient)"
+VIEWER_EXTRA = "pip install 'dnpr[viewer]'"
+
 
 def _refused(command: str, error: Exception):
-    """Exit with the API's error, its advice in the CLI's words."""
-    sys.exit(f"dnpr {command}: "
-             + str(error).replace("allow_extrapolation=True", "--allow-extrapolation"))
+    """Exit (status 2) with the API's error, its advice in the CLI's words."""
+    refuse(f"dnpr {command}", str(error).replace("allow_extrapolation=True",
+                                                 "--allow-extrapolation"))
+
+
+def _need_meshcat(command: str, flag: str) -> None:
+    """A replay needs meshcat, an optional extra: refuse before any work without it."""
+    if importlib.util.find_spec("meshcat") is None:
+        refuse(f"dnpr {command}", f"{flag} writes a meshcat replay, and meshcat is not "
+                                  f"installed: {VIEWER_EXTRA}")
+
+
+def _warnings_as_lines() -> None:
+    """The planner's warnings (extrapolation, a target the policy has not solved), one line."""
+    warnings.formatwarning = lambda msg, cat, *_, **__: f"warning ({cat.__name__}): {msg}\n"
+
+
+def _simulate(plan):
+    """``dnpr.simulate(plan)`` announced on stderr; prints the outcome; returns it."""
+    import dnpr
+
+    t0 = console.stage("simulating the plan open loop in MJX (compiling the simulation, "
+                       "first call only)")
+    outcome = dnpr.simulate(plan)
+    console.done("simulated", t0)
+    print(f"simulated open loop: {outcome.summary()}")
+    return outcome
+
+
+def _failed(command: str, outcome) -> int:
+    """The exit status for a simulated plan: 0 if it succeeded, else 1 (said on stderr)."""
+    if bool(outcome.success):
+        return EXIT_OK
+    print(f"dnpr {command}: the plan failed in simulation (exit status {EXIT_FAILED})",
+          file=sys.stderr)
+    return EXIT_FAILED
+
+
+def _replay_html(source, path: str, fps: int = 60) -> None:
+    from dnpr import viewer
+
+    t0 = console.stage("writing the replay (meshcat)")
+    print(f"replay: {viewer.save_html(source, path, fps=fps)}")
+    console.done("replay written", t0)
 
 
 def demo(argv):
     """Roll out the env with random actions and print a summary (the env smoke job)."""
-    ap = argparse.ArgumentParser(prog="dnpr demo", description=demo.__doc__)
-    ap.add_argument("--envs", type=int, default=4)
-    ap.add_argument("--steps", type=int, default=20)
-    ap.add_argument("--seed", type=int, default=0)
+    ap = console.parser("dnpr demo", demo.__doc__)
+    ap.add_argument("--envs", type=int, default=4, help="number of parallel envs")
+    ap.add_argument("--steps", type=int, default=20, help="50 ms control steps to roll out")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the objects and actions")
     args = ap.parse_args(argv)
+    for flag in ("envs", "steps"):
+        if getattr(args, flag) < 1:
+            ap.error(f"--{flag} must be at least 1, got {getattr(args, flag)}")
 
     import jax
     import numpy as np
@@ -31,6 +85,7 @@ def demo(argv):
 
     env = make()
     t0 = time.perf_counter()
+    console.stage("compiling the env's reset and step (first call only)")
     state = jax.jit(env.reset_batch, static_argnums=1)(jax.random.PRNGKey(args.seed), args.envs)
     step = jax.jit(env.step_batch)
     key = jax.random.PRNGKey(args.seed + 1)
@@ -54,119 +109,174 @@ def demo(argv):
 
 
 def plan(argv):
-    """Plan one box with the shipped (or a given) policy; optionally simulate and export."""
-    ap = argparse.ArgumentParser(prog="dnpr plan", description=plan.__doc__)
+    """Plan one box with the shipped (or a given) policy; optionally save it, export the
+    servoJ trajectory, simulate it open loop and write a replay."""
+    from dnpr.planning.api import npz_path
+
+    ap = console.parser("dnpr plan", plan.__doc__, EXIT_CODES_HELP)
     ap.add_argument("--size", type=float, nargs=3, required=True, metavar=("W", "L", "H"),
                     help="box size [m]")
-    ap.add_argument("--mass", type=float, required=True, help="[kg]")
-    ap.add_argument("--friction", type=float, nargs="+", required=True, metavar="MU",
-                    help="mu, or mu_s mu_k (equal)")
-    ap.add_argument("--restitution", type=float, default=0.0)
-    ap.add_argument("--target", required=True, help="pitch-90 pitch-180 roll-90 roll-180 yaw-90 yaw+90")
+    ap.add_argument("--mass", type=float, required=True, help="box mass [kg]")
+    ap.add_argument("--friction", type=float, required=True, metavar="MU",
+                    help="box-tray friction coefficient (MuJoCo has one: mu_s = mu_k)")
+    ap.add_argument("--restitution", type=float, default=0.0,
+                    help="box-tray coefficient of restitution, 0 to 1")
+    ap.add_argument("--target", required=True, help=TARGET_HELP)
     ap.add_argument("--q5", type=float, default=0.0, help="initial wrist-2 angle [rad]")
-    ap.add_argument("--policy", default=None, help="policy export dir (default: shipped)")
-    ap.add_argument("--out", default=None, help="save the plan (.npz)")
-    ap.add_argument("--csv", default=None, help="servoJ trajectory at 500 Hz (.csv)")
-    ap.add_argument("--override-limits", action="store_true", help="export even over UR5e limits")
+    ap.add_argument("--policy", default=None, help=POLICY_HELP)
+    ap.add_argument("--out", default=None, help="save the plan (.npz; default: not saved)")
+    ap.add_argument("--csv", default=None,
+                    help="write the servoJ trajectory at 500 Hz (.csv; default: not written)")
+    ap.add_argument("--override-limits", action="store_true",
+                    help="write --csv even where the plan exceeds a UR5e limit")
     ap.add_argument("--simulate", action="store_true", help="execute the plan open loop in MJX")
-    ap.add_argument("--allow-extrapolation", action="store_true")
-    ap.add_argument("--html", default=None, help="simulate and save a replay (one HTML file)")
+    ap.add_argument("--html", default=None,
+                    help="simulate and write the replay, one HTML file (default: none)")
+    ap.add_argument("--allow-extrapolation", action="store_true",
+                    help="plan for an object or q5 outside the trained ranges (warns)")
+    console.add_quiet(ap)
     args = ap.parse_args(argv)
-    if len(args.friction) > 2:
-        ap.error(f"--friction takes mu or mu_s mu_k, got {len(args.friction)} values")
-
-    import numpy as np
+    console.set_quiet(args.quiet)
+    out = npz_path(args.out) if args.out else None
+    console.check_outputs("dnpr plan", {"--out": out, "--csv": args.csv, "--html": args.html})
+    if args.html:
+        _need_meshcat("plan", "--html")
 
     import dnpr
     from dnpr.agents.policy import PolicyLoadError
 
-    # the planner's warnings (extrapolation, a target the policy has not solved) as one line
-    warnings.formatwarning = lambda msg, cat, *_, **__: f"warning ({cat.__name__}): {msg}\n"
-    fr = args.friction[0] if len(args.friction) == 1 else tuple(args.friction[:2])
+    _warnings_as_lines()
     try:
-        obj = dnpr.ObjectModel(tuple(args.size), args.mass, fr, args.restitution)
-        t0 = time.perf_counter()
+        obj = dnpr.ObjectModel(tuple(args.size), args.mass, args.friction, args.restitution)
+        t0 = console.stage("planning (compiling the planner, first call only)")
         p = dnpr.plan(obj, args.target, policy=args.policy, q5=args.q5,
                       allow_extrapolation=args.allow_extrapolation)
     except (ValueError, FileNotFoundError, PolicyLoadError) as e:
         _refused("plan", e)
     print(f"{p.summary()}\n(planned in {time.perf_counter() - t0:.2f} s, compile included)")
-    if args.out:
-        print(f"saved {p.save(args.out)}")
+    if out:
+        print(f"saved {p.save(out)}")
     if args.csv:
         try:
             print(f"servoJ trajectory: {p.to_servoj_csv(args.csv, 500, args.override_limits)}")
         except dnpr.LimitError as e:
-            sys.exit(f"dnpr plan: {e}")
-    if args.simulate or args.html:
-        o = dnpr.simulate(p)
-        print(f"simulated open loop: success={bool(o.success)}, final orientation error "
-              f"{np.degrees(float(o.ori_error)):.1f} deg, d_p {float(o.distance):.3f} m, "
-              f"dropped={bool(o.terminated)}")
-        if args.html:
-            from dnpr import viewer
+            refuse("dnpr plan", str(e), EXIT_FAILED)
+    if not (args.simulate or args.html):
+        return EXIT_OK
+    o = _simulate(p)
+    if args.html:
+        _replay_html((p, o), args.html)
+    return _failed("plan", o)
 
-            print(f"replay: {viewer.save_html((p, o), args.html)}")
+
+def replay(argv):
+    """Replay a saved plan in meshcat: simulate it open loop in MJX (default) and write one
+    self-contained HTML file that opens in a browser with no server."""
+    ap = console.parser("dnpr replay", replay.__doc__, EXIT_CODES_HELP)
+    ap.add_argument("plan", help="a plan saved by `dnpr plan --out` (.npz)")
+    ap.add_argument("--html", default="replay.html", help="output HTML")
+    ap.add_argument("--simulate", action=argparse.BooleanOptionalAction, default=True,
+                    help="simulate the plan and replay the simulation; --no-simulate "
+                         "replays the planned arm motion alone")
+    ap.add_argument("--fps", type=int, default=60,
+                    help="animation frames per second (a multiple of 20)")
+    ap.add_argument("--joints", default=None, help="also plot q, qd, qdd to this PNG")
+    ap.add_argument("--ori", default=None,
+                    help="also plot the orientation error to this PNG (needs the simulation)")
+    console.add_quiet(ap)
+    args = ap.parse_args(argv)
+    console.set_quiet(args.quiet)
+    if args.ori and not args.simulate:
+        refuse("dnpr replay", "--ori plots the simulation, which --no-simulate leaves out")
+    console.check_outputs("dnpr replay", {"--html": args.html, "--joints": args.joints,
+                                          "--ori": args.ori})
+    _need_meshcat("replay", "--html")
+
+    from dnpr import viewer
+    from dnpr.planning.api import Plan
+
+    try:
+        p = Plan.load(args.plan)
+        viewer._frames(p, None, args.fps, viewer._model())  # a bad --fps, before the work
+    except (FileNotFoundError, ValueError) as e:
+        refuse("dnpr replay", str(e))
+    print(p.summary())
+    source, status = p, EXIT_OK
+    if args.simulate:
+        o = _simulate(p)
+        source, status = (p, o), _failed("replay", o)
+        if args.ori:
+            print(f"orientation error plot: {viewer.plot_orientation_error(o, p, args.ori)}")
+    _replay_html(source, args.html, args.fps)
+    if args.joints:
+        print(f"joint plot: {viewer.plot_joints(p, args.joints)}")
+    return status
 
 
 def evaluate(argv):
     from dnpr.planning import evaluate as ev
 
     ev.main(argv)
+    return EXIT_OK
 
 
 def plot_curves(argv):
-    ap = argparse.ArgumentParser(prog="dnpr plot-curves")
+    """Plot a training run's learning curves (Fig. 3) from its metrics.csv."""
+    ap = console.parser("dnpr plot-curves", plot_curves.__doc__)
     ap.add_argument("run_dir", help="a training run directory (or its metrics.csv)")
-    ap.add_argument("--out", default=None)
+    ap.add_argument("--out", default=None, help="PNG (default: curves.png beside metrics.csv)")
     args = ap.parse_args(argv)
     csv = args.run_dir if os.path.isfile(args.run_dir) else os.path.join(args.run_dir, "metrics.csv")
     if not os.path.isfile(csv):
         ap.error(f"no metrics.csv at {csv} (a training run directory holds one)")
+    console.check_outputs("dnpr plot-curves", {"--out": args.out})
     from dnpr.plots import plot_curves as pc
 
     print(pc(args.run_dir, args.out))
 
 
 def sweep(argv):
-    """Fig. 4: success against mass/friction/restitution errors and placement/COM offsets."""
-    ap = argparse.ArgumentParser(prog="dnpr sweep", description=sweep.__doc__)
-    ap.add_argument("--size", type=float, nargs=3, default=(0.1, 0.08, 0.06))
-    ap.add_argument("--mass", type=float, default=0.2)
-    ap.add_argument("--friction", type=float, default=0.5)
-    ap.add_argument("--restitution", type=float, default=0.25)
-    ap.add_argument("--targets", nargs="+", default=None, help="default: all six")
+    """Fig. 4: success against mass/friction/restitution errors and placement/COM offsets,
+    around one ground-truth object."""
+    ap = console.parser("dnpr sweep", sweep.__doc__)
+    ap.add_argument("--size", type=float, nargs=3, default=(0.1, 0.08, 0.06),
+                    metavar=("W", "L", "H"), help="true box size [m]")
+    ap.add_argument("--mass", type=float, default=0.2, help="true box mass [kg]")
+    ap.add_argument("--friction", type=float, default=0.5, metavar="MU",
+                    help="true box-tray friction coefficient")
+    ap.add_argument("--restitution", type=float, default=0.25,
+                    help="true coefficient of restitution")
+    ap.add_argument("--targets", nargs="+", default=None,
+                    help=f"targets to sweep (default: all six: {', '.join(TARGETS)})")
     ap.add_argument("--points", type=int, default=7, help="error values per kind")
-    ap.add_argument("--policy", default=None)
-    ap.add_argument("--png", default="sweep.png")
+    ap.add_argument("--policy", default=None, help=POLICY_HELP)
+    ap.add_argument("--png", default="sweep.png", help="plot of the sweep")
     ap.add_argument("--allow-extrapolation", action="store_true",
                     help="sweep around an object outside the trained ranges (warns)")
+    console.add_quiet(ap)
     args = ap.parse_args(argv)
+    console.set_quiet(args.quiet)
+    if args.points < 1:
+        ap.error(f"--points must be at least 1, got {args.points}")
+    console.check_outputs("dnpr sweep", {"--png": args.png})
 
     import dnpr
     from dnpr.agents.policy import PolicyLoadError
     from dnpr.planning.sweep import default_errors
     from dnpr.plots import plot_sweep
 
-    if args.points < 1:
-        ap.error(f"--points must be at least 1, got {args.points}")
+    _warnings_as_lines()
     t0 = time.perf_counter()
     try:
         obj = dnpr.ObjectModel(tuple(args.size), args.mass, args.friction, args.restitution)
         names = args.targets or list(dnpr.TARGETS)
         res = dnpr.sweep([obj], names, policy=args.policy, errors=default_errors([obj], args.points),
-                         allow_extrapolation=args.allow_extrapolation)
+                         allow_extrapolation=args.allow_extrapolation, progress=True)
     except (ValueError, FileNotFoundError, PolicyLoadError) as e:
         _refused("sweep", e)
     for kind, r in res.items():
         print(f"{kind:>12}: " + "  ".join(f"{e:+.3g}:{s:.2f}" for e, s in zip(r["errors"], r["success"])))
     print(f"{time.perf_counter() - t0:.1f} s; plot: {plot_sweep(res, args.png, f'{obj} on {names}')}")
-
-
-def replay(argv):
-    from dnpr import viewer
-
-    viewer.main(argv)
 
 
 def train(argv):
@@ -182,19 +292,41 @@ def ship(argv):
 
 
 def sysid(argv):
-    """System identification: gains from a tracking log, box friction from a slide."""
     from dnpr.sysid.cli import main as sysid_main
 
     return sysid_main(argv)
 
 
-COMMANDS = {"plan": plan, "replay": replay, "demo": demo, "train": train, "eval": evaluate,
-            "sweep": sweep, "plot-curves": plot_curves, "sysid": sysid, "ship": ship}
+COMMANDS = {
+    "plan": (plan, "plan one box's throw (save, servoJ CSV, --simulate, --html replay)"),
+    "replay": (replay, "simulate a saved plan and write its 3D replay as one HTML file"),
+    "eval": (evaluate, "deployment-mode evaluation: success per target over Table I objects"),
+    "sweep": (sweep, "Fig. 4: success against object-model errors around one object"),
+    "train": (train, "train the PPO policy (config file, key=value overrides, --resume)"),
+    "plot-curves": (plot_curves, "plot a training run's learning curves (Fig. 3)"),
+    "ship": (ship, "make a trained, evaluated run the default policy"),
+    "sysid": (sysid, "system identification: joint PD gains, box friction on the tray"),
+    "demo": (demo, "roll out the env with random actions (the env smoke job)"),
+}
+
+
+def usage() -> str:
+    width = max(map(len, COMMANDS))
+    return ("usage: dnpr COMMAND [options]   (or python -m dnpr; dnpr COMMAND --help for its "
+            "options)\n\ncommands:\n"
+            + "\n".join(f"  {name:<{width}}  {text}" for name, (_, text) in COMMANDS.items())
+            + f"\n\n{EXIT_CODES_HELP}\n")
 
 
 def main(argv=None):
-    argv = sys.argv[1:] if argv is None else argv
-    if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
-        print(f"usage: python -m dnpr {{{','.join(COMMANDS)}}} [args]")
-        sys.exit(0 if argv and argv[0] in ("-h", "--help") else 2)
-    return COMMANDS[argv[0]](argv[1:])  # an exit status (train's 130 when interrupted) or None
+    """Run one command; returns its exit status (train's 130 when interrupted)."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] in ("-h", "--help"):
+        print(usage(), end="")
+        return EXIT_OK
+    if not argv or argv[0] not in COMMANDS:
+        said = f"dnpr: unknown command {argv[0]!r}\n" if argv else "dnpr: a command is needed\n"
+        print(said + usage(), end="", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    status = COMMANDS[argv[0]][0](argv[1:])
+    return EXIT_OK if status is None else status
