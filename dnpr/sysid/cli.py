@@ -1,21 +1,25 @@
-"""``python -m dnpr sysid gains|object|excite|slide|synth-log|synth-obs ...``
-
-  excite OUT.csv          the joint excitation as a servoJ CSV (run it, log t, q_cmd, q, qd)
-  gains LOG.csv           identify kp, kd; writes a config fragment (env: {kp, kd})
-  slide OUT.csv           the forward-backward tray motion (servoJ CSV + motion .npz)
-  object OBS.npz          identify the box friction (and mass) from an observed slide
-  synth-log OUT.csv       a synthetic log from the simulator with hidden gains (demo/tests)
-  synth-obs OUT.npz       a synthetic slide observation with a hidden friction (demo/tests)
-"""
+"""``dnpr sysid COMMAND``: fit the simulator to the real robot (USAGE lists the commands)."""
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import time
 
-USAGE = __doc__
+from dnpr import console
+from dnpr.console import check_outputs, refuse
+
+USAGE = """usage: dnpr sysid COMMAND [options]   (dnpr sysid COMMAND --help for its options)
+
+commands:
+  excite OUT.csv     the joint excitation as a servoJ CSV (run it, log t, q_cmd, q, qd)
+  gains LOG.csv      identify kp, kd; writes a config fragment (env: {kp, kd})
+  slide OUT.csv      the forward-backward tray motion (servoJ CSV + motion .npz)
+  object OBS.npz     identify the box friction (and mass) from an observed slide
+  synth-log OUT.csv  a synthetic log from the simulator with hidden gains (demo, tests)
+  synth-obs OUT.npz  a synthetic slide observation with a hidden friction (demo, tests)
+"""
+CONFIG_HELP = "training config whose env to simulate (default: the default env)"
 
 
 def _progress(t0):
@@ -29,16 +33,17 @@ def _cfg(path):
 
 
 def gains(argv):
-    ap = argparse.ArgumentParser(prog="dnpr sysid gains", description="Identify joint PD gains "
-                                 "from a tracking log (columns: see dnpr.sysid.logs).")
+    ap = console.parser("dnpr sysid gains", "Identify joint PD gains from a tracking log "
+                        "(its columns: the README, or dnpr.sysid.logs).")
     ap.add_argument("log", help="CSV with t, q_cmd_0..5, q_0..5, qd_0..5 [, qd_cmd_0..5]")
     ap.add_argument("--out", default=None, help="config fragment (default: LOG.gains.yaml)")
     ap.add_argument("--population", type=int, default=1024, help="CEM population (envs)")
     ap.add_argument("--iterations", type=int, default=6, help="CEM iterations")
     ap.add_argument("--refine-iterations", type=int, default=12, help="Gauss-Newton iterations")
-    ap.add_argument("--duration", type=float, default=None, help="use the first S seconds")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--config", default=None, help="training config whose env to simulate")
+    ap.add_argument("--duration", type=float, default=None, metavar="S",
+                    help="use the first S seconds (default: the whole log)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the search")
+    ap.add_argument("--config", default=None, help=CONFIG_HELP)
     args = ap.parse_args(argv)
 
     import jax
@@ -48,6 +53,7 @@ def gains(argv):
     from dnpr.sysid.logs import LogError
 
     out = args.out or os.path.splitext(args.log)[0] + ".gains.yaml"
+    check_outputs("dnpr sysid gains", {"--out": out})
     t0 = time.perf_counter()
     try:
         fit = identify_gains(args.log, population=args.population, iterations=args.iterations,
@@ -55,7 +61,7 @@ def gains(argv):
                              key=jax.random.PRNGKey(args.seed), cfg=_cfg(args.config),
                              duration=args.duration, out=out, progress=_progress(t0))
     except (LogError, ConfigError, FileNotFoundError) as e:
-        sys.exit(f"dnpr sysid gains: {e}")
+        refuse("dnpr sysid gains", str(e))
     print(fit.summary())
     from dnpr.sysid.fragment import fragment_overrides
 
@@ -64,19 +70,24 @@ def gains(argv):
 
 
 def object_(argv):
-    ap = argparse.ArgumentParser(prog="dnpr sysid object", description="Identify a box's "
-                                 "friction (and mass) from its observed slide on the tray.")
+    ap = console.parser("dnpr sysid object", "Identify a box's friction (and mass) from its "
+                        "observed slide on the tray.")
     ap.add_argument("obs", help="OBS.npz (format: dnpr.sysid.observe)")
-    ap.add_argument("--motion", default=None, help="motion .npz if OBS.npz has none")
-    ap.add_argument("--size", type=float, nargs=3, default=None, metavar=("W", "L", "H"))
-    ap.add_argument("--mass", type=float, default=None, help="[kg] (guess, or the weighed mass)")
+    ap.add_argument("--motion", default=None,
+                    help="the motion .npz `sysid slide` wrote (default: the one in OBS.npz)")
+    ap.add_argument("--size", type=float, nargs=3, default=None, metavar=("W", "L", "H"),
+                    help="box size [m] (default: the guess in OBS.npz)")
+    ap.add_argument("--mass", type=float, default=None,
+                    help="box mass [kg], weighed (default: the guess in OBS.npz)")
     ap.add_argument("--fit-mass", action="store_true", help="fit the mass too (poorly observable)")
-    ap.add_argument("--population", type=int, default=16)
-    ap.add_argument("--starts", type=int, default=2)
-    ap.add_argument("--iterations", type=int, default=4)
+    ap.add_argument("--population", type=int, default=16,
+                    help="simulations per search iteration")
+    ap.add_argument("--starts", type=int, default=2, help="independent starts of the search")
+    ap.add_argument("--iterations", type=int, default=4, help="search iterations per start")
     ap.add_argument("--noise", type=float, default=1e-3, help="observation noise [m]")
-    ap.add_argument("--method", default="smoothed", choices=("smoothed", "ad"))
-    ap.add_argument("--config", default=None)
+    ap.add_argument("--method", default="smoothed", choices=("smoothed", "ad"),
+                    help="derivatives: Gaussian-smoothed, or raw forward-mode AD")
+    ap.add_argument("--config", default=None, help=CONFIG_HELP)
     args = ap.parse_args(argv)
 
     from dnpr.config import ConfigError
@@ -103,7 +114,7 @@ def object_(argv):
                               iterations=args.iterations, noise=args.noise, method=args.method,
                               cfg=_cfg(args.config), progress=_progress(t0))
     except (ObservationError, ConfigError, FileNotFoundError, ValueError) as e:
-        sys.exit(f"dnpr sysid object: {e}")
+        refuse("dnpr sysid object", str(e))
     print(fit.summary())
     if "synthetic_friction" in extra:
         print(f"(synthetic observation: hidden friction {float(extra['synthetic_friction']):.3f}, "
@@ -111,13 +122,14 @@ def object_(argv):
 
 
 def excite(argv):
-    ap = argparse.ArgumentParser(prog="dnpr sysid excite", description="Export the joint "
-                                 "excitation as a servoJ CSV.")
-    ap.add_argument("out")
-    ap.add_argument("--duration", type=float, default=10.0)
-    ap.add_argument("--hz", type=float, default=500.0)
-    ap.add_argument("--override-limits", action="store_true")
+    ap = console.parser("dnpr sysid excite", "Export the joint excitation as a servoJ CSV.")
+    ap.add_argument("out", help="servoJ CSV to write")
+    ap.add_argument("--duration", type=float, default=10.0, help="length of the excitation [s]")
+    ap.add_argument("--hz", type=float, default=500.0, help="servoJ rate [Hz]")
+    ap.add_argument("--override-limits", action="store_true",
+                    help="write it even where it exceeds a UR5e limit")
     args = ap.parse_args(argv)
+    check_outputs("dnpr sysid excite", {"OUT": args.out})
     from dnpr.planning.export import LimitError
     from dnpr.sysid.motions import excitation
 
@@ -125,21 +137,25 @@ def excite(argv):
     try:
         ex.to_servoj_csv(args.out, args.hz, args.override_limits)
     except LimitError as e:
-        sys.exit(f"dnpr sysid excite: {e}")
+        refuse("dnpr sysid excite", str(e))
     print(f"wrote {args.out}: {args.duration:.1f} s at {args.hz:.0f} Hz; peak amplitude per "
           f"joint {ex.amplitude.sum(1).round(3).tolist()} rad")
 
 
 def slide(argv):
-    ap = argparse.ArgumentParser(prog="dnpr sysid slide", description="Export the "
-                                 "forward-backward tray motion (servoJ CSV and motion .npz).")
-    ap.add_argument("out", help="servoJ CSV")
-    ap.add_argument("--size", type=float, nargs=3, default=(0.1, 0.1, 0.05))
-    ap.add_argument("--mass", type=float, default=0.2)
-    ap.add_argument("--acceleration", type=float, default=25.0)
-    ap.add_argument("--q5", type=float, default=0.0)
-    ap.add_argument("--hz", type=float, default=500.0)
+    ap = console.parser("dnpr sysid slide", "Export the forward-backward tray motion "
+                        "(servoJ CSV and motion .npz).")
+    ap.add_argument("out", help="servoJ CSV to write (the motion goes beside it, .motion.npz)")
+    ap.add_argument("--size", type=float, nargs=3, default=(0.1, 0.1, 0.05),
+                    metavar=("W", "L", "H"), help="box size [m] (for the torque limits)")
+    ap.add_argument("--mass", type=float, default=0.2, help="box mass [kg] (for the torque limits)")
+    ap.add_argument("--acceleration", type=float, default=25.0,
+                    help="peak tray acceleration of the sharp stroke [m/s^2]")
+    ap.add_argument("--q5", type=float, default=0.0, help="wrist-2 angle [rad]")
+    ap.add_argument("--hz", type=float, default=500.0, help="servoJ rate [Hz]")
     args = ap.parse_args(argv)
+    check_outputs("dnpr sysid slide", {"OUT": args.out,
+                                       "its motion": os.path.splitext(args.out)[0] + ".motion.npz"})
     from dnpr.planning.export import LimitError
     from dnpr.sysid.motions import slide_motion
     from dnpr.sysid.observe import save_motion
@@ -148,20 +164,24 @@ def slide(argv):
     try:
         m.to_servoj_csv(args.out, args.size, args.mass, args.hz)
     except LimitError as e:
-        sys.exit(f"dnpr sysid slide: {e}")
+        refuse("dnpr sysid slide", str(e))
     npz = save_motion(os.path.splitext(args.out)[0] + ".motion.npz", m)
     print(f"wrote {args.out} ({m.duration:.2f} s at {args.hz:.0f} Hz) and {npz}; start the "
           "box at rest, centred and axis-aligned on the tray, film it, t = 0 at motion start")
 
 
 def synth_log(argv):
-    ap = argparse.ArgumentParser(prog="dnpr sysid synth-log")
-    ap.add_argument("out")
-    ap.add_argument("--kp", type=float, nargs=6, default=(7000, 9000, 5000, 8000, 6500, 5500))
-    ap.add_argument("--kd", type=float, nargs=6, default=(300, 200, 250, 150, 280, 220))
-    ap.add_argument("--duration", type=float, default=1.0)
-    ap.add_argument("--seed", type=int, default=0)
+    ap = console.parser("dnpr sysid synth-log", "A synthetic tracking log from the simulator "
+                        "with hidden gains (to try `sysid gains` without a robot).")
+    ap.add_argument("out", help="log CSV to write")
+    ap.add_argument("--kp", type=float, nargs=6, default=(7000, 9000, 5000, 8000, 6500, 5500),
+                    help="hidden proportional gains per joint")
+    ap.add_argument("--kd", type=float, nargs=6, default=(300, 200, 250, 150, 280, 220),
+                    help="hidden derivative gains per joint")
+    ap.add_argument("--duration", type=float, default=1.0, help="length of the log [s]")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the encoder noise")
     args = ap.parse_args(argv)
+    check_outputs("dnpr sysid synth-log", {"OUT": args.out})
     import jax
 
     from dnpr.sysid.arm import synthesize_log
@@ -174,14 +194,18 @@ def synth_log(argv):
 
 
 def synth_obs(argv):
-    ap = argparse.ArgumentParser(prog="dnpr sysid synth-obs")
-    ap.add_argument("out")
-    ap.add_argument("--friction", type=float, default=0.4)
-    ap.add_argument("--mass", type=float, default=0.2)
-    ap.add_argument("--size", type=float, nargs=3, default=(0.1, 0.1, 0.05))
-    ap.add_argument("--noise", type=float, default=1e-3)
-    ap.add_argument("--seed", type=int, default=0)
+    ap = console.parser("dnpr sysid synth-obs", "A synthetic slide observation from the "
+                        "simulator with a hidden friction (to try `sysid object` without a "
+                        "robot).")
+    ap.add_argument("out", help="observation .npz to write")
+    ap.add_argument("--friction", type=float, default=0.4, help="hidden friction coefficient")
+    ap.add_argument("--mass", type=float, default=0.2, help="box mass [kg]")
+    ap.add_argument("--size", type=float, nargs=3, default=(0.1, 0.1, 0.05),
+                    metavar=("W", "L", "H"), help="box size [m]")
+    ap.add_argument("--noise", type=float, default=1e-3, help="observation noise [m]")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the observation noise")
     args = ap.parse_args(argv)
+    check_outputs("dnpr sysid synth-obs", {"OUT": args.out})
     import jax
 
     from dnpr.planning.objects import ObjectModel
@@ -207,9 +231,13 @@ def main(argv=None):
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv and argv[0] == "sysid":  # accept being handed the subcommand too
         argv = argv[1:]
-    if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
-        print(USAGE)
-        sys.exit(0 if argv and argv[0] in ("-h", "--help") else 2)
+    if argv and argv[0] in ("-h", "--help"):
+        print(USAGE, end="")
+        return 0
+    if not argv or argv[0] not in COMMANDS:
+        said = f"dnpr sysid: unknown command {argv[0]!r}\n" if argv else ""
+        print(said + USAGE, end="", file=sys.stderr)
+        sys.exit(2)
     COMMANDS[argv[0]](argv[1:])
 
 
