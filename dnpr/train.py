@@ -22,7 +22,6 @@ export come from process 0 only.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import csv
 import os
@@ -451,6 +450,26 @@ def run(
     }
 
 
+def _same_dir(a: str, b: str) -> bool:
+    return os.path.realpath(a) == os.path.realpath(b)
+
+
+def _held_run(run_dir: str) -> str | None:
+    """What says ``run_dir`` holds a run already (its latest checkpoint, or a metrics.csv
+    with rows), or None (absent, empty, or a start that wrote nothing yet)."""
+    try:
+        return f"a checkpoint at update {latest_checkpoint(run_dir)[0]}"
+    except FileNotFoundError:
+        pass
+    csv_path = os.path.join(run_dir, "metrics.csv")
+    if os.path.isfile(csv_path):
+        with open(csv_path, newline="") as f:
+            rows = sum(1 for _ in csv.DictReader(f))
+        if rows:
+            return f"metrics.csv with {rows} updates"
+    return None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """CLI: ``train --config PATH [--resume DIR] [--run-dir DIR] [--env toy] [key=value ...]``
     ``[--coordinator HOST:PORT --num-processes N --process-id I | --distributed]``.
@@ -459,15 +478,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(argv) if argv is not None else None
     if argv and argv[0] == "train":  # accept being handed the subcommand too
         argv = argv[1:]
-    parser = argparse.ArgumentParser(prog="dnpr train", description="Train PPO.")
+    from dnpr import console
+
+    parser = console.parser("dnpr train", "Train the PPO policy: a progress bar, metrics.csv, "
+                            "orbax checkpoints and a policy export in the run directory.")
     parser.add_argument("--config", default=None,
                         help="YAML config (if omitted: with --resume the checkpoint's own "
                              "config, else the defaults)")
-    parser.add_argument("--resume", default=None, help="run directory to continue from")
-    parser.add_argument("--run-dir", default=None, help="output directory (default runs/NAME)")
+    parser.add_argument("--resume", default=None, metavar="DIR",
+                        help="run directory to continue from its latest checkpoint "
+                             "(default: a fresh run)")
+    parser.add_argument("--run-dir", default=None, metavar="DIR",
+                        help="output directory, which must not hold another run (default: "
+                             "the --resume directory, else runs/NAME, NAME the config's name)")
     parser.add_argument("--env", default="reorient", choices=("reorient", "toy"),
                         help="'toy' trains the PointMass task (demos, tests)")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--no-progress", "--quiet", action="store_true", dest="no_progress",
+                        help="no progress bar")
     dist = parser.add_argument_group(
         "several hosts (jax.distributed: one process per host, same command and run dir)")
     dist.add_argument("--coordinator", default=None, metavar="HOST:PORT",
@@ -501,6 +528,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                 latest_checkpoint(args.resume)
     except (ConfigError, FileNotFoundError, CheckpointError) as e:
         parser.error(str(e) if str(e).startswith(source) else f"{source}: {e}")
+    run_dir = args.run_dir or args.resume or os.path.join("runs", cfg.name)
+    held = None if args.resume and _same_dir(run_dir, args.resume) else _held_run(run_dir)
+    if held:  # a second fresh run there would trip over the first one's checkpoints
+        parser.error(f"{run_dir} already holds a run ({held}): continue it with --resume "
+                     f"{run_dir}, or give another --run-dir")
     if args.env == "toy":
         from dnpr.envs.toy import PointMass
 
@@ -509,7 +541,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         from dnpr.envs import make
 
         env = make(cfg.env)
-    run_dir = args.run_dir or args.resume or os.path.join("runs", cfg.name)
     try:
         out = run(cfg, env, run_dir, resume=args.resume, progress=not args.no_progress)
     except (ConfigError, CheckpointError) as e:  # a refused resume: one line, no traceback

@@ -186,6 +186,24 @@ def test_cli(resumed_runs, capsys):
         assert "no checkpoints to resume" in capsys.readouterr().err
 
 
+def test_cli_refuses_a_run_dir_holding_a_run(resumed_runs, capsys):
+    """A fresh run into a directory holding a run (orbax's StepAlreadyExistsError
+    traceback, the first checkpoint later): one line saying what to do, before the env is
+    built. Resuming in place is not refused."""
+    import re
+
+    root = resumed_runs[0]
+    for argv in (["--run-dir", str(root / "first")],  # e.g. a second `--config smoke.yaml`
+                 ["--resume", str(root / "first"), "--run-dir", str(root / "straight")]):
+        with pytest.raises(SystemExit) as e:
+            main(["train", "--env", "toy", *argv, "--no-progress", "num_updates=2", *TINY_ARGS])
+        assert e.value.code == 2
+        run_dir = argv[-1]
+        assert re.search(re.escape(run_dir) + r" already holds a run \(a checkpoint at update "
+                         r"\d+\): continue it with --resume " + re.escape(run_dir)
+                         + ", or give another --run-dir", capsys.readouterr().err)
+
+
 def test_corrupt_checkpoint_is_named(resumed_runs, tmp_path, capsys):
     """A truncated train state or a junk config in the latest checkpoint: CheckpointError
     naming the checkpoint (not kilobytes of tensorstore spec), one line from the CLI."""
