@@ -1,0 +1,344 @@
+"""The command line as a user meets it: exit statuses, refusals before any work, help text,
+progress on stderr, readable results. No test here compiles MJX: the planner and the
+simulator are replaced by stand-ins where a command would reach them."""
+
+import argparse
+import subprocess
+import sys
+import zipfile
+
+import numpy as np
+import pytest
+
+import dnpr
+from dnpr import cli, console
+from dnpr.planning.simulate import Outcome
+
+BOX = dnpr.ObjectModel((0.1, 0.08, 0.06), 0.2, 0.5, 0.2)
+PLAN_ARGS = ["plan", "--size", "0.1", "0.08", "0.06", "--mass", "0.2", "--friction", "0.5",
+             "--target", "yaw-90"]
+T = 4
+
+
+def _plan(qdd=0.1):
+    qdd = np.full((T, 6), qdd)
+    qd = np.vstack([np.zeros(6), np.cumsum(qdd * 0.05, 0)])
+    q = np.vstack([np.zeros(6), np.cumsum(qd[:-1] * 0.05, 0)])
+    return dnpr.Plan(qdd, q, qd, BOX, "yaw-90")
+
+
+def _outcome(success, shape=()):
+    full = lambda a: np.broadcast_to(np.asarray(a), shape + np.shape(a)).copy()
+    q = np.outer(np.arange(T + 1), np.full(6, 0.01))  # 0.01 rad per 50 ms step: 0.2 rad/s
+    return Outcome(success=full(success), ori_error=full(np.radians(3.21)), distance=full(0.012),
+                   score=full(0.9), box_pos=full(np.zeros((T + 1, 3))),
+                   box_rot=full(np.tile(np.eye(3), (T + 1, 1, 1))),
+                   tray_pos=full(np.zeros((T + 1, 3))),
+                   tray_rot=full(np.tile(np.eye(3), (T + 1, 1, 1))), q=full(q),
+                   terminated=full(False), target=full(np.int32(4)), dt=0.05)
+
+
+@pytest.fixture(autouse=True)
+def loud():
+    yield
+    console.set_quiet(False)  # a --quiet command leaves the flag set in this process
+
+
+def _no_work(*_, **__):
+    raise AssertionError("the command started its work before refusing")
+
+
+@pytest.fixture
+def stand_ins(monkeypatch, tmp_path):
+    """dnpr.plan / dnpr.simulate / the replay writer replaced; returns the simulated
+    outcome's holder (set ["success"])."""
+    state = {"success": True}
+    monkeypatch.setattr(dnpr, "plan", lambda *a, **k: _plan())
+    monkeypatch.setattr(dnpr, "simulate", lambda p: _outcome(state["success"]))
+    from dnpr import viewer
+
+    def save_html(source, path, fps=60):
+        open(path, "w").write("replay")
+        return path
+
+    monkeypatch.setattr(viewer, "save_html", save_html)
+    return state
+
+
+def _exit(argv, capsys):
+    """(status, stderr) of ``dnpr ARGV`` run in this process."""
+    try:
+        status = cli.main(argv)
+    except SystemExit as e:
+        status = e.code
+    return status, capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, flag", [
+    (PLAN_ARGS + ["--out", "{missing}/p.npz"], "--out"),
+    (PLAN_ARGS + ["--csv", "{missing}/s.csv"], "--csv"),
+    (PLAN_ARGS + ["--html", "{missing}/r.html"], "--html"),
+    (PLAN_ARGS + ["--csv", "{tmp}"], "--csv"),
+    (["replay", "{plan}", "--html", "{missing}/r.html"], "--html"),
+    (["replay", "{plan}", "--joints", "{missing}/j.png"], "--joints"),
+    (["replay", "{plan}", "--ori", "{missing}/o.png"], "--ori"),
+    (["sweep", "--png", "{missing}/s.png"], "--png"),
+    (["eval", "--json", "{missing}/e.json"], "--json"),
+    (["sysid", "excite", "{missing}/e.csv"], "OUT"),
+    (["sysid", "slide", "{missing}/s.csv"], "OUT"),
+    (["sysid", "synth-log", "{missing}/l.csv"], "OUT"),
+    (["sysid", "synth-obs", "{missing}/o.npz"], "OUT"),
+])
+def test_output_paths_are_checked_before_any_work(argv, flag, tmp_path, monkeypatch, capsys):
+    """A path that cannot be written is one line naming the flag and the path, status 2,
+    before any planning, simulation, evaluation or identification."""
+    from dnpr.planning import api, evaluate
+    from dnpr.sysid import arm, motions
+
+    for module, name in ((dnpr, "plan"), (dnpr, "simulate"), (dnpr, "sweep"), (api, "Plan"),
+                         (evaluate, "read_policy"), (motions, "excitation"),
+                         (motions, "slide_motion"), (arm, "synthesize_log")):
+        monkeypatch.setattr(module, name, _no_work)
+    subs = {"missing": str(tmp_path / "missing_dir"), "tmp": str(tmp_path),
+            "plan": str(tmp_path / "p.npz")}
+    status, err = _exit([a.format(**subs) for a in argv], capsys)
+    assert status == console.EXIT_BAD_INPUT, err
+    path = next(a.format(**subs) for a in argv if a.startswith("{") and a != "{plan}")
+    assert f"{flag} {path}:" in err.splitlines()[-1], err
+    assert "Traceback" not in err
+
+
+def test_replay_needs_meshcat_said_before_work(monkeypatch, tmp_path, capsys):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "meshcat" else real(name, *a))
+    monkeypatch.setattr(dnpr, "plan", _no_work)
+    status, err = _exit(PLAN_ARGS + ["--html", str(tmp_path / "r.html")], capsys)
+    assert status == 2 and "pip install 'dnpr[viewer]'" in err, err
+
+
+@pytest.mark.parametrize("success, status", [(True, 0), (False, 1)])
+def test_plan_simulate_exit_status(success, status, stand_ins, tmp_path, capsys):
+    stand_ins["success"] = success
+    html = tmp_path / "r.html"
+    got, err = _exit(PLAN_ARGS + ["--simulate", "--html", str(html)], capsys)
+    assert got == status, err
+    assert html.is_file()  # written whether or not the plan succeeded
+    assert ("the plan failed in simulation" in err) == (not success)
+    assert _exit(PLAN_ARGS, capsys)[0] == 0  # not simulated: planned is success
+
+
+def test_plan_over_a_limit_exits_1(stand_ins, monkeypatch, tmp_path, capsys):
+    monkeypatch.setattr(dnpr, "plan", lambda *a, **k: _plan(qdd=400.0))
+    status, err = _exit(PLAN_ARGS + ["--csv", str(tmp_path / "s.csv")], capsys)
+    assert status == 1 and "limit" in err, err
+    assert _exit(PLAN_ARGS + ["--csv", str(tmp_path / "s.csv"), "--override-limits"],
+                 capsys)[0] == 0
+
+
+@pytest.mark.parametrize("success, flags, status", [
+    (True, [], 0), (False, [], 1), (False, ["--no-simulate"], 0)])
+def test_replay_exit_status(success, flags, status, stand_ins, tmp_path, capsys):
+    stand_ins["success"] = success
+    path = _plan().save(str(tmp_path / "p.npz"))
+    got, err = _exit(["replay", path, "--html", str(tmp_path / "r.html"), *flags], capsys)
+    assert got == status, err
+    assert (tmp_path / "r.html").is_file()
+
+
+def test_replay_names_a_file_that_is_not_a_plan(tmp_path, capsys):
+    text = tmp_path / "notes.npz"
+    text.write_text("not numpy at all\n")
+    npy = tmp_path / "array.npz"
+    with open(npy, "wb") as f:
+        np.save(f, np.zeros(3))
+    other = tmp_path / "other.npz"
+    np.savez(other, x=np.zeros(3))
+    for path, said in ((text, "is not a dnpr plan: not an .npz archive"),
+                       (npy, "is not a dnpr plan: not an .npz archive"),
+                       (other, "is not a dnpr plan (no dnpr-plan-1 format tag)"),
+                       (tmp_path, "is a directory, not a dnpr plan")):
+        status, err = _exit(["replay", str(path), "--html", str(tmp_path / "r.html")], capsys)
+        assert status == 2 and said in err and "allow_pickle" not in err, err
+    assert zipfile.is_zipfile(other)
+
+
+def test_eval_bad_input_exits_2(capsys):
+    assert _exit(["eval", "--n", "0"], capsys)[0] == 2
+
+
+def test_plan_and_outcome_repr_is_one_short_line():
+    p, o = _plan(), _outcome(False)
+    for text in (repr(p), repr(o)):
+        assert "\n" not in text and len(text) < 320, text
+    assert repr(p).startswith("Plan(yaw-90, 0.20 s = 4 x 50 ms") and "peak joint speed" in repr(p)
+    assert repr(o).startswith("Outcome(yaw-90: failure, final orientation error 3.2 deg, "
+                              "d_p 0.012 m, not dropped, 0.20 s, peak joint speed 0.20 rad/s")
+    assert o.box_pos.shape == (T + 1, 3) and p.qdd.shape == (T, 6)  # one attribute away
+    many = repr(_outcome(True, (3,)))
+    assert "3 runs [3]: 3 succeeded, 0 dropped" in many and "\n" not in many
+    import jax
+
+    jax.jit(lambda x: (repr(x), x.score)[1])(_outcome(True))  # repr of a traced Outcome
+
+
+def test_save_returns_the_file_numpy_writes(tmp_path):
+    path = _plan().save(str(tmp_path / "plan"))
+    assert path.endswith("plan.npz") and dnpr.Plan.load(path).target == "yaw-90"
+
+
+def _parsers(monkeypatch, capsys):
+    """Every command's ArgumentParser, caught at its parse call (nothing runs)."""
+    class Caught(Exception):
+        pass
+
+    def catch(self, *a, **k):
+        raise Caught(self)
+
+    monkeypatch.setattr(argparse.ArgumentParser, "parse_args", catch)
+    monkeypatch.setattr(argparse.ArgumentParser, "parse_intermixed_args", catch)
+    from dnpr.sysid.cli import COMMANDS as SYSID
+
+    found = {}
+    # ship's parser is in dnpr/ship.py, outside this command line's files
+    commands = [[c] for c in cli.COMMANDS if c not in ("sysid", "ship")]
+    for argv in commands + [["sysid", c] for c in SYSID]:
+        with pytest.raises(Caught) as e:
+            cli.main(argv)
+        found[" ".join(argv)] = e.value.args[0]
+    return found
+
+
+def test_every_option_says_what_it_does_and_its_default(monkeypatch, capsys):
+    found = _parsers(monkeypatch, capsys)
+    assert len(found) == len(cli.COMMANDS) - 2 + 6
+    for name, ap in found.items():
+        text = ap.format_help()
+        assert "``" not in text and ap.description, name
+        fmt = ap._get_formatter()
+        for action in ap._actions:
+            if isinstance(action, argparse._HelpAction):
+                continue
+            assert action.help, f"{name} {action.dest}: no help text"
+            shown = fmt._get_help_string(action)
+            if action.default is not None and action.default is not False and action.option_strings:
+                assert "default" in shown, f"{name} {action.dest}: default not said"
+
+
+def test_top_level_help_lists_each_command():
+    run = lambda *a: subprocess.run([sys.executable, "-m", "dnpr", *a], capture_output=True,
+                                    text=True, timeout=120)
+    h = run("--help")
+    assert h.returncode == 0
+    for name, (_, text) in cli.COMMANDS.items():
+        assert f"  {name}" in h.stdout and text in h.stdout
+    assert "exit status:" in h.stdout
+    bad = run("nonsense")
+    assert bad.returncode == 2 and "unknown command 'nonsense'" in bad.stderr
+    assert run().returncode == 2
+
+
+def test_exit_codes_in_the_readme():
+    import pathlib
+
+    readme = (pathlib.Path(__file__).parents[1] / "README.md").read_text()
+    section = readme.split("## Command line: exit codes and progress")[1].split("\n## ")[0]
+    for code, _ in console.EXIT_CODES:
+        assert f"`{code}`" in section
+
+
+def test_friction_takes_one_value(stand_ins, capsys):
+    assert _exit(PLAN_ARGS, capsys)[0] == 0
+    status, err = _exit(PLAN_ARGS[:-2] + ["--friction", "0.5", "0.4", "--target", "yaw-90"],
+                        capsys)
+    assert status == 2 and "0.4" in err
+
+
+@pytest.mark.parametrize("quiet", [False, True])
+def test_stage_lines_on_stderr_and_quiet(quiet, stand_ins, capsys):
+    status, err = _exit(PLAN_ARGS + ["--simulate"] + (["--quiet"] if quiet else []), capsys)
+    assert status == 0
+    assert ("compiling the simulation, first call only" in err) != quiet, err
+    assert ("compiling the planner, first call only" in err) != quiet, err
+
+
+def test_train_refuses_a_directory_holding_a_run(tmp_path, capsys):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "metrics.csv").write_text("update,env_steps,wall_time\n1,64,0.5\n2,128,0.9\n")
+    status, err = _exit(["train", "--env", "toy", "--run-dir", str(run), "--no-progress"],
+                        capsys)
+    assert status == 2
+    assert (f"{run} already holds a run (metrics.csv with 2 updates): continue it with "
+            f"--resume {run}, or give another --run-dir") in err, err
+
+
+def test_sweep_bar_counts_kinds_in_one_shape(monkeypatch, capsys):
+    """One call per kind of error, each padded to one batch size (one compile), a bar on
+    stderr counting them; the results come out per kind as before."""
+    import jax.numpy as jnp
+
+    from dnpr.planning import sweep as sw
+
+    sizes = []
+
+    def fake(env):
+        def run(policy, model, true):
+            sizes.append(model.mass.shape[0])
+            return _Success(jnp.asarray(model.mass > 0))
+        return run
+
+    monkeypatch.setattr(sw, "compiled_plan_and_simulate", fake)
+    errors = {"mass": [-0.5, 0.0, 0.5], "com": [0.0], "placement": [-0.01, 0.01]}
+    res = sw.sweep([BOX], ["yaw-90", "yaw+90"], errors=errors, progress=True)
+    assert sizes == [6, 6, 6]
+    assert {k: v["success"].tolist() for k, v in res.items()} == {
+        "mass": [1.0, 1.0, 1.0], "com": [1.0], "placement": [1.0, 1.0]}
+    assert "3/3" in capsys.readouterr().err
+
+
+class _Success:
+    def __init__(self, success):
+        self.success = success
+
+
+@pytest.mark.parametrize("quiet", [False, True])
+def test_eval_bar_counts_batches(quiet, monkeypatch, capsys):
+    import jax.numpy as jnp
+
+    from dnpr.planning import evaluate as ev
+
+    def fake(policy, env, model, true, keys=None):
+        zero = jnp.zeros_like(model.mass)
+        return argparse.Namespace(success=model.mass > 0, terminated=zero > 0,
+                                  ori_error=zero, distance=zero)
+
+    monkeypatch.setattr(ev, "plan_and_simulate", fake)
+    console.set_quiet(quiet)
+    policy, cfg = dnpr.load_policy()
+    res = ev.evaluate(policy, cfg, n=5, seed=0, batch=2, progress=True)
+    assert res["n"] == 5 and res["success_mean_over_targets"] == 1.0
+    assert ("3/3" in capsys.readouterr().err) != quiet
+
+
+@pytest.mark.parametrize("method, said", [("smoothed", "5 plans, 9 simulations in one call"),
+                                          ("ad", "4/4")])
+def test_sensitivity_says_what_runs(method, said, monkeypatch, capsys):
+    import jax.numpy as jnp
+
+    from dnpr.planning import sensitivity as sn
+
+    scores = lambda policy, params, theta, u_rep, u_phy: jnp.zeros(1 + 4 * u_rep.shape[0])
+    plans = lambda policy, params: (jnp.zeros((T, 6)), jnp.zeros((T + 1, 6)), jnp.zeros((T + 1, 6)))
+    monkeypatch.setattr(sn, "_smoothed_scores", lambda env, steps: scores)
+    monkeypatch.setattr(sn, "compiled_planner", lambda env, steps, mean: plans)
+    monkeypatch.setattr(sn, "_compiled", lambda env, steps: {
+        "physics": lambda *a: jnp.float32(0.5), "replanning_ad": lambda *a: jnp.zeros(2),
+        "physics_ad": lambda *a: jnp.zeros(2)})
+    out = sn.sensitivity(BOX, "yaw-90", method=method, samples=2, progress=True)
+    assert out["method"] == method
+    assert said in capsys.readouterr().err
+    sn.sensitivity(BOX, "yaw-90", method=method, samples=2)  # progress off: silent
+    assert capsys.readouterr().err == ""
