@@ -298,11 +298,11 @@ def test_plan_warns_for_targets_its_evaluation_has_unsolved(shipped, tmp_path):
     import json
     import shutil
 
-    from dnpr import ship
+    from dnpr import evalfile
     from dnpr.agents.policy import fingerprint
     from dnpr.planning.api import Q5_BIN_MIN_RUNS
 
-    result = ship.shipped_eval(SHIPPED_POLICY)
+    result = evalfile.shipped_eval(SHIPPED_POLICY)
     for name, v in result["mean"]["per_target"].items():  # the shipped policy, as shipped
         with warnings.catch_warnings(record=True) as w:
             warnings.simplefilter("always")
@@ -346,7 +346,7 @@ def test_corrupt_checkpoint_is_named(tmp_path):
     import json
     import shutil
 
-    from dnpr import ship
+    from dnpr import evalfile
     from dnpr.agents.policy import PolicyLoadError, load_policy
 
     bad = tmp_path / "bad"
@@ -375,18 +375,18 @@ def test_corrupt_checkpoint_is_named(tmp_path):
                         ({**good, "mean": {**good["mean"], "per_target": {"yaw-90": {}}}},
                          "'per_target' must name the six targets")):
         with pytest.raises(ValueError, match=why):
-            ship.check_eval(broken, "e.json")
-    ship.check_eval(good, "e.json")
+            evalfile.check_eval(broken, "e.json")
+    evalfile.check_eval(good, "e.json")
     # a rate of no runs (a bin no object fell in) is written as null: strict JSON, which a
     # browser's JSON.parse reads too, and read back as NaN
     per = good["mean"]["per_target"]
     empty = {**good, "mean": {**good["mean"], "per_target": {
         **per, "roll-90": {**per["roll-90"], "success_by_q5": [float("nan")] * 4}}}}
     empty["mean"]["median_distance_m"] = float("inf")  # most runs diverged
-    ship.write_eval(str(tmp_path / "e.json"), empty)
+    evalfile.write_eval(str(tmp_path / "e.json"), empty)
     strict = (tmp_path / "e.json").read_text()
     assert "NaN" not in strict and "Infinity" not in strict and "null" in strict
-    back = ship.read_eval(str(tmp_path / "e.json"))["mean"]
+    back = evalfile.read_eval(str(tmp_path / "e.json"))["mean"]
     assert np.all(np.isnan(back["per_target"]["roll-90"]["success_by_q5"]))
     assert np.isnan(back["median_distance_m"])
     # an evaluation too old to name the arrays it evaluated says nothing (no warnings),

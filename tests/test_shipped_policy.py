@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from dnpr import ship, targets
+from dnpr import evalfile, targets
 from dnpr.agents.policy import fingerprint
 from dnpr.envs import sample_params
 from dnpr.planning.api import SHIPPED_POLICY, load_policy, resolve_policy
@@ -24,17 +24,17 @@ N = 8
 
 
 def test_shipped_evaluation_is_of_the_shipped_arrays():
-    result = ship.shipped_eval(SHIPPED_POLICY)
+    result = evalfile.shipped_eval(SHIPPED_POLICY)
     policy, _ = load_policy()
     assert result["policy"]["fingerprint"] == fingerprint(policy), result["path"]
-    assert ship.solved_targets(result), f"{result['path']}: no direction reaches 60%"
+    assert evalfile.solved_targets(result), f"{result['path']}: no direction reaches 60%"
 
 
 def test_shipped_policy_reorients_most_boxes_in_deployment_mode():
     policy, cfg = load_policy()
     _, env = resolve_policy((policy, cfg))
-    result = ship.shipped_eval(SHIPPED_POLICY)
-    solved = ship.solved_targets(result)
+    result = evalfile.shipped_eval(SHIPPED_POLICY)
+    solved = evalfile.solved_targets(result)
     params = jax.vmap(lambda k: sample_params(k, env.cfg))(
         jax.random.split(jax.random.PRNGKey(2026), N))
     ids = [targets.TARGETS[solved[i % len(solved)]] for i in range(N)]

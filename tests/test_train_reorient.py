@@ -10,7 +10,7 @@ import jax
 import numpy as np
 import pytest
 
-from dnpr import plots, ship, targets
+from dnpr import evalfile, plots, ship, targets
 from dnpr.agents.policy import fingerprint, load_policy
 from dnpr.config import load_config
 from dnpr.planning.evaluate import summarize
@@ -77,9 +77,10 @@ def _ship_the_smoke_run(run_dir, policy, dest):
     shipped, cfg = load_policy(str(dest))
     assert fingerprint(shipped) == fingerprint(policy) and cfg.num_envs == 4
     assert load_config(str(dest / "config.yaml")) == cfg
-    result = ship.shipped_eval(str(dest))
+    result = evalfile.shipped_eval(str(dest))
     assert result["policy"]["fingerprint"] == fingerprint(policy)
-    assert ship.solved_targets(result) == [t.name for t, s in zip(targets.TARGET_LIST, ok) if s]
+    solved = [t.name for t, s in zip(targets.TARGET_LIST, ok) if s]
+    assert evalfile.solved_targets(result) == solved
     ship.ship(run_dir, str(good), str(dest))  # again: the old one is replaced, not merged
     assert len(os.listdir(dest)) == 7 and not os.path.exists(f"{dest}.replaced")
 

@@ -20,15 +20,12 @@ import numpy as np
 from dnpr import control, targets
 from dnpr.config import uniform_targets
 from dnpr.envs import make
+from dnpr.evalfile import BAR_MIN, SHIPPED_POLICY, check_eval, shipped_eval
 from dnpr.planning import export
 from dnpr.planning.objects import (ObjectModel, as_float, check_inputs, offsets_array, q5_bin,
                                    refuse_or_warn, stack_params)
 from dnpr.planning.planner import compiled_planner
 from dnpr.planning.simulate import Outcome, simulate_params
-from dnpr.ship import BAR_MIN, check_eval, shipped_eval
-
-SHIPPED_POLICY = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(__file__))),
-                              "checkpoints", "reorient")
 
 
 class UnsolvedTargetWarning(UserWarning):

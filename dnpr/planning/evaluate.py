@@ -19,7 +19,7 @@ import chex
 import jax
 import numpy as np
 
-from dnpr import ship, targets
+from dnpr import evalfile, targets
 from dnpr.agents.policy import PolicyLoadError
 from dnpr.agents.policy import load_policy as read_policy
 from dnpr.config import MATMUL_PRECISIONS
@@ -146,5 +146,5 @@ def main(argv=None):
                  "device": jax.devices()[0].device_kind,
                  "physics_matmul_precision": cfg.env.matmul_precision}
         out = {"policy": about, "mean": mean, **({"sampled": smp} if smp is not None else {})}
-        ship.write_eval(args.json, out)  # strict JSON: a rate of no runs is null, not NaN
+        evalfile.write_eval(args.json, out)  # strict JSON: a rate of no runs is null, not NaN
     return res

@@ -1,0 +1,82 @@
+"""The package's layers import downwards only: no module of dnpr imports one that imports it.
+
+Read from the source with ``ast`` (no import, no compile; well under a second). Every
+``import dnpr...`` counts, also those inside functions: a deferred import is still a
+dependency. A package's ``__init__`` re-exporting its own submodules is not an edge.
+"""
+
+import ast
+import pathlib
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+UPPER = ("dnpr.ship", "dnpr.train", "dnpr.cli", "dnpr.viewer")
+"""Layers above planning: planning must not reach up into them."""
+
+
+def _graph() -> dict[str, set[str]]:
+    mods = {}
+    for p in (ROOT / "dnpr").rglob("*.py"):
+        parts = p.relative_to(ROOT).with_suffix("").parts
+        mods[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = p
+
+    def owner(name):  # the dnpr module a dotted name lives in
+        while name and name not in mods:
+            name = name.rpartition(".")[0]
+        return name
+
+    graph = {}
+    for m, p in mods.items():
+        deps = set()
+        for node in ast.walk(ast.parse(p.read_text(), str(p))):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+            deps |= {owner(n) for n in names if n.split(".")[0] == "dnpr"}
+        graph[m] = {d for d in deps if d and d != m and not d.startswith(m + ".")
+                    and d != "dnpr"}
+    return graph
+
+
+def _cycles(graph):
+    """Strongly connected components of more than one module (Tarjan)."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = set()
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.add(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in graph:
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_no_import_cycles_between_dnpr_modules():
+    assert _cycles(_graph()) == []
+
+
+def test_planning_does_not_import_the_layers_above_it():
+    graph = _graph()
+    up = {m: sorted(d for d in deps if d.startswith(UPPER))
+          for m, deps in graph.items() if m.startswith("dnpr.planning")}
+    assert {m: d for m, d in up.items() if d} == {}
+    assert not {d for d in graph["dnpr.evalfile"] if d.startswith(("dnpr.planning", *UPPER))}
