@@ -1,0 +1,112 @@
+"""What a replay accepts: a Plan, an Outcome, a (plan, outcome) pair or a plan file, checked.
+
+``resolve`` turns any accepted source into (plan or None, outcome or None) and raises a
+ValueError naming what is wrong (the package docstring lists the sources).
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+
+import numpy as np
+
+
+def _model():
+    from dnpr.config import EnvConfig
+    from dnpr.envs.physics import get_scene
+
+    return get_scene(EnvConfig()).mj_model
+
+
+def _finite(name, x):
+    x = np.asarray(x, float)
+    if not np.all(np.isfinite(x)):
+        bad = np.argwhere(~np.isfinite(x.reshape(x.shape[0], -1)))[0, 0] if x.ndim else 0
+        raise ValueError(f"{name} contains NaN or inf (first at row {bad}): "
+                         "a diverged simulation or a corrupt plan cannot be replayed")
+    return x
+
+
+def _check_plan(plan):
+    """A Plan checks its shapes, step and target when built (``Plan.__post_init__``); a
+    NaN, which a plan may hold (a diverged policy), cannot be replayed."""
+    for k in ("q", "qd", "qdd"):
+        _finite(f"plan.{k}", getattr(plan, k))
+
+
+def _check_outcome(outcome):
+    shapes = {k: np.shape(getattr(outcome, k)) for k in ("q", "box_pos", "box_rot", "tray_pos", "tray_rot")}
+    n = shapes["q"][0] if len(shapes["q"]) == 2 else -1
+    want = {"q": (n, 6), "box_pos": (n, 3), "box_rot": (n, 3, 3), "tray_pos": (n, 3), "tray_rot": (n, 3, 3)}
+    if n < 2 or shapes != want:
+        batched = len(shapes["q"]) == 3
+        raise ValueError(
+            "outcome arrays have shapes " + ", ".join(f"{k} {v}" for k, v in shapes.items())
+            + "; expected one unbatched Outcome with q [T+1, 6], box_pos [T+1, 3], box_rot [T+1, 3, 3]"
+            + (" (a batched Outcome: pick one with jax.tree.map(lambda x: x[i], outcome))" if batched else ""))
+    for k in want:
+        _finite(f"outcome.{k}", getattr(outcome, k))
+
+
+def _resolve(source, plan=None):
+    """(plan or None, outcome or None) from any accepted source; raises on bad input."""
+    from dnpr.planning.api import Outcome, Plan
+
+    outcome = None
+    if isinstance(source, (str, os.PathLike)):
+        source = Plan.load(os.fspath(source))  # FileNotFoundError / ValueError naming the file
+    if isinstance(source, (tuple, list)):
+        if len(source) != 2:
+            raise ValueError(f"a pair (plan, outcome) has two items, got {len(source)}")
+        plans = [x for x in source if isinstance(x, Plan)]
+        outs = [x for x in source if isinstance(x, Outcome)]
+        if len(plans) != 1 or len(outs) != 1:
+            raise ValueError("a pair must hold one dnpr Plan and one Outcome, got "
+                             f"({type(source[0]).__name__}, {type(source[1]).__name__})")
+        if plan is not None and plan is not plans[0]:
+            raise ValueError("got a (plan, outcome) pair and a different plan=")
+        plan, outcome = plans[0], outs[0]
+    elif isinstance(source, Plan):
+        if plan is not None and plan is not source:
+            raise ValueError("got a Plan to replay and a different plan=")
+        plan = source
+    elif isinstance(source, Outcome):
+        outcome = source
+    else:
+        raise ValueError(
+            f"cannot replay a {type(source).__name__}: pass a dnpr Plan, an Outcome (with "
+            "plan= the Plan it came from), a (plan, outcome) pair, or a plan .npz path")
+    if plan is not None and not isinstance(plan, Plan):
+        raise ValueError(f"plan= must be a dnpr Plan, got {type(plan).__name__}")
+    if plan is not None:
+        _check_plan(plan)
+    if outcome is not None:
+        _check_outcome(outcome)
+        if plan is not None and np.shape(outcome.q)[0] != np.shape(plan.q)[0]:
+            raise ValueError(f"the outcome has {np.shape(outcome.q)[0]} knots but the plan "
+                             f"{np.shape(plan.q)[0]}: not the plan this outcome came from")
+    return plan, outcome
+
+
+def _warn_no_plan(plan, true_object=None):
+    if plan is None:
+        size = "the model's default size" if true_object is None else "true_object's size"
+        warnings.warn(f"an Outcome without plan=: the box is drawn at {size} and the target "
+                      "ghost is left out (pass plan= the Plan it came from)", stacklevel=3)
+
+
+def _check_until(until):
+    if until is not None and not (np.isfinite(until) and until >= 0):
+        raise ValueError(f"until must be a plan time >= 0 [s], got {until}")
+
+
+def _box_size(plan, true_object):
+    """Full edges [3] of the box to draw, or None for the model's default."""
+    from dnpr.planning.objects import ObjectModel
+
+    if true_object is not None:
+        if not isinstance(true_object, ObjectModel):
+            raise ValueError(f"true_object= must be a dnpr ObjectModel, got {type(true_object).__name__}")
+        return np.asarray(true_object.size, float)
+    return None if plan is None else np.asarray(plan.object.size, float)
