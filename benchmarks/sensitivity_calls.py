@@ -1,6 +1,6 @@
 """dnpr.sensitivity's smoothed estimate: one fused call (the API's) against the same
 executions as three calls one after another (the model's score, the replanning batch, the
-physics batch: the API before session 24), in one process, so the ratio is comparable.
+physics batch: the API before they were fused), in one process, so the ratio is comparable.
 
   python benchmarks/sensitivity_calls.py [--samples 16] [--repeats 3]
 """

@@ -56,7 +56,7 @@ def plot_curves(run_dir_or_csv: str, out: str | None = None) -> str:
     x = m["env_steps"] / 1e6
     panels = list(CURVES)
     per_target = sorted(k for k in m if k.startswith(PER_TARGET))
-    if per_target:  # runs since session 3 log episode success per target
+    if per_target:  # newer runs log episode success per target
         m.update({k: _running_mean(m[k], SMOOTH) for k in per_target})
         panels.append((tuple(per_target), tuple(k[len(PER_TARGET):] for k in per_target),
                        f"episode success per target ({SMOOTH}-update mean)"))

@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
-# Does the GPU's TensorFloat-32 physics change the answers? (BUILD_NOTES, session 28.)
+# Does the GPU's TensorFloat-32 physics change the answers? (BUILD_NOTES "Physics settings".)
 #   scripts/device_precision.sh --replay    env throughput and the 512-object search's plans
 #                                           replayed, each at env.matmul_precision default
-#                                           (TF32, as every GPU run up to session 28) and
+#                                           (TF32, as every GPU run before the switch) and
 #                                           highest (full float32); ~5 min on an H200
-#   scripts/device_precision.sh --search    session 27's 20-iteration searches again at
+#   scripts/device_precision.sh --search    the 512-object 20-iteration searches again at
 #                                           full float32, 90s then 180s; ~6 min
 #   scripts/device_precision.sh --eval      the shipped policy's 4096-object deployment-mode
 #                                           evaluation (mean actions) at each precision

@@ -3,7 +3,7 @@
 A box on a slowly tilted tray tips before it slides only if b / c < mu (half its extent
 along the tilt over half its height; a 180-degree turn needs two tips, so mu > 1): the
 rule of ``dnpr.targets.slow_tilt_turns``, which a CEM search confirmed for a tall box
-(BUILD_NOTES "Session 15"). Every other turn needs a dynamic motion: a swing that carries
+(BUILD_NOTES "Feasibility"). Every other turn needs a dynamic motion: a swing that carries
 the box over an edge, a flick, or a throw and a catch, as the paper's title says.
 
 The paper's success test is looser than a full turn: the box must end within

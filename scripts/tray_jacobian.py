@@ -10,7 +10,7 @@ World axes: the arm reaches along world -Y, so world X is the paper's Y (pitch) 
 Y its X (roll; dnpr/targets.py). Joints 2-4 turn the tray about world X at every q5
 (the paper's pitch), and a turn about world Y (its roll) comes from wrist 3 alone, whose
 axis runs through the tray centre: it tilts the tray under the box but moves the centre
-not at all, and it has no share of that turn at q5 = 0 (BUILD_NOTES "Session 14").
+not at all, and it has no share of that turn at q5 = 0 (BUILD_NOTES "Targets and frames").
 """
 
 import argparse

@@ -130,7 +130,7 @@ def test_committed_feasibility_plans_load_and_stay_within_ur5e_limits(name):
 
 @pytest.mark.parametrize("name", ["pitch-90", "roll-90", "pitch-180", "roll-180"])
 def test_committed_table1_search_plans_are_eq1_plans_for_table1_objects(name):
-    """docs/feasibility/table1_512 (the GPU search of BUILD_NOTES session 27): 512 Table I
+    """docs/feasibility/table1_512 (the GPU search of BUILD_NOTES "Feasibility"): 512 Table I
     objects with their best plan each; the plans follow eq. (1) from home at q5, and the
     first solved ones convert to dnpr plans within UR5e limits. Their success is
     ``scripts/replay_demos.py`` (minutes of MJX), not checked here."""

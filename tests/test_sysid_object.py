@@ -20,7 +20,7 @@ P_OBJECT = 16
 BOX = (0.1, 0.1, 0.05)
 
 
-HIDDEN_FRICTION = (0.15, 0.9)  # (0.45 too until session 3: ~85 s of the suite)
+HIDDEN_FRICTION = (0.15, 0.9)  # 0.45 dropped: ~85 s of the suite
 
 
 @pytest.fixture(scope="module")

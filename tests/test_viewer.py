@@ -212,7 +212,7 @@ def _screenshot(html_path, png, budget_ms=None, timeout_ms=None):
 
     ``budget_ms``: screenshot after that much virtual time (an animated page); ``timeout_ms``:
     after that much real time (a still: a page without a running animation lets headless
-    virtual time hang, measured in session 4, while it renders in real time)."""
+    virtual time hang (measured), while it renders in real time)."""
     wait = f"--virtual-time-budget={budget_ms}" if timeout_ms is None else f"--timeout={timeout_ms}"
     with tempfile.TemporaryDirectory() as profile:
         cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",

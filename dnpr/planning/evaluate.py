@@ -97,7 +97,7 @@ def main(argv=None):
     ap.add_argument("--matmul-precision", choices=MATMUL_PRECISIONS, default=None,
                     help="the physics' env.matmul_precision (default: the checkpoint "
                          "config's); 'default' on a GPU = TensorFloat-32 products, as every "
-                         "GPU evaluation up to session 28")
+                         "GPU evaluation before full float32 became the default")
     args = ap.parse_args(argv)
     for flag in ("n", "batch"):
         if getattr(args, flag) < 1:

@@ -102,7 +102,7 @@ def antithetic_stderr(plus, minus, u, scale):
     """The standard error of ``antithetic_gradient`` [2]: the pairs' sample std over
     sqrt(K) (NaN for one pair). On a contact-rich plan the spread includes the simulation's
     chaos: float rounding alone moved the model's own score by 0.006 between two batch
-    layouts on a GPU (BUILD_NOTES "Session 26")."""
+    layouts on a GPU (BUILD_NOTES "Sensitivity")."""
     t = antithetic_terms(plus, minus, u, scale)
     k = t.shape[0]
     if k < 2:
