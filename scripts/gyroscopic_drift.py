@@ -1,5 +1,5 @@
 """Energy of a torque-free tumbling box: MuJoCo C against MJX, with and without
-``physics.gyroscopic_correction`` (BUILD_NOTES.md, "Solver settings").
+``physics.gyroscopic_correction`` (BUILD_NOTES.md, "Physics settings").
 
   python scripts/gyroscopic_drift.py [--spins 20 50 100] [--seconds 1]
 

@@ -10,7 +10,7 @@ import re
 import subprocess
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-PATTERN = re.compile(r"session [0-9]", re.IGNORECASE)
+PATTERN = re.compile(r"\bsessions? [0-9]", re.IGNORECASE)  # singular or plural, then a digit
 SKIP_DIRS = {".git", ".venv", "build", "dist", "__pycache__", ".pytest_cache", ".jax_cache"}
 
 
