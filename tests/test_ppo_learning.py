@@ -42,7 +42,7 @@ def evaluate(env, action_fn, key, num_episodes=256):
 
 
 def point_mass_config(seed=0, rho=0.0, log_std=0.0, updates=40):
-    """The learning test's run (also scripts/ar1_point_mass.py): 64 envs x 32 steps."""
+    """The learning test's run: 64 envs x 32 steps."""
     return load_config(None, [
         f"seed={seed}", f"ppo.noise_rho={rho}", f"ppo.init_log_std={log_std}", "num_envs=64",
         f"num_updates={updates}", f"updates_per_chunk={updates}",
