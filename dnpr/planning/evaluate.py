@@ -10,7 +10,6 @@ box resting on the tray (planning/simulate.py).
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import math
 import os
@@ -20,7 +19,7 @@ import chex
 import jax
 import numpy as np
 
-from dnpr import console, ship, targets
+from dnpr import console, evalfile, targets
 from dnpr.agents.policy import PolicyLoadError
 from dnpr.agents.policy import load_policy as read_policy
 from dnpr.config import MATMUL_PRECISIONS
@@ -188,5 +187,5 @@ def main(argv=None):
                  "physics_matmul_precision": cfg.env.matmul_precision,
                  "object_ranges": args.ranges}
         out = {"policy": about, "mean": mean, **({"sampled": smp} if smp is not None else {})}
-        ship.write_eval(args.json, out)  # strict JSON: a rate of no runs is null, not NaN
+        evalfile.write_eval(args.json, out)  # strict JSON: a rate of no runs is null, not NaN
     return res
