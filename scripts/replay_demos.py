@@ -66,7 +66,7 @@ def main():
                     help="execute on the object's friction plus each of these (kept >= 0)")
     ap.add_argument("--matmul-precision", choices=MATMUL_PRECISIONS, default="highest",
                     help="env.matmul_precision: 'default' = a GPU's TensorFloat-32 products "
-                         "(every GPU run up to session 28)")
+                         "(the GPU runs before full float32 was asked for)")
     ap.add_argument("--emulate-tf32", action="store_true",
                     help="round the physics' float32 products to TensorFloat-32, as a GPU's "
                          "default precision does (env.matmul_precision='default' on a GPU)")

@@ -29,7 +29,7 @@ def test_load_policy_defaults_to_the_shipped_checkpoint(shipped):
     chex.assert_shape(a, (6,))
 
 
-def test_plan_integrates_eq1_and_matches_the_env_actor(shipped, env, step_batch):
+def test_plan_integrates_eq1_and_matches_the_env_actor(shipped):
     p = dnpr.plan(BOX, "pitch-90", policy=shipped)
     assert p.qdd.shape == (100, 6) and p.q.shape == (101, 6) and p.target == "pitch-90"
     q, qd = p.q[0], p.qd[0]
@@ -42,7 +42,9 @@ def test_plan_integrates_eq1_and_matches_the_env_actor(shipped, env, step_batch)
     # (a batch of 4 copies, the shape conftest's compiled step already has); the planner's
     # env is the policy's training env with Table I's target draw (api._env), whatever
     # curriculum of target weights trained it
-    assert uniform_targets(shipped[1].env) == env.cfg
+    env = dnpr.planning.api._env(shipped[1].env)
+    assert env.cfg == uniform_targets(shipped[1].env)
+    step_batch = jax.jit(env.step_batch)
     params = jax.tree.map(lambda x: jnp.stack([x] * 4), BOX.to_params(dnpr.TARGETS["pitch-90"]))
     s = jax.jit(jax.vmap(env.reset_with))(params)
     policy = shipped[0]
@@ -149,7 +151,12 @@ def test_committed_table1_search_plans_are_eq1_plans_for_table1_objects(name):
     q_next, qd_next = control.integrate(d["q"][:, :-1], d["qd"][:, :-1], d["qdd"], 0.05)
     np.testing.assert_allclose(q_next, d["q"][:, 1:], atol=1e-5)
     np.testing.assert_allclose(qd_next, d["qd"][:, 1:], atol=1e-5)
-    home = np.tile(dnpr.envs.ur5e.Q_HOME, (512, 1))
+    # searched at the legacy home and world-frame targets (configs/legacy_conventions.yaml)
+    from dnpr.config import load_config
+
+    legacy = load_config(str(pathlib.Path(__file__).parent.parent / "configs"
+                             / "legacy_conventions.yaml")).env
+    home = np.tile(np.asarray(legacy.home), (512, 1))
     home[:, 4] = d["q5"]
     np.testing.assert_allclose(d["q"][:, 0], home, atol=1e-6)
     assert 0 < d["solved"].sum() < 512
