@@ -259,7 +259,7 @@ def test_bad_input_is_named(shipped, tmp_path):
         dnpr.Plan.load(str(tmp_path / "missing.npz"))
     junk = tmp_path / "junk.npz"
     junk.write_bytes(b"not a plan")
-    with pytest.raises(ValueError, match="not a readable dnpr plan"):
+    with pytest.raises(ValueError, match="is not a dnpr plan"):
         dnpr.Plan.load(str(junk))
     np.savez(tmp_path / "other.npz", x=np.zeros(3))
     with pytest.raises(ValueError, match="not a dnpr plan"):
