@@ -71,9 +71,9 @@ def test_slide_motion_returns_to_rest_within_limits():
 def _obs(**edit):
     t = np.arange(30) / 60.0
     scene = physics.get_scene(EnvConfig())
-    pos0, _ = scene.home_tray_pose(0.0)
-    pos = np.tile(np.asarray(pos0) + [0, 0, BOX[2] / 2], (30, 1))
-    quat = np.tile([1.0, 0, 0, 0], (30, 1))
+    pos0, quat0 = scene.initial_box_pose(ObjectModel(BOX, 0.2, 0.5, 0.0).to_params(0, 0.0))
+    pos = np.tile(np.asarray(pos0), (30, 1))
+    quat = np.tile(np.asarray(quat0), (30, 1))  # aligned with the tray, as the simulator
     d = {"t": t, "pos": pos, "quat": quat}
     d.update(edit)
     return observe.BoxObservation(d["t"], d["pos"], d["quat"])
@@ -86,7 +86,7 @@ def _obs(**edit):
     (lambda: observe.BoxObservation(np.arange(3) / 60.0, np.zeros((3, 3))), "too short"),
     (lambda: _obs(t=np.arange(30) / 20.0), "outside the motion"),
     (lambda: _obs(pos=_obs().pos + [0, 0, 0.05]), "does not start resting on the tray"),
-    (lambda: _obs(quat=np.tile([np.cos(0.2), 0, 0, np.sin(0.2)], (30, 1))), "starts rotated"),
+    (lambda: _obs(quat=np.tile([1.0, 0, 0, 0], (30, 1))), "starts rotated by 90 deg"),
 ])
 def test_bad_observations_name_the_problem(obs, message):
     with pytest.raises(observe.ObservationError, match=message):

@@ -142,13 +142,14 @@ def make_problem(obs: BoxObservation, motion, guess: ObjectModel, cfg: EnvConfig
         raise ObservationError(
             f"the observed box does not start resting on the tray: its centre is "
             f"{local[2] * 100:.1f} cm above the tray top, half its height is {h * 50:.1f} cm")
-    if obs.quat is not None:
-        w0 = abs(obs.quat[0][0]) / np.linalg.norm(obs.quat[0])
-        angle = np.degrees(2 * np.arccos(np.clip(w0, 0.0, 1.0)))
-        if angle > 5:
-            raise ObservationError(f"the observed box starts rotated by {angle:.0f} deg; the "
-                                   "simulator starts it aligned with the world axes")
     base = guess.to_params(0, float(motion.q5), placement=tuple(local[:2]))
+    if obs.quat is not None:
+        start = np.asarray(scene.initial_box_pose(base)[1], np.float64)
+        q0 = np.asarray(obs.quat[0], np.float64) / np.linalg.norm(obs.quat[0])
+        angle = np.degrees(2 * np.arccos(np.clip(abs(np.dot(q0, start)), 0.0, 1.0)))
+        if angle > 5:
+            raise ObservationError(f"the observed box starts rotated by {angle:.0f} deg from "
+                                   "where the simulator starts it (aligned with the tray)")
     i0, w = interpolation(tick_times(motion, cfg), np.asarray(obs.t, np.float64))
     has_rot = obs.quat is not None
     rot = (quat_to_mat(np.asarray(obs.quat, np.float64)) if has_rot

@@ -11,8 +11,9 @@ OBS.npz (``save_observation``), format tag ``dnpr-box-obs-1``:
 
 (without the optional fields, the CLI takes ``--motion`` and ``--size/--mass``).
 
-The box must start at rest on the tray, axis-aligned with the world (as the simulator
-starts it); its first observed position gives its placement on the tray.
+The box must start at rest on the tray, aligned with the tray's frame (as the simulator
+starts it: box x along the tray); its first observed position gives its placement on the
+tray.
 """
 
 from __future__ import annotations
