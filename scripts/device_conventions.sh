@@ -13,7 +13,7 @@ export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$OUT/device.txt"
 n=${1:-128}; it=${2:-30}
 for prec in highest default; do
-  python3 benchmarks/env_throughput.py --envs 16384 --steps 20 --repeats 2 \
+  python3 benchmarks/env_throughput.py --envs 16384 --steps 10 --repeats 1 \
     env.matmul_precision=$prec 2>&1 | grep -v warp | tee -a "$OUT/throughput.txt"
 done
 common="--objects $n --steps 36 --active 20 --bumps 6 --population 64 --elites 8
