@@ -8,7 +8,7 @@ set -uo pipefail
 limit=${1:-590}
 bash scripts/device_conventions.sh 64 20
 T=$((limit - SECONDS - 120)); echo "training for $T s"
-[ $T -gt 60 ] || exit 0
+[ $T -gt 120 ] || exit 0  # too short to learn anything: the search and throughput only
 bash scripts/device_train.sh $T
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
 timeout $((limit - SECONDS)) python3 -m dnpr eval --checkpoint runs/gpu/policy --n 1024 \
