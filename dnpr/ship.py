@@ -18,7 +18,6 @@ policy and BUILD_NOTES.md are the shipper's to update.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import os
 import shutil
@@ -88,10 +87,15 @@ def report(result: dict) -> str:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="dnpr ship", description=__doc__.split("\n\n")[0])
+    from dnpr import console
+
+    ap = console.parser("dnpr ship", "Ship a trained run as the policy dnpr.plan uses by "
+                        "default, after checking that the evaluation is of its arrays, the "
+                        "latest checkpoint is the exported update and the configs agree.")
     ap.add_argument("run_dir", help="training run directory (policy/, checkpoints/, metrics.csv)")
     ap.add_argument("--eval", required=True, help="dnpr eval --json output for RUN_DIR/policy")
-    ap.add_argument("--dest", default=SHIPPED_POLICY)
+    ap.add_argument("--dest", default=SHIPPED_POLICY,
+                    help="the directory to replace with the shipped policy")
     args = ap.parse_args(argv)
     from dnpr.agents.policy import PolicyLoadError
     from dnpr.train import CheckpointError

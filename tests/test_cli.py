@@ -202,8 +202,7 @@ def _parsers(monkeypatch, capsys):
     from dnpr.sysid.cli import COMMANDS as SYSID
 
     found = {}
-    # ship's parser is in dnpr/ship.py, outside this command line's files
-    commands = [[c] for c in cli.COMMANDS if c not in ("sysid", "ship")]
+    commands = [[c] for c in cli.COMMANDS if c != "sysid"]
     for argv in commands + [["sysid", c] for c in SYSID]:
         with pytest.raises(Caught) as e:
             cli.main(argv)
@@ -213,7 +212,7 @@ def _parsers(monkeypatch, capsys):
 
 def test_every_option_says_what_it_does_and_its_default(monkeypatch, capsys):
     found = _parsers(monkeypatch, capsys)
-    assert len(found) == len(cli.COMMANDS) - 2 + 6
+    assert len(found) == len(cli.COMMANDS) - 1 + 6
     for name, ap in found.items():
         text = ap.format_help()
         assert "``" not in text and ap.description, name
