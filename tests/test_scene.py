@@ -84,6 +84,24 @@ def test_world_frame_is_the_papers_the_arm_reaches_along_plus_x():
             np.testing.assert_allclose(frame, want, atol=1e-6)
 
 
+def test_box_starts_aligned_with_the_tray_or_the_base():
+    """'tray' targets: the box starts with the tray's rotation at every q5 (relative
+    identity); 'world' targets: with the robot base's."""
+    from dnpr.config import load_config
+    from dnpr.envs.physics import make_params
+
+    for cfg in (EnvConfig(), load_config("configs/legacy_conventions.yaml").env):
+        scene = get_scene(cfg)
+        for q5 in np.linspace(0, np.pi / 2, 5):
+            _, R_tray = scene.home_tray_pose(q5)
+            pos, quat = scene.initial_box_pose(make_params((0.1, 0.08, 0.06), 0.2, 0.5, 0.2, q5))
+            R_box = np.zeros(9)
+            mujoco.mju_quat2Mat(R_box, np.asarray(quat, float))
+            want = (np.asarray(R_tray) if cfg.targets_frame == "tray"
+                    else ur5e.base_rotation(cfg.base_yaw))
+            np.testing.assert_allclose(R_box.reshape(3, 3), want, atol=1e-6)
+
+
 def test_slow_tilt_rule_follows_the_tipping_edge():
     """targets.slow_tilt_turns: pitch (about the tray frame's Y) tips a box over its x
     half-extent, roll over its y one; a box tips before it slides iff that half-extent over
