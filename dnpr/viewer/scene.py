@@ -7,15 +7,16 @@ import warnings
 import numpy as np
 
 from dnpr.viewer.frames import _frames, _mat_from_quat, _quat_from_mat
-from dnpr.viewer.sources import (_box_size, _check_until, _model, _resolve, _warn_no_plan,
-                                 goal_rotations)
+from dnpr.viewer.sources import (_box_size, _check_until, _model, _resolve, _scene,
+                                 _warn_no_plan, goal_rotations)
 
 ROOT = "dnpr"
 FLOOR_PATCH = 1.5  # side of the drawn floor square [m]
 GHOST_RGBA = (0.2, 0.8, 0.3, 0.35)
 BACKGROUND = (0.96, 0.96, 0.96)  # plain light grey: the scene's colours stand out
-CAMERA_TARGET = (0.15, -0.15, 0.35)  # world point the camera orbits [m]
-CAMERA_OFFSET = (0.5, -0.62, 0.55)  # camera position from the target [m] (75 deg field of view)
+# The camera, for an arm that reaches along -Y (turned with the scene's reach direction):
+CAMERA_FROM_TRAY = (-0.243, 0.103, -0.076)  # the point it orbits, from the tray at home [m]
+CAMERA_OFFSET = (0.5, -0.62, 0.55)  # camera position from that point [m] (75 deg field of view)
 
 _GEOM_PLANE, _GEOM_SPHERE, _GEOM_CAPSULE, _GEOM_ELLIPSOID, _GEOM_CYLINDER, _GEOM_BOX = (
     0, 2, 3, 4, 5, 6)
@@ -78,9 +79,21 @@ def _set_camera(vis):
     vis["/Axes"].set_property("visible", False)
     vis["/Background"].set_property("top_color", list(BACKGROUND))
     vis["/Background"].set_property("bottom_color", list(BACKGROUND))
-    vis["/Cameras/default"].set_transform(_tf(CAMERA_TARGET))
+    vis["/Cameras/default"].set_transform(_tf(*_camera_pose()))
     x, y, z = CAMERA_OFFSET  # the camera object sits in meshcat's y-up "rotated" frame
     vis["/Cameras/default/rotated/<object>"].set_property("position", [x, z, -y])
+
+
+def _camera_pose():
+    """(point the camera orbits [3], its frame's rotation [3, 3]): CAMERA_FROM_TRAY and
+    CAMERA_OFFSET turned from an arm reaching along -Y to the scene's reach direction
+    (base yaw + shoulder pan), from the tray's home position at q5 = 0."""
+    scene = _scene()
+    yaw = scene.cfg.base_yaw + scene.cfg.home[0] - np.pi / 2
+    c, s = np.cos(yaw), np.sin(yaw)
+    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    tray = np.asarray(scene.home_tray_pose(0.0)[0], float)
+    return tray + R @ np.asarray(CAMERA_FROM_TRAY), R
 
 
 def start_visualizer():
