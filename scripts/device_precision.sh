@@ -25,6 +25,7 @@ for a in "$@"; do
       for prec in default highest; do
         python3 scripts/replay_demos.py $D/pitch-90_demos.npz $D/roll-90_demos.npz \
           $D/pitch-180_demos.npz $D/roll-180_demos.npz --batch 512 --matmul-precision $prec \
+          --config configs/legacy_conventions.yaml \
           2>&1 | grep -v warp | tee -a "$OUT/replay.txt"
       done ;;
     --eval)
@@ -34,7 +35,7 @@ for a in "$@"; do
           | tee -a "$OUT/eval.txt"
       done ;;
     --search)
-      common="--objects 512 --steps 36 --active 20 --bumps 6 --population 64 --elites 8
+      common="--config configs/legacy_conventions.yaml --objects 512 --steps 36 --active 20 --bumps 6 --population 64 --elites 8
               --iterations 20 --matmul-precision highest"
       python3 scripts/feasibility.py $common --targets pitch-90 roll-90 --init-std 0.7 \
         --save "$OUT/highest" 2>&1 | grep -v warp | tee "$OUT/search_highest_90.txt"

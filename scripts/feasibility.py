@@ -213,6 +213,9 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--targets", nargs="*", default=list(targets.TARGETS),
                     help="target names; also the mirrors pitch+90 and roll+90 (dnpr.targets)")
+    ap.add_argument("--config", default=None,
+                    help="a config whose env to search in (default: the default env), e.g. "
+                         "configs/legacy_conventions.yaml")
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                     help="env config overrides as for dnpr train, e.g. 'env.home=[1.5708, -1.9, "
                          "2.0, -0.1, 0, 0]' (a home pose) or env.targets_frame=world")
@@ -257,7 +260,8 @@ def main():
     if args.objects < 0 or args.objects > 0 and args.init:
         raise SystemExit("--objects takes a positive count, and no --init (one object's)")
 
-    cfg = load_config(None, [f"env.matmul_precision={args.matmul_precision}"] + list(args.set))
+    cfg = load_config(args.config,
+                      [f"env.matmul_precision={args.matmul_precision}"] + list(args.set))
     env = ReorientEnv(cfg.env)
     n, k = args.population, args.bumps
     n_obj = max(args.objects, 1)

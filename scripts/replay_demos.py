@@ -16,7 +16,6 @@ contact simulation's rounding depends on the batch shape). ``--mass-scale`` and
 """
 
 import argparse
-import dataclasses
 import os
 
 import jax
@@ -25,7 +24,7 @@ import numpy as np
 
 from dnpr import targets
 from dnpr.envs import tf32
-from dnpr.config import MATMUL_PRECISIONS, EnvConfig
+from dnpr.config import MATMUL_PRECISIONS, load_config
 from dnpr.envs import make_params
 from dnpr.envs.reorient import ReorientEnv
 from dnpr.planning.simulate import simulate_params
@@ -67,6 +66,10 @@ def main():
     ap.add_argument("--matmul-precision", choices=MATMUL_PRECISIONS, default="highest",
                     help="env.matmul_precision: 'default' = a GPU's TensorFloat-32 products "
                          "(the GPU runs before full float32 was asked for)")
+    ap.add_argument("--config", default=None,
+                    help="a config whose env to execute in (default: the default env); the "
+                         "committed docs/feasibility/table1_512 plans need "
+                         "configs/legacy_conventions.yaml (they start at its home)")
     ap.add_argument("--emulate-tf32", action="store_true",
                     help="round the physics' float32 products to TensorFloat-32, as a GPU's "
                          "default precision does (env.matmul_precision='default' on a GPU)")
@@ -77,8 +80,8 @@ def main():
     if args.emulate_tf32:
         tf32.emulate()
     products = "TF32-emulated" if args.emulate_tf32 else f"precision {args.matmul_precision}"
-    env = ReorientEnv(dataclasses.replace(EnvConfig(),
-                                          matmul_precision=args.matmul_precision))
+    env = ReorientEnv(load_config(args.config,
+                                  [f"env.matmul_precision={args.matmul_precision}"]).env)
     sim = jax.jit(jax.vmap(lambda p, a, q, qd: simulate_params(env, p, a, q, qd)))
 
     def replay(params, qdd, q, qd, idx, batch):
@@ -94,6 +97,11 @@ def main():
 
     for path in args.demos:
         name, params, qdd, q, qd, solved = load_demos(path)
+        home = np.asarray(jax.vmap(env.scene.home_q)(params.q5))
+        if not np.allclose(q[:, 0], home, atol=1e-4):
+            raise SystemExit(f"{path}: its plans start at another home than this env's "
+                             f"{np.round(np.asarray(env.cfg.home), 4).tolist()}; give the "
+                             "config they were searched in (--config)")
         idx = np.flatnonzero(solved) if args.solved_only else np.arange(len(solved))
         if len(idx) == 0:
             print(f"{name:>9}: no plans to replay (the search solved none)")
