@@ -342,6 +342,12 @@ def _nested_set(data: dict, keys: Sequence[str], value: Any) -> None:
     data[keys[-1]] = value
 
 
+def _check_choice(path: str, value: str, choices: Sequence[str]) -> None:
+    """ConfigError naming ``path`` unless ``value`` is one of ``choices``."""
+    if value not in choices:
+        raise ConfigError(f"{path}: '{value}' is not " + " or ".join(f"'{c}'" for c in choices))
+
+
 def validate(cfg: TrainConfig, num_devices: int = 1) -> TrainConfig:
     """Check cross-field consistency; raise ConfigError naming the field."""
     r = cfg.env.randomization
@@ -368,17 +374,11 @@ def validate(cfg: TrainConfig, num_devices: int = 1) -> TrainConfig:
         raise ConfigError(f"env.action_delta must be within [0, 1], got {cfg.env.action_delta}")
     if len(cfg.env.kp) != 6 or len(cfg.env.kd) != 6:
         raise ConfigError("env.kp and env.kd need 6 values, one per joint")
-    if cfg.env.cone not in ("pyramidal", "elliptic"):
-        raise ConfigError(f"env.cone: '{cfg.env.cone}' is not 'pyramidal' or 'elliptic'")
-    if r.mass_distribution not in ("uniform", "log_uniform"):
-        raise ConfigError(f"env.randomization.mass_distribution: '{r.mass_distribution}' is "
-                          "not 'uniform' or 'log_uniform'")
-    if cfg.env.targets_frame not in TARGET_FRAMES:
-        raise ConfigError(f"env.targets_frame: '{cfg.env.targets_frame}' is not "
-                          + " or ".join(f"'{p}'" for p in TARGET_FRAMES))
-    if cfg.env.reward.variant not in REWARD_VARIANTS:
-        raise ConfigError(f"env.reward.variant: '{cfg.env.reward.variant}' is not "
-                          + " or ".join(f"'{p}'" for p in REWARD_VARIANTS))
+    _check_choice("env.cone", cfg.env.cone, ("pyramidal", "elliptic"))
+    _check_choice("env.randomization.mass_distribution", r.mass_distribution,
+                  ("uniform", "log_uniform"))
+    _check_choice("env.targets_frame", cfg.env.targets_frame, TARGET_FRAMES)
+    _check_choice("env.reward.variant", cfg.env.reward.variant, REWARD_VARIANTS)
     home = cfg.env.home
     if len(home) != 6 or not all(math.isfinite(x) for x in home):
         raise ConfigError(f"env.home: {tuple(home)} must be 6 finite joint angles [rad]")
@@ -393,9 +393,7 @@ def validate(cfg: TrainConfig, num_devices: int = 1) -> TrainConfig:
     if not 0.0 < cfg.env.reward.axis_cos_threshold < 1.0:
         raise ConfigError(f"env.reward.axis_cos_threshold: {cfg.env.reward.axis_cos_threshold}"
                           " is not within (0, 1)")
-    if cfg.env.matmul_precision not in MATMUL_PRECISIONS:
-        raise ConfigError(f"env.matmul_precision: '{cfg.env.matmul_precision}' is not "
-                          + " or ".join(f"'{p}'" for p in MATMUL_PRECISIONS))
+    _check_choice("env.matmul_precision", cfg.env.matmul_precision, MATMUL_PRECISIONS)
     if cfg.num_envs % num_devices:
         raise ConfigError(
             f"num_envs: {cfg.num_envs} is not divisible by the {num_devices} devices"

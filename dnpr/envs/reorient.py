@@ -21,7 +21,6 @@ from dnpr.config import EnvConfig
 from dnpr.envs import physics, rewards, ur5e
 from dnpr.envs.base import State
 from dnpr.envs.physics import ObjectParams
-from dnpr.envs.rewards import kernel, orientation_reward, rotation_reward  # noqa: F401 (API)
 
 ACTOR_OBS = 29
 CRITIC_OBS = 59
