@@ -48,6 +48,8 @@ class RandomizationConfig:
 
 REWARD_VARIANTS = ("paper", "authors")
 """RewardConfig.variant's values (dnpr.envs.rewards)."""
+SIGNAL_SCOPES = ("batch", "per_target")
+"""RewardConfig.signals' values."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,6 +60,11 @@ class RewardConfig:
     """'paper': Table III with these weights; 'authors': the reward of the authors' code,
     with its curriculum on the mean episode step (dnpr.envs.rewards; its constants are
     theirs and fixed, only the success test below is shared)."""
+    signals: str = "batch"
+    """What the authors' batch signals (rho, which gates the penalties, and the mean episode
+    step of the curriculum s) average over: 'batch', the whole batch as in their code;
+    'per_target', each env's own target's envs (so one direction's successes do not set
+    another's penalty scale). Fixed for a run (it sets the train state's signal shape)."""
     live: float = 1.0
     """Constant survival reward r_L."""
     ori: float = 1.0
@@ -379,6 +386,7 @@ def validate(cfg: TrainConfig, num_devices: int = 1) -> TrainConfig:
                   ("uniform", "log_uniform"))
     _check_choice("env.targets_frame", cfg.env.targets_frame, TARGET_FRAMES)
     _check_choice("env.reward.variant", cfg.env.reward.variant, REWARD_VARIANTS)
+    _check_choice("env.reward.signals", cfg.env.reward.signals, SIGNAL_SCOPES)
     home = cfg.env.home
     if len(home) != 6 or not all(math.isfinite(x) for x in home):
         raise ConfigError(f"env.home: {tuple(home)} must be 6 finite joint angles [rad]")

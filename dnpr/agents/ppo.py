@@ -155,7 +155,8 @@ def _signal_metrics(signals, names) -> dict:
     """The reward's batch signals as scalar metrics: ``reg_scale``, or one per name."""
     if jnp.ndim(signals) == 0:
         return {"reg_scale": signals}
-    return {f"signal/{n}": signals[i] for i, n in enumerate(names)}
+    # per-target signals [n, NUM_TARGETS]: their mean over the targets
+    return {f"signal/{n}": jnp.mean(signals[i]) for i, n in enumerate(names)}
 
 
 def _build(cfg: TrainConfig, env, mesh: Mesh) -> TrainFns:

@@ -137,6 +137,8 @@ class ReorientEnv:
         a, a_prev = qdd / cfg.action_scale, qdd_prev / cfg.action_scale
         if rc.variant == "authors":
             sig = jnp.asarray(signals, jnp.float32)
+            if sig.ndim == 2:  # per target [2, NUM_TARGETS]: this env's target's column
+                sig = sig[:, params.target]
             if sig.ndim:
                 rho, curr = sig[0], rewards.curriculum(sig[1], cfg.episode_length)
             else:  # a plain scale (evaluation, tests): rho = it, the curriculum done
@@ -167,10 +169,20 @@ class ReorientEnv:
     def batch_signals(self, metrics):
         """What the trainer passes to ``step`` as ``reg_scale`` from a batch of metrics:
         None for the paper variant (the trainer's mean success kernel), the batch means of
-        the success signal and the episode step [2] for the authors'."""
+        the success signal and the episode step [2] for the authors', or with
+        ``reward.signals: per_target`` those means over each target's envs [2, NUM_TARGETS]
+        (the batch's where a target has none)."""
         if self.cfg.reward.variant != "authors":
             return None
-        return jnp.stack([jnp.mean(metrics["reg_signal"]), jnp.mean(metrics["episode_step"])])
+        both = jnp.stack([metrics["reg_signal"], metrics["episode_step"]])
+        whole = jnp.mean(both.reshape(2, -1), -1)
+        if self.cfg.reward.signals == "batch":
+            return whole
+        onehot = (metrics["group"][..., None] == jnp.arange(targets.NUM_TARGETS)).astype(
+            jnp.float32).reshape(-1, targets.NUM_TARGETS)
+        count = jnp.sum(onehot, 0)
+        per = both.reshape(2, -1) @ onehot / jnp.maximum(count, 1.0)
+        return jnp.where(count > 0, per, whole[:, None])
 
     # ------------------------------------------------------------------ step
     def _check_action(self, action):
