@@ -15,7 +15,8 @@ from dnpr.console import EXIT_BAD_INPUT, EXIT_CODES_HELP, EXIT_FAILED, EXIT_OK, 
 from dnpr.targets import TARGETS
 
 TARGET_HELP = "target rotation: " + ", ".join(TARGETS)
-POLICY_HELP = "policy export directory (default: the shipped checkpoints/reorient)"
+POLICY_HELP = ("policy export or bank directory (default: the shipped one; a bank plans each "
+               "target with its own policy)")
 VIEWER_EXTRA = "pip install 'dnpr[viewer]'"
 
 
@@ -122,7 +123,10 @@ def plan(argv):
     ap.add_argument("--restitution", type=float, default=0.0,
                     help="box-tray coefficient of restitution, 0 to 1")
     ap.add_argument("--target", required=True, help=TARGET_HELP)
-    ap.add_argument("--q5", type=float, default=0.0, help="initial wrist-2 angle [rad]")
+    ap.add_argument("--q5", type=float, default=None,
+                    help="initial wrist-2 angle [rad] (default: the one that suits the "
+                         "target, from the policy's per-q5 evaluation: the centre of its "
+                         "best q5 bin; without one, pi/2 for pitch and 0 for roll and yaw)")
     ap.add_argument("--policy", default=None, help=POLICY_HELP)
     ap.add_argument("--out", default=None, help="save the plan (.npz; default: not saved)")
     ap.add_argument("--csv", default=None,

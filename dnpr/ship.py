@@ -76,6 +76,74 @@ def ship(run_dir: str, eval_json: str, dest: str) -> dict:
     return result
 
 
+def ship_bank(routes: dict, dest: str, eval_json: str | None = None) -> dict | None:
+    """Write a bank (``dnpr.planning.policies``) to ``dest``, replacing it whole: ``routes``
+    maps each of the six targets to a training run directory, or to ``"chain"`` for a
+    180-degree target made as two of its half turn's plans. Each run's export, config,
+    metrics and curves go in a subdirectory named after the first target it plans. With
+    ``eval_json`` (``dnpr eval --checkpoint`` of the bank as written, ``--json``), the
+    evaluation is checked to be of these routes and shipped beside ``bank.json``; returns
+    it (None without one)."""
+    import json
+
+    from dnpr import targets
+    from dnpr.agents.policy import load_policy
+    from dnpr.config import to_dict
+    from dnpr.planning.policies import BANK_FILE, BANK_FORMAT, fingerprint_routes
+    from dnpr.plots import plot_curves
+
+    if set(routes) != set(targets.TARGETS):
+        raise ValueError(f"a bank names a route for each of the six targets {list(targets.TARGETS)}"
+                         f"; got {sorted(routes)}")
+    runs, entries, files = {}, {}, {}
+    for name in targets.TARGETS:
+        run = routes[name]
+        chain = run == "chain"
+        if chain:
+            if name not in targets.HALF_TURNS:
+                raise ValueError(f"{name}: only {', '.join(targets.HALF_TURNS)} can be chained")
+            run = routes[targets.HALF_TURNS[name]]
+            if run == "chain":
+                raise ValueError(f"{name}: its half turn {targets.HALF_TURNS[name]} needs a run")
+        sub = runs.setdefault(os.path.abspath(run), name)
+        policy, cfg = load_policy(os.path.join(run, "policy"))
+        if chain and cfg.env.targets_frame != "tray":
+            raise ValueError(f"{name}: chaining needs a run with tray-relative targets")
+        entries[name] = (policy, cfg, chain)
+        files[name] = {"policy": sub, **({"chain": True} if chain else {})}
+    result = None
+    if eval_json is not None:
+        result = read_eval(eval_json)
+        if result["policy"]["fingerprint"] != fingerprint_routes(entries):
+            raise ValueError(f"{eval_json} evaluated {result['policy']['fingerprint']}, not "
+                             "this bank's routes: evaluate the bank as written")
+    dest = os.path.abspath(dest)
+    stage, old = dest + ".shipping", dest + ".replaced"
+    for d in (stage, old):
+        shutil.rmtree(d, ignore_errors=True)
+    os.makedirs(stage)
+    for run, sub in runs.items():
+        out = os.path.join(stage, sub)
+        os.makedirs(out)
+        for f in ("policy.json", "arrays.npz"):
+            shutil.copy2(os.path.join(run, "policy", f), out)
+        with open(os.path.join(out, "config.yaml"), "w") as f:
+            yaml.safe_dump(to_dict(load_policy(os.path.join(run, "policy"))[1]), f,
+                           sort_keys=False)
+        if os.path.exists(os.path.join(run, "metrics.csv")):
+            shutil.copy2(os.path.join(run, "metrics.csv"), out)
+            plot_curves(out, os.path.join(out, "curves.png"))
+    with open(os.path.join(stage, BANK_FILE), "w") as f:
+        json.dump({"format": BANK_FORMAT, "targets": files}, f, indent=1)
+    if result is not None:
+        write_eval(os.path.join(stage, eval_file_name(result)), result)
+    if os.path.exists(dest):
+        os.replace(dest, old)
+    os.replace(stage, dest)
+    shutil.rmtree(old, ignore_errors=True)
+    return result
+
+
 def report(result: dict) -> str:
     per = {n: v["success"] for n, v in result["mean"]["per_target"].items()}
     mean = result["mean"]["success_mean_over_targets"]
@@ -92,14 +160,37 @@ def main(argv=None):
     ap = console.parser("dnpr ship", "Ship a trained run as the policy dnpr.plan uses by "
                         "default, after checking that the evaluation is of its arrays, the "
                         "latest checkpoint is the exported update and the configs agree.")
-    ap.add_argument("run_dir", help="training run directory (policy/, checkpoints/, metrics.csv)")
-    ap.add_argument("--eval", required=True, help="dnpr eval --json output for RUN_DIR/policy")
+    ap.add_argument("run_dir", nargs="?", default=None,
+                    help="training run directory (policy/, checkpoints/, metrics.csv); "
+                         "leave out with --route")
+    ap.add_argument("--eval", default=None,
+                    help="dnpr eval --json output for RUN_DIR/policy (or for the bank as "
+                         "--route writes it; then optional)")
+    ap.add_argument("--route", action="append", default=[], metavar="TARGET=RUN|chain",
+                    help="write a bank instead: one per target, the run that plans it, or "
+                         "'chain' for a 180-degree target made as two of its half turn's plans")
     ap.add_argument("--dest", default=SHIPPED_POLICY,
-                    help="the directory to replace with the shipped policy")
+                    help="the directory to replace with the shipped policy or bank")
     args = ap.parse_args(argv)
+    from dnpr import console as con
     from dnpr.agents.policy import PolicyLoadError
     from dnpr.train import CheckpointError
 
+    if args.route:
+        if args.run_dir is not None:
+            ap.error("give RUN_DIR or --route, not both")
+        bad = [r for r in args.route if "=" not in r]
+        if bad:
+            ap.error(f"--route {bad[0]}: expected TARGET=RUN or TARGET=chain")
+        routes = dict(r.split("=", 1) for r in args.route)
+        try:
+            result = ship_bank(routes, args.dest, args.eval)
+        except (ValueError, FileNotFoundError, PolicyLoadError) as e:
+            raise SystemExit(f"dnpr ship: {e}") from None
+        print(f"bank written to {args.dest}" + ("" if result is None else f":\n{report(result)}"))
+        return con.EXIT_OK
+    if args.run_dir is None or args.eval is None:
+        ap.error("RUN_DIR and --eval are needed (or --route for a bank)")
     try:
         result = ship(args.run_dir, args.eval, args.dest)
     except (ValueError, FileNotFoundError, PolicyLoadError, CheckpointError) as e:

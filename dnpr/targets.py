@@ -76,6 +76,22 @@ def euler_to_matrix(rpy, xp=jnp):
 TARGET_ROTATION = euler_to_matrix(TARGET_EULER, np).astype(np.float32)  # [8, 3, 3]
 
 
+HALF_TURNS: dict[str, str] = {"pitch-180": "pitch-90", "roll-180": "roll-90"}
+"""Each 180-degree target -> the 90-degree one that, made twice, reaches it (paper, Results:
+"a more robust policy should achieve 180 rotations through two consecutive 90 rotations")."""
+HALF_INDEX = np.array([TARGETS[HALF_TURNS.get(t.name, t.name)] for t in TARGET_LIST], np.int32)
+"""Target index -> the index of its half turn (itself for the 90-degree targets)."""
+
+
+def turned_size(size, target, xp=jnp):
+    """The box's extents along the target frame's axes [..., 3] once it lies turned by
+    ``target`` (an index): |R_target| @ size, e.g. (w, l, h) -> (h, l, w) for pitch-90 and
+    (w, h, l) for roll-90. A box relabelled so that this is its size starts the next turn
+    aligned with the tray, as every trained episode does. ``xp``: numpy or jax.numpy."""
+    R = xp.abs(xp.asarray(TARGET_ROTATION)[target])
+    return xp.einsum("...ij,...j->...i", R, xp.asarray(size))
+
+
 def target_index(target, mirrors: bool = False) -> int:
     """Name or index -> index; unknown names raise ValueError listing the valid ones.
     ``mirrors``: also accept the +90 pitch and roll (the open-loop search's)."""

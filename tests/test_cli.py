@@ -3,6 +3,7 @@ progress on stderr, readable results. No test here compiles MJX: the planner and
 simulator are replaced by stand-ins where a command would reach them."""
 
 import argparse
+import collections
 import subprocess
 import sys
 import zipfile
@@ -92,11 +93,11 @@ def _exit(argv, capsys):
 def test_output_paths_are_checked_before_any_work(argv, flag, tmp_path, monkeypatch, capsys):
     """A path that cannot be written is one line naming the flag and the path, status 2,
     before any planning, simulation, evaluation or identification."""
-    from dnpr.planning import api, evaluate
+    from dnpr.planning import api, policies
     from dnpr.sysid import arm, motions
 
     for module, name in ((dnpr, "plan"), (dnpr, "simulate"), (dnpr, "sweep"), (api, "Plan"),
-                         (evaluate, "read_policy"), (motions, "excitation"),
+                         (policies, "load_bank"), (motions, "excitation"),
                          (motions, "slide_motion"), (arm, "synthesize_log")):
         monkeypatch.setattr(module, name, _no_work)
     subs = {"missing": str(tmp_path / "missing_dir"), "tmp": str(tmp_path),
@@ -283,7 +284,7 @@ def test_sweep_bar_counts_kinds_in_one_shape(monkeypatch, capsys):
 
     sizes = []
 
-    def fake(env):
+    def fake(env, chained=False):
         def run(policy, model, true):
             sizes.append(model.mass.shape[0])
             return _Success(jnp.asarray(model.mass > 0))
@@ -309,12 +310,13 @@ def test_eval_bar_counts_batches(quiet, monkeypatch, capsys):
 
     from dnpr.planning import evaluate as ev
 
-    def fake(policy, env, model, true, keys=None):
+    def fake(policy, env, model, true, keys=None, chained=False):
         zero = jnp.zeros_like(model.mass)
-        return argparse.Namespace(success=model.mass > 0, terminated=zero > 0,
-                                  ori_error=zero, distance=zero)
+        out = collections.namedtuple("Out", "success terminated ori_error distance")
+        return out(model.mass > 0, zero > 0, zero, zero)
 
     monkeypatch.setattr(ev, "plan_and_simulate", fake)
+    ev._run.cache_clear()  # its jitted functions call plan_and_simulate when traced
     console.set_quiet(quiet)
     policy, cfg = dnpr.load_policy()
     res = ev.evaluate(policy, cfg, n=5, seed=0, batch=2, progress=True)
@@ -331,9 +333,9 @@ def test_sensitivity_says_what_runs(method, said, monkeypatch, capsys):
 
     scores = lambda policy, params, theta, u_rep, u_phy: jnp.zeros(1 + 4 * u_rep.shape[0])
     plans = lambda policy, params: (jnp.zeros((T, 6)), jnp.zeros((T + 1, 6)), jnp.zeros((T + 1, 6)))
-    monkeypatch.setattr(sn, "_smoothed_scores", lambda env, steps: scores)
-    monkeypatch.setattr(sn, "compiled_planner", lambda env, steps, mean: plans)
-    monkeypatch.setattr(sn, "_compiled", lambda env, steps: {
+    monkeypatch.setattr(sn, "_smoothed_scores", lambda env, steps, chained: scores)
+    monkeypatch.setattr(sn, "_compiled", lambda env, steps, chained: {
+        "plan": plans,
         "physics": lambda *a: jnp.float32(0.5), "replanning_ad": lambda *a: jnp.zeros(2),
         "physics_ad": lambda *a: jnp.zeros(2)})
     out = sn.sensitivity(BOX, "yaw-90", method=method, samples=2, progress=True)

@@ -317,3 +317,40 @@ def test_bad_input_is_named(env):
                        ("env.randomization.mass_distribution=normal", "mass_distribution")):
         with pytest.raises(ConfigError, match=match):
             load_config(None, [bad])
+
+
+def test_per_target_signals_average_over_each_targets_own_envs():
+    """reward.signals per_target: rho and the mean episode step are means over each
+    target's envs ([2, 6], the batch's where a target has none); an env's reward reads its
+    own target's column. 'batch' (the authors') averages over all."""
+    import dataclasses
+
+    cfg = load_config("configs/authors.yaml", ["env.reward.signals=per_target"]).env
+    env = make(cfg)
+    group = jnp.array([[0.0, 0.0, 4.0, 5.0], [0.0, 4.0, 4.0, 5.0]])  # targets per (t, env)
+    metrics = {"reg_signal": jnp.array([[1.0, 0.5, 0.0, 0.2], [0.3, 0.0, 0.6, 0.4]]),
+               "episode_step": jnp.array([[10.0, 20.0, 30.0, 40.0], [50.0, 60.0, 70.0, 80.0]]),
+               "group": group}
+    sig = np.asarray(env.batch_signals(metrics))
+    assert sig.shape == (2, targets.NUM_TARGETS)
+    np.testing.assert_allclose(sig[:, 0], [(1.0 + 0.5 + 0.3) / 3, (10 + 20 + 50) / 3], rtol=1e-6)
+    np.testing.assert_allclose(sig[:, 4], [(0.0 + 0.0 + 0.6) / 3, (30 + 60 + 70) / 3], rtol=1e-6)
+    np.testing.assert_allclose(sig[:, 5], [0.3, 60.0], rtol=1e-6)
+    whole = [float(jnp.mean(metrics["reg_signal"])), float(jnp.mean(metrics["episode_step"]))]
+    for t in (1, 2, 3):  # no env of these targets: the batch's means
+        np.testing.assert_allclose(sig[:, t], whole, rtol=1e-6)
+    # the reward of an env of target 4 reads column 4 (its penalty scale and curriculum)
+    params = make_params((0.1, 0.08, 0.06), 0.2, 0.5, 0.2, 0.3, 4)
+    I, z = jnp.eye(3), jnp.zeros(3)
+    q = env.scene.home_q(0.3)
+    qdd = jnp.full(6, 2.0)
+    terms = lambda signals: env.reward_terms(params, I, I, z + 0.05, z, I, q, z.repeat(2), qdd,
+                                             qdd * 0.5, q, 5, signals)
+    a, b = terms(sig), terms(sig[:, 4])
+    for k in ("penalty", "pos", "rho"):
+        np.testing.assert_allclose(a[k], b[k], rtol=1e-6)
+    assert float(a["penalty"]) != float(terms(sig[:, 0])["penalty"])
+    batch = make(dataclasses.replace(cfg, reward=dataclasses.replace(cfg.reward, signals="batch")))
+    np.testing.assert_allclose(batch.batch_signals(metrics), whole, rtol=1e-6)
+    with pytest.raises(ConfigError, match="env.reward.signals"):
+        load_config("configs/authors.yaml", ["env.reward.signals=each"])

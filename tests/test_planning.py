@@ -30,7 +30,7 @@ def test_load_policy_defaults_to_the_shipped_checkpoint(shipped):
 
 
 def test_plan_integrates_eq1_and_matches_the_env_actor(shipped):
-    p = dnpr.plan(BOX, "pitch-90", policy=shipped)
+    p = dnpr.plan(BOX, "pitch-90", policy=shipped, q5=0.0)
     assert p.qdd.shape == (100, 6) and p.q.shape == (101, 6) and p.target == "pitch-90"
     q, qd = p.q[0], p.qd[0]
     for t in range(100):
@@ -40,9 +40,9 @@ def test_plan_integrates_eq1_and_matches_the_env_actor(shipped):
     assert np.abs(p.qd).max() <= np.pi + 1e-5  # the speed limit lives in the integrator
     # the planner feeds the actor exactly what the env would: run the policy in the env
     # (a batch of 4 copies, the shape conftest's compiled step already has); the planner's
-    # env is the policy's training env with Table I's target draw (api._env), whatever
+    # env is the policy's training env with Table I's target draw (planning_env), whatever
     # curriculum of target weights trained it
-    env = dnpr.planning.api._env(shipped[1].env)
+    env = dnpr.planning.policies.planning_env(shipped[1].env)
     assert env.cfg == uniform_targets(shipped[1].env)
     step_batch = jax.jit(env.step_batch)
     params = jax.tree.map(lambda x: jnp.stack([x] * 4), BOX.to_params(dnpr.TARGETS["pitch-90"]))
@@ -307,13 +307,13 @@ def test_plan_warns_for_targets_its_evaluation_has_unsolved(shipped, tmp_path):
 
     from dnpr import evalfile
     from dnpr.agents.policy import fingerprint
-    from dnpr.planning.api import Q5_BIN_MIN_RUNS
+    from dnpr.planning.policies import Q5_BIN_MIN_RUNS
 
     result = evalfile.shipped_eval(SHIPPED_POLICY)
     for name, v in result["mean"]["per_target"].items():  # the shipped policy, as shipped
         with warnings.catch_warnings(record=True) as w:
             warnings.simplefilter("always")
-            dnpr.plan(BOX, name)  # q5 = 0: the first q5 bin's rate where it has the runs
+            dnpr.plan(BOX, name, q5=0.0)  # the first q5 bin's rate where it has the runs
         binned = v.get("n_by_q5", [0])[0] >= Q5_BIN_MIN_RUNS
         rate = v["success_by_q5"][0] if binned else v["success"]
         hit = [x for x in w if issubclass(x.category, dnpr.UnsolvedTargetWarning)]
@@ -334,11 +334,14 @@ def test_plan_warns_for_targets_its_evaluation_has_unsolved(shipped, tmp_path):
         dnpr.plan(BOX, "pitch-90", policy=str(tmp_path))
     with pytest.warns(dnpr.UnsolvedTargetWarning,
                       match=r"roll-90: .* 0% of 20 .*q5 in \[0.00, 0.39\] rad.* reaches 90% with q5 in \[1.18, 1.57\]"):
-        dnpr.plan(BOX, "roll-90", policy=str(tmp_path))
+        dnpr.plan(BOX, "roll-90", policy=str(tmp_path), q5=0.0)
     with warnings.catch_warnings():
         warnings.simplefilter("error", dnpr.UnsolvedTargetWarning)
         dnpr.plan(BOX, "yaw-90", policy=str(tmp_path))
         dnpr.plan(BOX, "roll-90", policy=str(tmp_path), q5=1.4)  # in the bin that succeeds
+        # no q5 given: the centre of the bin that succeeds most, which warns of nothing
+        assert dnpr.plan(BOX, "roll-90", policy=str(tmp_path)).q5 == pytest.approx(
+            (1.1781 + 1.5708) / 2, abs=1e-3)
         assert made_up["policy"]["fingerprint"] == fingerprint(shipped[0])
         stale = tmp_path / "stale"  # an evaluation of other arrays says nothing
         stale.mkdir()

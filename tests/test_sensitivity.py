@@ -91,7 +91,7 @@ def test_api_sensitivity_runs_every_execution_in_one_call():
                                              jnp.zeros((2, 2))))
     assert v.shape == (9,) and np.isfinite(v).all()
     np.testing.assert_allclose(v, v[0], atol=1e-6)
-    r = dnpr.sensitivity(box, "yaw-90", samples=2, steps=10)
+    r = dnpr.sensitivity(box, "yaw-90", samples=2, steps=10, q5=0.0)
     assert r["method"] == "smoothed" and abs(r["score"] - v[0]) < 1e-5
     grads = [r[way][name] for way in ("replanning", "physics") for name in ("mass", "friction")]
     errs = [r["stderr"][way][name] for way in ("replanning", "physics")

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import json
 import math
 import os
-import warnings
 import zipfile
 
 import jax
@@ -18,106 +18,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from dnpr import control, targets
-from dnpr.config import uniform_targets
-from dnpr.envs import make
-from dnpr.evalfile import BAR_MIN, SHIPPED_POLICY, check_eval, shipped_eval
-from dnpr.planning import export
-from dnpr.planning.objects import (ObjectModel, as_float, check_inputs, offsets_array, q5_bin,
+from dnpr.config import EnvConfig, from_dict, to_dict
+from dnpr.evalfile import SHIPPED_POLICY
+from dnpr.planning import chain, export
+from dnpr.planning.objects import (ObjectModel, as_float, check_inputs, offsets_array,
                                    refuse_or_warn, stack_params)
 from dnpr.planning.planner import compiled_planner
+from dnpr.planning.policies import (UnsolvedTargetWarning, load_policy, planning_env, resolve,
+                                    resolve_policy, shipped_env_config)
 from dnpr.planning.simulate import Outcome, simulate_params
-
-
-class UnsolvedTargetWarning(UserWarning):
-    """The policy's own deployment-mode evaluation says plans for this target mostly fail."""
-
-
-_EVALUATED: dict[int, tuple] = {}
-"""id(policy) -> (policy, eval JSON) for policies loaded from an export with an evaluation
-of the same arrays beside it (``dnpr ship`` puts it there)."""
-
-Q5_BIN_MIN_RUNS = 10
-"""A q5 bin of the evaluation speaks for a plan's q5 when it holds at least this many runs
-of the target (else the target's rate over all q5 does)."""
-
-
-@functools.lru_cache(maxsize=4)
-def _load(path: str):
-    from dnpr.agents.policy import PolicyLoadError, fingerprint
-    from dnpr.agents.policy import load_policy as _load_policy
-
-    policy, cfg = _load_policy(path)
-    try:
-        result = shipped_eval(path, check=False)
-        about = result.get("policy")
-        if not (isinstance(about, dict) and about.get("fingerprint") == fingerprint(policy)):
-            return policy, cfg  # an evaluation of other arrays (or too old to say) says nothing
-        check_eval(result, result["path"])
-    except FileNotFoundError:  # an export without an evaluation (a training run's)
-        return policy, cfg
-    except ValueError as e:  # its plans' unsolved-target warnings would be lost silently
-        raise PolicyLoadError(f"{e} (the evaluation beside the policy in {path}: fix or "
-                              "remove it)") from None
-    _EVALUATED[id(policy)] = (policy, result)
-    return policy, cfg
-
-
-def _q5_bins(v: dict, edges: list) -> list[tuple | None]:
-    """Per q5 bin of one target's evaluation: (lo, hi, success, runs), or None where the bin
-    holds too few runs to speak for it (or the evaluation predates per-bin counts)."""
-    counts = v.get("n_by_q5", [0] * (len(edges) - 1))
-    return [(edges[b], edges[b + 1], r, c) if c >= Q5_BIN_MIN_RUNS and np.isfinite(r) else None
-            for b, (r, c) in enumerate(zip(v["success_by_q5"], counts))]
-
-
-def _warn_unsolved(policy, ids, q5s) -> None:
-    """Warn for each (target index, q5) whose success in the policy's own evaluation is
-    under issue 4's per-direction bar (a plan for it would likely fail when executed):
-    never a silent wrong plan. The rate is the evaluation's at the plan's q5 (its bin)
-    where that bin holds enough runs, else over all q5; the warning names a q5 range
-    where the target does reach the bar, if the evaluation has one."""
-    entry = _EVALUATED.get(id(policy))
-    if entry is None or entry[0] is not policy:
-        return
-    result = entry[1]
-    edges = result["mean"]["q5_bin_edges"]
-    for i, b in dict.fromkeys(zip(ids, q5_bin(q5s, edges).tolist())):
-        name = targets.TARGET_LIST[i].name
-        v = result["mean"]["per_target"].get(name)
-        if v is None:
-            continue
-        bins = _q5_bins(v, edges)
-        rate, runs, where = (bins[b][2], bins[b][3], f" with q5 in [{bins[b][0]:.2f}, "
-                             f"{bins[b][1]:.2f}] rad") if bins[b] else (v["success"], v["n"], "")
-        if rate >= BAR_MIN:
-            continue
-        good = [x for x in bins if x and x[2] >= BAR_MIN]
-        hint = (f"; it reaches {good[-1][2]:.0%} with q5 in [{good[-1][0]:.2f}, "
-                f"{good[-1][1]:.2f}] rad (plan(..., q5=...))") if good else ""
-        warnings.warn(
-            f"{name}: this policy's plans succeeded in {rate:.0%} of {runs} deployment-mode "
-            f"runs{where} ({os.path.basename(result['path'])}){hint}; check the plan with "
-            "dnpr.simulate before executing it", UnsolvedTargetWarning, stacklevel=3)
-
-
-def load_policy(path: str | None = None):
-    """(policy, train config) from a policy export; no argument: the shipped checkpoint."""
-    path = os.path.abspath(path or SHIPPED_POLICY)
-    return _load(path)
-
-
-@functools.lru_cache(maxsize=4)
-def _env(env_cfg):
-    """The env a policy plans and is simulated in: its training env with the Table I
-    target draw (a curriculum's target weights only shaped training)."""
-    return make(uniform_targets(env_cfg))
-
-
-@functools.lru_cache(maxsize=1)
-def shipped_env_config():
-    """The env the shipped policy was trained in (its conventions: base, home, target
-    frame), read from its export: the default of ``simulate`` and the viewer."""
-    return load_policy(None)[1].env
 
 
 def horizon(env, steps, allow_extrapolation: bool = False) -> int:
@@ -136,31 +45,15 @@ def horizon(env, steps, allow_extrapolation: bool = False) -> int:
     return int(steps)
 
 
-def resolve_policy(policy):
-    """The ``policy`` argument of the planning API -> (Policy, env it was trained in).
-
-    None: the shipped checkpoint; a str: a policy export directory; a (Policy, TrainConfig)
-    pair as ``load_policy`` returns; a bare Policy: with the default env.
-    """
-    from dnpr.agents.policy import Policy
-    from dnpr.config import TrainConfig
-
-    if policy is None or isinstance(policy, (str, os.PathLike)):
-        policy, cfg = load_policy(None if policy is None else os.fspath(policy))
-        return policy, _env(cfg.env)
-    if (isinstance(policy, tuple) and len(policy) == 2 and isinstance(policy[0], Policy)
-            and isinstance(policy[1], TrainConfig)):
-        return policy[0], _env(policy[1].env)
-    if isinstance(policy, Policy):
-        return policy, _env(None)
-    raise TypeError("policy must be None (the shipped checkpoint), a policy export directory, "
-                    "a (Policy, TrainConfig) pair as load_policy returns, or a Policy; got "
-                    f"{type(policy).__name__}")
-
-
 @dataclasses.dataclass
 class Plan:
-    """A 20 Hz plan: qdd [T, 6] held over each 50 ms step, and q, qd [T+1, 6] at the knots."""
+    """A 20 Hz plan: qdd [T, 6] held over each 50 ms step, and q, qd [T+1, 6] at the knots.
+
+    ``env``: the EnvConfig of the policy that made it (its home pose, frames and physics),
+    which ``simulate`` executes it in; None: the shipped policy's. ``segments``: for a
+    180-degree plan made as two half turns, the steps of (first turn, return home, second
+    turn); None for a plan of one piece.
+    """
 
     qdd: np.ndarray
     q: np.ndarray
@@ -169,6 +62,8 @@ class Plan:
     target: str
     q5: float = 0.0
     dt: float = 0.05
+    env: EnvConfig | None = None
+    segments: tuple[int, ...] | None = None
 
     def __post_init__(self):
         """Shapes, object, target, q5 and dt checked, naming the field (a hand-made or
@@ -196,6 +91,14 @@ class Plan:
                 raise ValueError(f"Plan.{name} must be finite{' and > 0' if positive else ''}, "
                                  f"got {v}")
             setattr(self, name, v)
+        if self.env is not None and not isinstance(self.env, EnvConfig):
+            raise TypeError(f"Plan.env must be an EnvConfig or None, got {type(self.env).__name__}")
+        if self.segments is not None:
+            seg = tuple(int(x) for x in np.ravel(self.segments))
+            if any(x < 1 for x in seg) or sum(seg) != n:
+                raise ValueError(f"Plan.segments {seg} must be positive step counts adding up "
+                                 f"to the plan's {n} steps")
+            self.segments = seg
 
     @property
     def duration(self) -> float:
@@ -220,9 +123,12 @@ class Plan:
         path written."""
         path = npz_path(path)
         o = self.object
+        extra = {} if self.env is None else {"env": json.dumps(to_dict(self.env))}
+        if self.segments is not None:
+            extra["segments"] = np.asarray(self.segments, np.int64)
         np.savez(path, qdd=self.qdd, q=self.q, qd=self.qd, size=np.array(o.size),
                  mass=o.mass, friction=o.friction, restitution=o.restitution,
-                 target=self.target, q5=self.q5, dt=self.dt, format="dnpr-plan-1")
+                 target=self.target, q5=self.q5, dt=self.dt, format="dnpr-plan-1", **extra)
         return path
 
     @classmethod
@@ -252,8 +158,11 @@ class Plan:
         try:
             obj = ObjectModel(tuple(f["size"]), one["mass"].item(), f["friction"],
                               one["restitution"].item())
+            env = None  # written by plans that know their env (older ones do not)
+            if "env" in f:
+                env = from_dict({"env": json.loads(str(f["env"]))}).env
             plan = cls(f["qdd"], f["q"], f["qd"], obj, str(one["target"]), one["q5"].item(),
-                       one["dt"].item())
+                       one["dt"].item(), env, f["segments"] if "segments" in f else None)
         except (TypeError, ValueError) as e:
             raise ValueError(f"{path}: {e}") from None
         bad = plan.nonfinite_field()  # numbers by now (Plan checks the dtype)
@@ -276,9 +185,12 @@ class Plan:
 
     def summary(self) -> str:
         peak_qd = np.abs(self.qd).max(0)
+        parts = ("" if self.segments is None else " as two half turns ("
+                 + " + ".join(map(str, self.segments)) + " steps: turn, return home, turn)")
         return (f"plan for {self.target}: {self.qdd.shape[0]} steps x {self.dt * 1000:.0f} ms = "
-                f"{self.duration:.2f} s; object size {self.object.size} m, mass {self.object.mass} kg, "
-                f"mu {self.object.friction}, e {self.object.restitution}; peak |qd| per joint "
+                f"{self.duration:.2f} s{parts}; object size {self.object.size} m, mass "
+                f"{self.object.mass} kg, mu {self.object.friction}, e {self.object.restitution}; "
+                f"q5 {self.q5:.2f} rad; peak |qd| per joint "
                 f"[{', '.join(f'{v:.2f}' for v in peak_qd)}] rad/s")
 
 
@@ -288,16 +200,24 @@ def npz_path(path) -> str:
     return path if path.endswith(".npz") else path + ".npz"
 
 
-def plan(object, target, policy=None, q5: float = 0.0, allow_extrapolation: bool = False,
-         steps: int | None = None):
+def plan(object, target, policy=None, q5: float | None = None,
+         allow_extrapolation: bool = False, steps: int | None = None):
     """Plan offline for one object (returns a Plan) or a list of objects (a list of Plans).
 
     ``target``: a name of ``dnpr.TARGETS`` (or index), or one per object. ``policy``: a
-    policy from ``load_policy`` or a path; None means the shipped checkpoint. Objects outside
-    the trained ranges raise ValueError unless ``allow_extrapolation=True`` (then a warning);
-    so does ``q5``, the initial wrist-2 angle (one or one per object), outside its range,
-    and ``steps`` (the plan's length in 20 Hz steps; default the training episode's) beyond
-    the training episode. A target that the policy's shipped evaluation has below 60% success warns
+    policy from ``load_policy``, a policy export or bank directory; None means the shipped
+    one (a bank: each target is planned by its own policy, a 180-degree one possibly as two
+    half turns with a return home between them, ``dnpr.planning.chain``). The plan carries
+    the env it was made for (``Plan.env``), which ``simulate`` executes it in.
+
+    ``q5``, the initial wrist-2 angle (one or one per object): None picks, per target, the
+    centre of the q5 bin where the policy's shipped deployment-mode evaluation succeeded
+    most often (``dnpr.planning.policies.q5_choice`` lists them); without an evaluation,
+    the top of the trained range for pitch and the bottom for roll and yaw. A q5 given is
+    used as given. Objects outside the trained ranges raise ValueError unless
+    ``allow_extrapolation=True`` (then a warning); so does a q5 outside its range, and
+    ``steps`` (each turn's length in 20 Hz steps; default the training episode's) beyond
+    the training episode. A target that the evaluation has below 60% success warns
     (``UnsolvedTargetWarning``, naming the rate and the evaluation file; the rate at the
     plan's q5 where the evaluation has enough runs there, and a q5 range that succeeds).
     """
@@ -310,16 +230,41 @@ def plan(object, target, policy=None, q5: float = 0.0, allow_extrapolation: bool
     if len(tgts) != len(objects):
         raise ValueError(f"got {len(objects)} objects but {len(tgts)} targets")
     ids = [targets.target_index(t) for t in tgts]
-    policy, env = resolve_policy(policy)
-    params = stack_params(objects, ids, q5)
-    check_inputs(objects, params.q5, env.cfg.randomization, allow_extrapolation)
-    _warn_unsolved(policy, ids, params.q5)
-    T = horizon(env, steps, allow_extrapolation)
-    qdd, q, qd = jax.device_get(compiled_planner(env, T, True)(policy, params))
-    plans = [Plan(np.asarray(qdd[i]), np.asarray(q[i]), np.asarray(qd[i]), objects[i],
-                  targets.TARGET_LIST[ids[i]].name, float(params.q5[i]), env.cfg.ctrl_dt)
-             for i in range(len(objects))]
+    bank = resolve(policy)
+    routes = [bank.route(i) for i in ids]
+    params = stack_params(objects, ids, [r.q5 for r in routes] if q5 is None else q5)
+    groups: dict = {}
+    for i, r in enumerate(routes):
+        groups.setdefault(id(r.policy), []).append(i)
+    for idx in groups.values():  # every check before any compile
+        r = routes[idx[0]]
+        check_inputs([objects[i] for i in idx], params.q5[idx], r.env.cfg.randomization,
+                     allow_extrapolation)
+    bank.warn_unsolved(ids, params.q5)
+    plans = [None] * len(objects)
+    for idx in groups.values():
+        r = routes[idx[0]]
+        T = horizon(r.env, steps, allow_extrapolation)
+        for chained in (False, True):
+            sel = [i for i in idx if routes[i].chain == chained]
+            if not sel:
+                continue
+            sub = jax.tree.map(lambda a: a[np.asarray(sel)], params)
+            fn = compiled_chain_planner(r.env, T) if chained else compiled_planner(r.env, T, True)
+            qdd, q, qd = jax.device_get(fn(r.policy, sub))
+            seg = chain.segment_steps(T) if chained else None
+            for j, i in enumerate(sel):
+                plans[i] = Plan(np.asarray(qdd[j]), np.asarray(q[j]), np.asarray(qd[j]),
+                                objects[i], targets.TARGET_LIST[ids[i]].name, float(params.q5[i]),
+                                r.env.cfg.ctrl_dt, r.cfg.env if r.cfg is not None else None, seg)
     return plans[0] if single else plans
+
+
+@functools.lru_cache(maxsize=8)
+def compiled_chain_planner(env, steps: int):
+    """One jitted, batched ``chain.plan_chained`` per (env, horizon of each turn)."""
+    return jax.jit(jax.vmap(lambda policy, p: chain.plan_chained(policy, env, p, steps),
+                            in_axes=(None, 0)))
 
 
 @functools.lru_cache(maxsize=8)
@@ -331,21 +276,29 @@ def simulate(plans, true_object: ObjectModel | None = None, placement_offset=(0.
              com_offset=(0.0, 0.0, 0.0), env_cfg=None):
     """Execute plan(s) open loop in MJX on the true object (default: the planned one).
 
-    Returns an Outcome (batched with a leading axis when given a list of plans).
-    ``env_cfg``: the env to execute in; None: the shipped policy's (``shipped_env_config``).
-    A plan that does not start at that env's home is refused.
+    Returns an Outcome (batched with a leading axis when given a list of plans, which must
+    then have one length and one env). ``env_cfg``: the env to execute in; None: each plan's
+    own (``Plan.env``), else the shipped policy's (``shipped_env_config``). A plan that does
+    not start at that env's home is refused.
     """
     single = isinstance(plans, Plan)
     plans = [plans] if single else list(plans)
-    env = _env(shipped_env_config() if env_cfg is None else env_cfg)
     if not plans or not all(isinstance(p, Plan) for p in plans):
         raise TypeError("simulate() takes a Plan or a non-empty list of Plan")
+    cfgs = [env_cfg or p.env or shipped_env_config() for p in plans]
+    if any(c != cfgs[0] for c in cfgs[1:]):
+        raise ValueError("these plans were made for different envs (Plan.env): simulate each "
+                         "policy's plans in a call of their own")
+    if len({p.qdd.shape[0] for p in plans}) > 1:
+        raise ValueError("these plans have different lengths (a 180-degree plan made as two "
+                         "half turns is longer): simulate them in calls of their own")
+    env = planning_env(cfgs[0])
     for i, p in enumerate(plans):
         home = np.asarray(env.scene.home_q(p.q5))
         if not np.allclose(np.asarray(p.q[0], float), home, atol=1e-4):
             raise ValueError(f"plan {i} ({p.target}) starts at q {np.round(p.q[0], 4).tolist()}, "
                              f"not at this env's home {np.round(home, 4).tolist()}: simulate it "
-                             "with env_cfg= the env of the policy that made it")
+                             "in the env of the policy that made it (env_cfg=)")
     if true_object is not None and not isinstance(true_object, ObjectModel):
         raise TypeError(f"true_object must be an ObjectModel or None, got {true_object!r}")
     for i, p in enumerate(plans):
@@ -366,5 +319,4 @@ def simulate(plans, true_object: ObjectModel | None = None, placement_offset=(0.
 
 
 __all__ = ["Plan", "Outcome", "plan", "simulate", "load_policy", "shipped_env_config",
-           "SHIPPED_POLICY",
-           "UnsolvedTargetWarning"]
+           "SHIPPED_POLICY", "UnsolvedTargetWarning", "resolve_policy"]

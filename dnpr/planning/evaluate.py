@@ -11,6 +11,7 @@ box resting on the tray (planning/simulate.py).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import os
 import time
@@ -21,45 +22,86 @@ import numpy as np
 
 from dnpr import console, evalfile, targets
 from dnpr.agents.policy import PolicyLoadError
-from dnpr.agents.policy import load_policy as read_policy
 from dnpr.config import MATMUL_PRECISIONS
 from dnpr.envs import sample_params
-from dnpr.planning.api import SHIPPED_POLICY, resolve_policy
+from dnpr.planning import policies
+from dnpr.planning.api import SHIPPED_POLICY
 from dnpr.planning.objects import q5_bin
 from dnpr.planning.simulate import plan_and_simulate
 
 
-def evaluate(policy, train_cfg, n: int, seed: int, batch: int = 1024, sampled: bool = False,
-             progress: bool = False):
+def evaluate(policy, train_cfg=None, n: int = 4096, seed: int = 12345, batch: int = 1024,
+             sampled: bool = False, progress: bool = False, q5: str = "drawn",
+             only=None):
     """Success per target (over n objects) for mean-action (or sampled) plans -> dict.
 
-    ``progress``: a progress bar over the batches on stderr (the first one compiles)."""
-    _, env = resolve_policy((policy, train_cfg))
+    ``policy``: a Policy with its ``train_cfg``, or (train_cfg None) anything the planning
+    API takes as ``policy=`` (a bank: each target is planned by its own route, a chained
+    one as two half turns). Objects, targets and q5 are drawn from the first route's env
+    ranges; the draw depends only on ``seed``, ``batch`` and those ranges, so every policy
+    evaluated with them plans the same objects. ``q5``: 'drawn' (Table I's U(0, pi/2)) or
+    'chosen' (each target at the q5 ``dnpr.plan`` picks for it, ``Route.q5``).
+    ``only``: target names; each drawn object gets one of them in turn instead of its
+    drawn target (a specialist's evaluation: n runs of its own directions).
+    ``progress``: a progress bar over the batches on stderr (the first ones compile)."""
+    bank = policies.resolve(policy if train_cfg is None else (policy, train_cfg))
+    if q5 not in ("drawn", "chosen"):
+        raise ValueError(f"q5 must be 'drawn' or 'chosen', got {q5!r}")
+    env0 = next(iter(bank.routes.values())).env
 
     @jax.jit
-    def run(key):
+    def draw(key):
         k_obj, k_act = jax.random.split(key)
-        params = jax.vmap(lambda k: sample_params(k, env.cfg))(jax.random.split(k_obj, batch))
-        keys = jax.random.split(k_act, batch) if sampled else None
-        out = plan_and_simulate(policy, env, params, params, keys)
-        return params.target, out.success, out.terminated, out.ori_error, out.distance, params.q5
+        params = jax.vmap(lambda k: sample_params(k, env0.cfg))(jax.random.split(k_obj, batch))
+        return params, jax.random.split(k_act, batch)
 
-    cols = [[] for _ in range(6)]
     key = jax.random.PRNGKey(seed)
+    drawn = []
+    for _ in range(-(-n // batch)):
+        key, k = jax.random.split(key)
+        drawn.append(jax.device_get(draw(k)))
+    cat = lambda *xs: np.concatenate(xs)[:n]
+    params, keys = jax.tree.map(cat, *drawn)
+    if only:
+        ids = np.array([targets.target_index(t) for t in only], np.int32)
+        params = params.replace(target=ids[np.arange(n) % len(ids)])
+    if q5 == "chosen":
+        chosen = np.array([bank.route(i).q5 for i in range(targets.NUM_TARGETS)], np.float32)
+        params = params.replace(q5=chosen[np.asarray(params.target)])
+    groups: dict = {}  # (policy, chained) -> the routes' target indices
+    for i in range(targets.NUM_TARGETS):
+        r = bank.route(i)
+        groups.setdefault((id(r.policy), r.chain), (r, []))[1].append(i)
+    cols = [np.zeros(n, bool), np.zeros(n, bool), np.zeros(n), np.zeros(n)]
+    chunks = [(r, idx[j:j + batch]) for r, ids in groups.values()
+              for idx in [np.flatnonzero(np.isin(params.target, ids))]
+              for j in range(0, len(idx), batch)]
     what = "sampled" if sampled else "mean-action"
-    with console.bar(-(-n // batch), f"{what} plans (the first batch compiles)", "batch",
+    with console.bar(len(chunks), f"{what} plans (each route's first batch compiles)", "batch",
                      progress) as bar:
-        for _ in range(-(-n // batch)):
-            key, k = jax.random.split(key)
-            for c, v in zip(cols, jax.device_get(run(k))):
-                c.append(np.asarray(v))
+        for r, idx in chunks:
+            pad = np.concatenate([idx, np.repeat(idx[:1], batch - len(idx))])
+            sub = jax.tree.map(lambda a: a[pad], params)
+            out = jax.device_get(_run(r.env, r.chain, sampled)(r.policy, sub, keys[pad]))
+            for c, v in zip(cols, (out.success, out.terminated, out.ori_error, out.distance)):
+                c[idx] = np.asarray(v)[:len(idx)]
             bar.update(1)
-    res = summarize(*(np.concatenate(c)[:n] for c in cols), q5_range=env.cfg.randomization.q5)
-    return {"n": int(n), "seed": int(seed), "mode": "sampled" if sampled else "mean", **res}
+    res = summarize(np.asarray(params.target), *cols, np.asarray(params.q5),
+                    q5_range=env0.cfg.randomization.q5)
+    return {"n": int(n), "seed": int(seed), "mode": "sampled" if sampled else "mean",
+            "q5": q5, "chained": [n_ for n_, r in bank.routes.items() if r.chain], **res}
 
 
-OBJECT_RANGES = ("size", "mass", "mass_distribution", "friction", "restitution")
-"""The object fields of RandomizationConfig that ``--ranges`` replaces."""
+@functools.lru_cache(maxsize=16)
+def _run(env, chained: bool, sampled: bool):
+    """plan_and_simulate of one route, jitted (keys used only when ``sampled``)."""
+    return jax.jit(lambda policy, params, keys: plan_and_simulate(
+        policy, env, params, params, keys if sampled else None, chained))
+
+
+OBJECT_RANGES = ("size", "mass", "mass_distribution", "friction", "restitution", "q5")
+"""The fields of RandomizationConfig that ``--ranges`` replaces: the object's and the
+initial wrist-2 angle's (Table I draws q5 too; a specialist may have trained on less)."""
 
 
 def with_object_ranges(train_cfg, ranges: str):
@@ -118,7 +160,7 @@ def main(argv=None):
                         "ranges) and execute each plan open loop in MJX; prints the success "
                         "per target and per q5 bin.", console.EXIT_CODES_HELP)
     ap.add_argument("--checkpoint", default=None,
-                    help="policy export directory (default: the shipped checkpoints/reorient)")
+                    help="policy export or bank directory (default: the shipped one)")
     ap.add_argument("--n", type=int, default=4096, help="number of objects drawn")
     ap.add_argument("--seed", type=int, default=12345,
                     help="seed of the draw (training never uses it)")
@@ -130,6 +172,13 @@ def main(argv=None):
     ap.add_argument("--matmul-precision", choices=MATMUL_PRECISIONS, default=None,
                     help="the physics' env.matmul_precision (default: the checkpoint "
                          "config's); 'default' on a GPU = TensorFloat-32 products")
+    ap.add_argument("--targets", nargs="+", default=None, choices=list(targets.TARGETS),
+                    help="evaluate only these targets (each drawn object gets one in turn; "
+                         "default: the six, drawn uniformly)")
+    ap.add_argument("--q5", choices=("drawn", "chosen"), default="drawn",
+                    help="initial wrist-2 angle of each plan: drawn from the trained range "
+                         "(Table I), or the one dnpr.plan picks for its target (read from "
+                         "the evaluation beside the checkpoint)")
     ap.add_argument("--ranges", choices=("policy", "table1", "authors"), default="policy",
                     help="where the objects are drawn from: the policy's training ranges, "
                          "the paper's Table I, or the authors' code's (configs/authors.yaml)")
@@ -143,21 +192,32 @@ def main(argv=None):
     if why:  # found now, not after the whole evaluation has run
         ap.error(f"--json {args.json}: {why}")
     try:
-        # the arrays alone: an evaluation beside them, even a corrupt one, is what this
-        # command replaces, so it is not read
-        policy, cfg = read_policy(args.checkpoint or SHIPPED_POLICY)
-    except (FileNotFoundError, PolicyLoadError) as e:
+        # the arrays alone ('drawn'): an evaluation beside them, even a corrupt one, is what
+        # this command replaces, so it is not read; 'chosen' reads its q5 choice from it
+        bank = policies.load_bank(os.path.abspath(args.checkpoint or SHIPPED_POLICY),
+                                  with_evaluation=args.q5 == "chosen")
+    except (FileNotFoundError, PolicyLoadError, policies.BankError) as e:
         ap.error(f"--checkpoint: {e}")
-    if args.matmul_precision:
-        cfg = dataclasses.replace(cfg, env=dataclasses.replace(
-            cfg.env, matmul_precision=args.matmul_precision))
-    if args.ranges != "policy":
-        cfg = with_object_ranges(cfg, args.ranges)
+    if args.q5 == "chosen" and bank.evaluation is None:
+        ap.error(f"--q5 chosen: {args.checkpoint or SHIPPED_POLICY} holds no evaluation of "
+                 "its arrays to choose q5 from (evaluate it with --q5 drawn first)")
+
+    def edit(cfg):
+        if args.matmul_precision:
+            cfg = dataclasses.replace(cfg, env=dataclasses.replace(
+                cfg.env, matmul_precision=args.matmul_precision))
+        return cfg if args.ranges == "policy" else with_object_ranges(cfg, args.ranges)
+
+    fp = bank.fingerprint
+    bank = bank.with_cfgs(edit)
+    cfg = next(iter(bank.routes.values())).cfg
     t0 = time.perf_counter()
     batch = min(args.batch, args.n)
-    mean = evaluate(policy, cfg, args.n, args.seed, batch, progress=True)
-    smp = None if args.mean_only else evaluate(policy, cfg, args.n, args.seed, batch,
-                                               sampled=True, progress=True)
+    mean = evaluate(bank, None, args.n, args.seed, batch, progress=True, q5=args.q5,
+                    only=args.targets)
+    smp = None if args.mean_only else evaluate(bank, None, args.n, args.seed, batch,
+                                               sampled=True, progress=True, q5=args.q5,
+                                               only=args.targets)
     col = lambda x: f"{'-':>17}" if x is None else f"{x:>17.3f}"  # sampled: not run -> "-"
     smp_rate = {} if smp is None else {n: v["success"] for n, v in smp["per_target"].items()}
     print(f"deployment-mode evaluation: {args.n} objects ({args.ranges} ranges), seed {args.seed}, "
@@ -178,14 +238,12 @@ def main(argv=None):
           f"{smp['diverged'] if smp is not None else '-'} sampled")
     res = [mean] if smp is None else [mean, smp]
     if args.json:
-        from dnpr.agents.policy import fingerprint
-
         # which arrays were evaluated, on what: `dnpr ship` and the planner check the
         # fingerprint against the arrays beside the shipped copy of this file
-        about = {"checkpoint": args.checkpoint or "shipped", "fingerprint": fingerprint(policy),
+        about = {"checkpoint": args.checkpoint or "shipped", "fingerprint": fp,
                  "device": jax.devices()[0].device_kind,
                  "physics_matmul_precision": cfg.env.matmul_precision,
-                 "object_ranges": args.ranges}
+                 "object_ranges": args.ranges, "targets": args.targets or "all"}
         out = {"policy": about, "mean": mean, **({"sampled": smp} if smp is not None else {})}
         evalfile.write_eval(args.json, out)  # strict JSON: a rate of no runs is null, not NaN
     return res

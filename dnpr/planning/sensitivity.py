@@ -28,7 +28,8 @@ import numpy as np
 from dnpr import console, targets
 from dnpr.envs.physics import ObjectParams
 from dnpr.planning.objects import ObjectModel, check_inputs
-from dnpr.planning.planner import compiled_planner, plan_params
+from dnpr.planning.chain import plan_chained
+from dnpr.planning.planner import plan_params
 from dnpr.planning.simulate import simulate_params
 
 PARAM_NAMES = ("mass", "friction")
@@ -38,9 +39,15 @@ def _with_theta(p: ObjectParams, theta) -> ObjectParams:
     return p.replace(mass=theta[0], friction=theta[1])
 
 
-def replanning_score(policy, env, planned: ObjectParams, true: ObjectParams, theta, steps=None):
+def _planner(chained: bool):
+    """``plan_params``, or ``chain.plan_chained`` for a target planned as two half turns."""
+    return plan_chained if chained else plan_params
+
+
+def replanning_score(policy, env, planned: ObjectParams, true: ObjectParams, theta, steps=None,
+                     chained: bool = False):
     """Score of executing, on ``true``, the plan made for ``planned`` with (mass, friction) = theta."""
-    qdd, q, qd = plan_params(policy, env, _with_theta(planned, theta), steps)
+    qdd, q, qd = _planner(chained)(policy, env, _with_theta(planned, theta), steps)
     return simulate_params(env, true, qdd, q, qd).score
 
 
@@ -50,10 +57,11 @@ def physics_score(env, true: ObjectParams, qdd, q, qd, theta):
 
 
 @functools.lru_cache(maxsize=8)
-def _compiled(env, steps):
-    rep = lambda pol, a, b, th: replanning_score(pol, env, a, b, th, steps)
+def _compiled(env, steps, chained=False):
+    rep = lambda pol, a, b, th: replanning_score(pol, env, a, b, th, steps, chained)
     phy = lambda b, qdd, q, qd, th: physics_score(env, b, qdd, q, qd, th)
     return {
+        "plan": jax.jit(lambda pol, p: _planner(chained)(pol, env, p, steps)),
         "physics": jax.jit(phy),
         "replanning_ad": jax.jit(jax.jacfwd(rep, argnums=3)),
         "physics_ad": jax.jit(jax.jacfwd(phy, argnums=4)),
@@ -61,7 +69,7 @@ def _compiled(env, steps):
 
 
 @functools.lru_cache(maxsize=8)
-def _smoothed_scores(env, steps):
+def _smoothed_scores(env, steps, chained=False):
     """(policy, params, theta, u_rep [K, 2], u_phy [K, 2]) -> scores [1 + 4K]: the model's
     own outcome, then replanning at theta + u_rep, theta - u_rep (true object unchanged),
     then the model's plan on true objects at theta + u_phy, theta - u_phy.
@@ -72,7 +80,8 @@ def _smoothed_scores(env, steps):
 
     def f(policy, params, theta, u_rep, u_phy):
         th_plan = jnp.concatenate([theta[None], theta + u_rep, theta - u_rep])
-        plans = jax.vmap(lambda th: plan_params(policy, env, _with_theta(params, th), steps))(th_plan)
+        plans = jax.vmap(lambda th: _planner(chained)(policy, env, _with_theta(params, th),
+                                                      steps))(th_plan)
         k2 = 2 * u_phy.shape[0]  # the physics half executes the model's plan, plans[0]
         qdd, q, qd = (jnp.concatenate([x, jnp.repeat(x[:1], k2, 0)]) for x in plans)
         th_true = jnp.concatenate([jnp.broadcast_to(theta, th_plan.shape),
@@ -125,7 +134,7 @@ def central_difference(f_batch, theta, eps):
     return (vals[:n] - vals[n:]) / (2 * jnp.asarray(eps))
 
 
-def sensitivity(object, target, policy=None, q5: float = 0.0, method: str = "smoothed",
+def sensitivity(object, target, policy=None, q5: float | None = None, method: str = "smoothed",
                 scale=(0.02, 0.05), samples: int = 16, seed: int = 0, steps: int | None = None,
                 allow_extrapolation: bool = False, progress: bool = False):
     """d(outcome score)/d(mass, friction), through replanning and through physics.
@@ -141,7 +150,8 @@ def sensitivity(object, target, policy=None, q5: float = 0.0, method: str = "smo
     bar over the four calls of "ad"; "smoothed" is one call, by design: the simulation's
     scan runs once for all its executions).
     """
-    from dnpr.planning.api import horizon, resolve_policy
+    from dnpr.planning.api import horizon
+    from dnpr.planning.policies import resolve
 
     if not isinstance(object, ObjectModel):
         raise TypeError(f"sensitivity() takes one ObjectModel, got {type(object).__name__}")
@@ -152,17 +162,19 @@ def sensitivity(object, target, policy=None, q5: float = 0.0, method: str = "smo
         raise ValueError(f"scale must be one or two (mass, friction) positive stds, got {scale!r}")
     if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
         raise ValueError(f"samples must be a positive whole number of pairs, got {samples!r}")
-    policy, env = resolve_policy(policy)
+    route = resolve(policy).route(target)  # a 180-degree route may chain two half turns
+    policy, env, chained = route.policy, route.env, route.chain
+    q5 = route.q5 if q5 is None else q5
     check_inputs([object], q5, env.cfg.randomization, allow_extrapolation)
     params = object.to_params(targets.target_index(target), q5)
     T = horizon(env, steps, allow_extrapolation)
     theta = jnp.array([object.mass, object.friction], jnp.float32)
     as_dict = lambda g: dict(zip(PARAM_NAMES, np.asarray(g, float).tolist()))
     if method == "ad":
-        fns = _compiled(env, T)
+        fns = _compiled(env, T, chained)
         with console.bar(4, "sensitivity, forward-mode AD (each call compiles once)", "call",
                          progress) as bar:
-            qdd, q, qd = compiled_planner(env, T, False)(policy, params)
+            qdd, q, qd = fns["plan"](policy, params)
             bar.update(1)
             score = float(fns["physics"](params, qdd, q, qd, theta))
             bar.update(1)
@@ -177,7 +189,8 @@ def sensitivity(object, target, policy=None, q5: float = 0.0, method: str = "smo
         u_rep, u_phy = (perturbations(k, samples, sc) for k in (k1, k2))
         t0 = console.stage(f"sensitivity, smoothed: {1 + 2 * samples} plans, {1 + 4 * samples} "
                            "simulations in one call (compiling it, first call only)", progress)
-        v = jax.block_until_ready(_smoothed_scores(env, T)(policy, params, theta, u_rep, u_phy))
+        v = jax.block_until_ready(_smoothed_scores(env, T, chained)(policy, params, theta, u_rep,
+                                                                     u_phy))
         console.done("sensitivity", t0, progress)
         score = float(v[0])
         rep_plus, rep_minus, phy_plus, phy_minus = v[1:].reshape(4, samples)

@@ -132,21 +132,26 @@ def _simulate_params(env: ReorientEnv, true: ObjectParams, qdd, q, qd) -> Outcom
 
 
 def plan_and_simulate(policy, env: ReorientEnv, model: ObjectParams, true: ObjectParams,
-                      keys=None) -> Outcome:
+                      keys=None, chained: bool = False) -> Outcome:
     """Batched deployment mode: plan for ``model`` [B], execute each plan on ``true`` [B].
 
-    ``keys`` [B]: sample the policy's actions instead of taking its mean.
+    ``keys`` [B]: sample the policy's actions instead of taking its mean. ``chained``: plan
+    each (180-degree) target as two half turns (``dnpr.planning.chain``).
     """
+    from dnpr.planning.chain import plan_chained
     from dnpr.planning.planner import plan_params
 
+    one = plan_chained if chained else plan_params
     if keys is None:
-        qdd, q, qd = jax.vmap(lambda p: plan_params(policy, env, p))(model)
+        qdd, q, qd = jax.vmap(lambda p: one(policy, env, p))(model)
     else:
-        qdd, q, qd = jax.vmap(lambda p, k: plan_params(policy, env, p, key=k))(model, keys)
+        qdd, q, qd = jax.vmap(lambda p, k: one(policy, env, p, key=k))(model, keys)
     return jax.vmap(lambda p, a, b, c: simulate_params(env, p, a, b, c))(true, qdd, q, qd)
 
 
 @functools.lru_cache(maxsize=8)
-def compiled_plan_and_simulate(env: ReorientEnv):
-    """One jitted ``plan_and_simulate`` (mean actions) per env; jit caches per batch shape."""
-    return jax.jit(lambda policy, model, true: plan_and_simulate(policy, env, model, true))
+def compiled_plan_and_simulate(env: ReorientEnv, chained: bool = False):
+    """One jitted ``plan_and_simulate`` (mean actions) per env and planner; jit caches per
+    batch shape."""
+    return jax.jit(lambda policy, model, true: plan_and_simulate(policy, env, model, true,
+                                                                 chained=chained))

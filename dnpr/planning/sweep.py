@@ -101,10 +101,12 @@ def _cases(truth, kind, errors):
     return model, true
 
 
-def sweep(objects, target_names, policy=None, errors: dict | None = None, q5: float = 0.0,
+def sweep(objects, target_names, policy=None, errors: dict | None = None, q5=None,
           allow_extrapolation: bool = False, progress: bool = False):
     """Success rate per error value per kind, over ``objects`` x ``target_names``.
 
+    Each target is planned by its own route of ``policy`` (a bank: its policy, a 180-degree
+    one possibly as two half turns), at ``q5`` or, None, the q5 ``dnpr.plan`` picks for it.
     Ground truths outside the trained ranges are refused unless ``allow_extrapolation``
     (then warned about), as in ``dnpr.plan``; the modelled values a sweep derives from them
     may leave those ranges, which is what it measures.
@@ -113,7 +115,7 @@ def sweep(objects, target_names, policy=None, errors: dict | None = None, q5: fl
 
     Returns {kind: {"errors": [E], "success": [E] (mean over objects and targets)}}.
     """
-    from dnpr.planning.api import resolve_policy
+    from dnpr.planning.policies import resolve
 
     objects = list(objects)
     if not objects or not all(isinstance(o, ObjectModel) for o in objects):
@@ -121,27 +123,36 @@ def sweep(objects, target_names, policy=None, errors: dict | None = None, q5: fl
     target_names = [target_names] if isinstance(target_names, (str, int)) else list(target_names)
     if not target_names:
         raise ValueError(f"sweep() needs at least one target; valid: {', '.join(targets.TARGETS)}")
-    policy, env = resolve_policy(policy)
-    check_inputs(objects, q5, env.cfg.randomization, allow_extrapolation)
+    bank = resolve(policy)
+    routes = [bank.route(name) for name in target_names]
+    for r in dict.fromkeys(routes):
+        check_inputs(objects, r.q5 if q5 is None else q5, r.env.cfg.randomization,
+                     allow_extrapolation)
     errors = _check_errors(default_errors(objects) if errors is None else errors, objects)
     cat = lambda xs: jax.tree.map(lambda *a: jnp.concatenate(a), *xs)
-    batches = {}
-    for kind, errs in errors.items():
-        cases = [_cases(obj.to_params(targets.target_index(name), q5), kind, errs)
-                 for obj in objects for name in target_names]
-        batches[kind] = (cat([m for m, _ in cases]), cat([t for _, t in cases]))
-    size = max(len(errs) for errs in errors.values()) * len(objects) * len(target_names)
+    groups: dict = {}  # one batch per (policy, chained) route, all its targets together
+    for name, r in zip(target_names, routes):
+        groups.setdefault((id(r.policy), r.chain), (r, []))[1].append(name)
+    size = max(len(errs) for errs in errors.values()) * len(objects) * max(
+        len(names) for _, names in groups.values())
     pad = lambda tree: jax.tree.map(lambda a: jnp.concatenate(
         [a, jnp.repeat(a[-1:], size - a.shape[0], 0)]), tree)  # one shape, one compile
-    run = compiled_plan_and_simulate(env)
-    out = {}
-    with console.bar(len(batches), "sweep (the first kind compiles)", "kind", progress) as bar:
-        for kind, (model, true) in batches.items():
-            n = len(errors[kind]) * len(objects) * len(target_names)
-            success = np.asarray(jax.device_get(run(policy, pad(model), pad(true)).success),
-                                 float)[:n]
-            out[kind] = {"errors": np.asarray(errors[kind]),
-                         "success": success.reshape(-1, len(errors[kind])).mean(0)}
-            bar.set_postfix(kind=kind)
-            bar.update(1)
-    return out
+    total = {kind: np.zeros(len(errs)) for kind, errs in errors.items()}
+    with console.bar(len(errors) * len(groups), "sweep (each route's first kind compiles)",
+                     "kind", progress) as bar:
+        for r, names in groups.values():
+            run = compiled_plan_and_simulate(r.env, r.chain)
+            for kind, errs in errors.items():
+                cases = [_cases(obj.to_params(targets.target_index(name),
+                                              r.q5 if q5 is None else q5), kind, errs)
+                         for obj in objects for name in names]
+                model, true = cat([m for m, _ in cases]), cat([t for _, t in cases])
+                n = len(errs) * len(objects) * len(names)
+                success = np.asarray(jax.device_get(run(r.policy, pad(model), pad(true)).success),
+                                     float)[:n]
+                total[kind] += success.reshape(-1, len(errs)).sum(0)
+                bar.set_postfix(kind=kind)
+                bar.update(1)
+    count = len(objects) * len(target_names)
+    return {kind: {"errors": np.asarray(errs), "success": total[kind] / count}
+            for kind, errs in errors.items()}

@@ -22,7 +22,7 @@ def html(source, plan=None, fps: int = 60, until: float | None = None, true_obje
 
 
 def _html(plan, outcome, fps, until=None, box_size=None):
-    model = _model()
+    model = _model(plan)
     _frames(plan, outcome, fps, model)  # bad fps or until: raise before starting a server
     _check_until(until)
     with contextlib.redirect_stdout(io.StringIO()):  # a private server: no URL to print

@@ -78,7 +78,7 @@ def _frames(plan, outcome, fps, model):
     from dnpr.envs.physics import make_params
     from dnpr.viewer.sources import _scene
 
-    start, quat = (np.asarray(x, float) for x in _scene().initial_box_pose(
+    start, quat = (np.asarray(x, float) for x in _scene(plan).initial_box_pose(
         make_params(plan.object.size, plan.object.mass, plan.object.friction,
                     plan.object.restitution, plan.q5)))
     box_p = np.repeat(start[None], len(t), 0)

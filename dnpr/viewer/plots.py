@@ -51,12 +51,12 @@ def plot_joints(plan, path: str, hz: float = 120) -> str:
     return _save_fig(fig, path)
 
 
-def orientation_error(outcome, target) -> np.ndarray:
+def orientation_error(outcome, target, plan=None) -> np.ndarray:
     """Angle [rad] from the box rotation to the target's, at every 20 Hz knot (the goal in
     the target frame, turning with the tray by default)."""
     from dnpr.viewer.sources import goal_rotations
 
-    R_goal = goal_rotations(target, outcome.tray_rot)
+    R_goal = goal_rotations(target, outcome.tray_rot, plan)
     R = np.asarray(outcome.box_rot, float)
     cos = (np.einsum("tij,tij->t", R, R_goal) - 1.0) / 2.0
     return np.arccos(np.clip(cos, -1.0, 1.0))
@@ -71,12 +71,13 @@ def plot_orientation_error(outcome, target, path: str, dt: float = 0.05) -> str:
     from dnpr.config import RewardConfig
     from dnpr.planning.api import Plan
 
-    if isinstance(target, Plan):
-        target, dt = target.target, target.dt
+    plan = target if isinstance(target, Plan) else None
+    if plan is not None:
+        target, dt = plan.target, plan.dt
     _, outcome = _resolve(outcome)
     if outcome is None:
         raise ValueError("plot_orientation_error takes an Outcome (a Plan has no box motion)")
-    err = np.degrees(orientation_error(outcome, target))
+    err = np.degrees(orientation_error(outcome, target, plan))
     t = np.arange(len(err)) * dt
     thr = np.degrees(np.arccos(RewardConfig().axis_cos_threshold))
     fig = _figure(figsize=(7, 3.2))

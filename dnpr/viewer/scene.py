@@ -74,21 +74,21 @@ def _draw_geom(node, model, g, size_override=None, opacity=None):
         warnings.warn(f"geom {model.geom(g).name or g} of MuJoCo type {typ} is not drawn")
 
 
-def _set_camera(vis):
+def _set_camera(vis, plan=None):
     vis["/Grid"].set_property("visible", False)
     vis["/Axes"].set_property("visible", False)
     vis["/Background"].set_property("top_color", list(BACKGROUND))
     vis["/Background"].set_property("bottom_color", list(BACKGROUND))
-    vis["/Cameras/default"].set_transform(_tf(*_camera_pose()))
+    vis["/Cameras/default"].set_transform(_tf(*_camera_pose(plan)))
     x, y, z = CAMERA_OFFSET  # the camera object sits in meshcat's y-up "rotated" frame
     vis["/Cameras/default/rotated/<object>"].set_property("position", [x, z, -y])
 
 
-def _camera_pose():
+def _camera_pose(plan=None):
     """(point the camera orbits [3], its frame's rotation [3, 3]): CAMERA_FROM_TRAY and
     CAMERA_OFFSET turned from an arm reaching along -Y to the scene's reach direction
     (base yaw + shoulder pan), from the tray's home position at q5 = 0."""
-    scene = _scene()
+    scene = _scene(plan)
     yaw = scene.cfg.base_yaw + scene.cfg.home[0] - np.pi / 2
     c, s = np.cos(yaw), np.sin(yaw)
     R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -153,7 +153,7 @@ def _draw(vis, plan, outcome, fps, play, camera, until=None, box_size=None):
     import meshcat.animation as ma
     import meshcat.geometry as mg
 
-    model = _model()
+    model = _model(plan)
     t, q, (box_p, box_R), (tray_p, tray_R), simulated = _frames(plan, outcome, fps, model)
     if box_size is None:
         box_size = 2 * np.array(model.geom_size[model.geom("box").id], float)
@@ -165,7 +165,7 @@ def _draw(vis, plan, outcome, fps, play, camera, until=None, box_size=None):
     root = vis[ROOT]
     root.delete()
     if camera:
-        _set_camera(vis)
+        _set_camera(vis, plan)
 
     box_body = model.body("box").id
     bodies = {}
@@ -181,7 +181,7 @@ def _draw(vis, plan, outcome, fps, play, camera, until=None, box_size=None):
             _draw_geom(root["bodies"][name][gname], model, g)
 
     if plan is not None:  # the target ghost at the final tray's resting place
-        R_goal = goal_rotations(plan.target, tray_R)
+        R_goal = goal_rotations(plan.target, tray_R, plan)
         normal = tray_R[:, 2]
         lift = 0.5 * np.sum(np.abs(normal @ R_goal) * box_size)
         ghost = root["target"]

@@ -12,25 +12,27 @@ import warnings
 import numpy as np
 
 
-def _scene():
-    """The shipped policy's scene (its base, home and target frame), as ``simulate``'s."""
+def _scene(plan=None):
+    """The scene of ``plan``'s env (``Plan.env``: its base, home and target frame), else
+    the shipped policy's, as ``simulate``'s."""
     from dnpr.envs.physics import get_scene
     from dnpr.planning.api import shipped_env_config
 
-    return get_scene(shipped_env_config())
+    env = getattr(plan, "env", None)
+    return get_scene(env if env is not None else shipped_env_config())
 
 
-def _model():
-    return _scene().mj_model
+def _model(plan=None):
+    return _scene(plan).mj_model
 
 
-def goal_rotations(target, tray_rot) -> np.ndarray:
+def goal_rotations(target, tray_rot, plan=None) -> np.ndarray:
     """The goal orientation [..., 3, 3] for the tray rotations ``tray_rot`` [..., 3, 3]: the
     target's rotation in the scene's target frame (turning with the tray by default)."""
     from dnpr import targets
 
     R_tray = np.asarray(tray_rot, np.float32)
-    R_goal = _scene().goal_rotation(R_tray, targets.target_index(target))
+    R_goal = _scene(plan).goal_rotation(R_tray, targets.target_index(target))
     return np.asarray(R_goal, float)
 
 

@@ -1,0 +1,352 @@
+"""Which policy plans which target: policy exports, banks of them, their evaluations, and the
+envs they plan and are simulated in.
+
+A *policy export* (``dnpr.agents.policy``) plans every target itself. A *bank* is a
+directory with ``bank.json`` naming, per target, the export (a subdirectory) that plans it
+and whether it does so directly or as two half turns (``dnpr.planning.chain``)::
+
+    {"format": "dnpr-bank-1",
+     "targets": {"pitch-90": {"policy": "pitch-90"},
+                 "pitch-180": {"policy": "pitch-90", "chain": true}, ...}}
+
+Either may hold one deployment-mode evaluation (``eval_*.json``, ``dnpr eval --json``) of
+exactly its arrays: the planner then warns for a target it mostly fails, and picks the
+initial wrist angle q5 a target does best at when the caller names none (``Route.q5``).
+
+``resolve(policy)`` turns every form the public API takes into a ``Bank``; ``route(target)``
+then gives the (policy, env, chain) a target is planned with. The caches live here, once.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import json
+import os
+import warnings
+
+import numpy as np
+
+from dnpr import targets
+from dnpr.config import uniform_targets
+from dnpr.envs import make
+from dnpr.evalfile import BAR_MIN, SHIPPED_POLICY, check_eval, shipped_eval
+from dnpr.planning.objects import q5_bin
+
+BANK_FILE, BANK_FORMAT = "bank.json", "dnpr-bank-1"
+
+Q5_BIN_MIN_RUNS = 10
+"""A q5 bin of the evaluation speaks for a plan's q5 when it holds at least this many runs
+of the target (else the target's rate over all q5 does)."""
+
+
+class UnsolvedTargetWarning(UserWarning):
+    """The policy's own deployment-mode evaluation says plans for this target mostly fail."""
+
+
+class BankError(ValueError):
+    """A bank directory's ``bank.json`` is missing a target, names a missing export, or is
+    not a bank file."""
+
+
+@functools.lru_cache(maxsize=8)
+def planning_env(env_cfg):
+    """The env a policy plans and is simulated in: its training env with the Table I
+    target draw (a curriculum's target weights only shaped training)."""
+    return make(uniform_targets(env_cfg))
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Route:
+    """How one target is planned: ``policy`` (a ``Policy``), its training config ``cfg``,
+    ``env`` (``planning_env`` of it), ``chain`` (two half turns, ``dnpr.planning.chain``)
+    and ``q5``, the initial wrist-2 angle used when the caller gives none."""
+
+    target: str
+    policy: object
+    cfg: object
+    env: object
+    chain: bool
+    q5: float
+
+
+def fallback_q5(target: str, q5_range) -> float:
+    """q5 for a target when no evaluation says better: the top of the range for pitch
+    (at q5 = pi/2 the lifting joints turn the tray about its own Y; at 0 none does), the
+    bottom for roll and yaw (at q5 = 0 they turn it about its X; BUILD_NOTES "Home pose,
+    targets and frames")."""
+    return float(q5_range[1] if target.startswith("pitch") else q5_range[0])
+
+
+def best_q5(evaluation: dict | None, target: str, q5_range) -> float:
+    """The centre of the q5 bin where ``target`` succeeded most often in ``evaluation``
+    (bins of at least ``Q5_BIN_MIN_RUNS`` runs; the lower bin on a tie), else
+    ``fallback_q5``."""
+    if evaluation is not None:
+        edges = evaluation["mean"]["q5_bin_edges"]
+        v = evaluation["mean"]["per_target"].get(target)
+        bins = [b for b in q5_bins(v, edges) if b is not None] if v else []
+        if bins and max(b[2] for b in bins) > 0:
+            lo, hi, _, _ = max(bins, key=lambda b: (b[2], -b[0]))
+            return float(0.5 * (lo + hi))
+    return fallback_q5(target, q5_range)
+
+
+def q5_bins(v: dict, edges: list) -> list[tuple | None]:
+    """Per q5 bin of one target's evaluation: (lo, hi, success, runs), or None where the bin
+    holds too few runs to speak for it (or the evaluation predates per-bin counts)."""
+    counts = v.get("n_by_q5", [0] * (len(edges) - 1))
+    return [(edges[b], edges[b + 1], r, c) if c >= Q5_BIN_MIN_RUNS and np.isfinite(r) else None
+            for b, (r, c) in enumerate(zip(v["success_by_q5"], counts))]
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Bank:
+    """Target name -> ``Route``; ``evaluation``: the deployment-mode evaluation of exactly
+    these routes, or None; ``path``: the directory it was read from, or None."""
+
+    routes: dict
+    evaluation: dict | None = None
+    path: str | None = None
+
+    def route(self, target) -> Route:
+        return self.routes[targets.TARGET_LIST[targets.target_index(target)].name]
+
+    @property
+    def single(self):
+        """The one (Policy, env) that plans every target directly, or None for a bank of
+        several policies or with chained targets."""
+        rs = list(self.routes.values())
+        if all(r.policy is rs[0].policy and not r.chain for r in rs):
+            return rs[0].policy, rs[0].env
+        return None
+
+    @property
+    def fingerprint(self) -> str:
+        """What an evaluation of this bank records: the one policy's array fingerprint, or
+        ``fingerprint_routes`` of a bank of several (or with chained targets)."""
+        from dnpr.agents.policy import fingerprint
+
+        if self.single is not None:
+            return fingerprint(self.single[0])
+        return fingerprint_routes({n: (r.policy, r.cfg, r.chain) for n, r in self.routes.items()})
+
+    def with_cfgs(self, edit) -> "Bank":
+        """This bank with each route's train config replaced by ``edit(cfg)`` (e.g. other
+        object ranges for an evaluation), its env with it; the evaluation is dropped."""
+        entries = {n: (r.policy, edit(r.cfg), r.chain) for n, r in self.routes.items()}
+        q5 = {n: r.q5 for n, r in self.routes.items()}
+        return Bank(_routes(entries, lambda n, c: q5[n]), None, self.path)
+
+    def warn_unsolved(self, ids, q5s) -> None:
+        """Warn for each (target index, q5) whose success in the evaluation is under the
+        per-direction bar (a plan for it would likely fail when executed): never a silent
+        wrong plan. The rate is the evaluation's at the plan's q5 (its bin) where that bin
+        holds enough runs, else over all q5; the warning names a q5 range where the target
+        does reach the bar, if the evaluation has one."""
+        if self.evaluation is None:
+            return
+        result = self.evaluation
+        edges = result["mean"]["q5_bin_edges"]
+        for i, b in dict.fromkeys(zip(ids, q5_bin(q5s, edges).tolist())):
+            name = targets.TARGET_LIST[i].name
+            v = result["mean"]["per_target"].get(name)
+            if v is None:
+                continue
+            bins = q5_bins(v, edges)
+            rate, runs, where = ((bins[b][2], bins[b][3], f" with q5 in [{bins[b][0]:.2f}, "
+                                  f"{bins[b][1]:.2f}] rad") if bins[b]
+                                 else (v["success"], v["n"], ""))
+            if rate >= BAR_MIN:
+                continue
+            good = [x for x in bins if x and x[2] >= BAR_MIN]
+            hint = (f"; it reaches {good[-1][2]:.0%} with q5 in [{good[-1][0]:.2f}, "
+                    f"{good[-1][1]:.2f}] rad (plan(..., q5=...))") if good else ""
+            warnings.warn(
+                f"{name}: this policy's plans succeeded in {rate:.0%} of {runs} deployment-"
+                f"mode runs{where} ({os.path.basename(result['path'])}){hint}; check the "
+                "plan with dnpr.simulate before executing it", UnsolvedTargetWarning,
+                stacklevel=4)
+
+
+def _routes(entries: dict, q5_of) -> dict:
+    """{target: (policy, cfg, chain)} -> {target: Route}, q5 from ``q5_of(target, cfg)``."""
+    return {name: Route(name, p, cfg, planning_env(cfg.env if cfg is not None else None),
+                        chain, q5_of(name, cfg))
+            for name, (p, cfg, chain) in entries.items()}
+
+
+def _q5_range(cfg):
+    from dnpr.config import RandomizationConfig
+
+    return (cfg.env.randomization if cfg is not None else RandomizationConfig()).q5
+
+
+def fingerprint_routes(entries: dict) -> str:
+    """One fingerprint of a bank: its targets' policies' arrays and how each plans."""
+    from dnpr.agents.policy import fingerprint
+
+    text = json.dumps({n: [fingerprint(p), bool(c)] for n, (p, _, c) in sorted(entries.items())})
+    return "bank-" + hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _evaluation_of(path: str, fp: str):
+    """The evaluation in ``path`` if it is of arrays ``fp``, else None; a corrupt one
+    raises (its warnings would be lost silently)."""
+    from dnpr.agents.policy import PolicyLoadError
+
+    try:
+        result = shipped_eval(path, check=False)
+    except FileNotFoundError:  # an export without an evaluation (a training run's)
+        return None
+    except ValueError as e:  # not JSON: its warnings and q5 choice would be lost silently
+        raise PolicyLoadError(f"{e} (the evaluation beside the policy in {path}: fix or "
+                              "remove it)") from None
+    about = result.get("policy")
+    if not (isinstance(about, dict) and about.get("fingerprint") == fp):
+        return None  # an evaluation of other arrays (or too old to say) says nothing
+    try:
+        return check_eval(result, result["path"])
+    except ValueError as e:
+        raise PolicyLoadError(f"{e} (the evaluation beside the policy in {path}: fix or "
+                              "remove it)") from None
+
+
+@functools.lru_cache(maxsize=8)
+def _read_export(path: str):
+    from dnpr.agents.policy import load_policy as read
+
+    return read(path)
+
+
+def read_bank_file(path: str) -> dict:
+    """``bank.json`` of the bank in ``path`` -> {target: (export dir, chain)}, checked."""
+    file = os.path.join(path, BANK_FILE)
+    try:
+        with open(file) as f:
+            data = json.load(f)
+    except ValueError as e:
+        raise BankError(f"{file}: not JSON ({e})") from None
+    if not isinstance(data, dict) or data.get("format") != BANK_FORMAT:
+        raise BankError(f"{file}: not a dnpr bank (no '{BANK_FORMAT}' format tag)")
+    entries = data.get("targets")
+    if not isinstance(entries, dict) or set(entries) != set(targets.TARGETS):
+        raise BankError(f"{file}: 'targets' must name the six targets {list(targets.TARGETS)}")
+    out = {}
+    for name, e in entries.items():
+        sub = e.get("policy") if isinstance(e, dict) else None
+        if not isinstance(sub, str) or not os.path.isdir(os.path.join(path, sub)):
+            raise BankError(f"{file}: {name}'s 'policy' must name a policy export directory "
+                            f"beside it, got {sub!r}")
+        chain = bool(e.get("chain", False))
+        if chain and name not in targets.HALF_TURNS:
+            raise BankError(f"{file}: {name} has no half turn to chain (only "
+                            f"{', '.join(targets.HALF_TURNS)} do)")
+        out[name] = (os.path.join(path, sub), chain)
+    return out
+
+
+@functools.lru_cache(maxsize=8)
+def load_bank(path: str, with_evaluation: bool = True) -> Bank:
+    """The bank (or single policy export) in directory ``path``, with its evaluation
+    unless not ``with_evaluation`` (then q5 falls back to ``fallback_q5``)."""
+    if os.path.exists(os.path.join(path, BANK_FILE)):
+        where = read_bank_file(path)
+        entries = {n: (*_read_export(d), c) for n, (d, c) in where.items()}
+    else:
+        policy, cfg = _read_export(path)
+        entries = {n: (policy, cfg, False) for n in targets.TARGETS}
+    single = len({id(p) for p, _, c in entries.values()}) == 1 and not any(
+        c for _, _, c in entries.values())
+    from dnpr.agents.policy import fingerprint
+
+    first = next(iter(entries.values()))[0]
+    evaluation = None if not with_evaluation else _evaluation_of(
+        path, fingerprint(first) if single else fingerprint_routes(entries))
+    q5_of = lambda n, cfg: best_q5(evaluation, n, _q5_range(cfg))
+    bank = Bank(_routes(entries, q5_of), evaluation, path)
+    if single and with_evaluation:
+        _EVALUATED[id(first)] = (first, bank)
+    return bank
+
+
+_EVALUATED: dict[int, tuple] = {}
+"""id(policy) -> (policy, Bank) for single policies read by ``load_bank``: a
+``load_policy`` pair passed back to the API keeps its evaluation's warnings and q5."""
+
+
+def load_policy(path: str | None = None):
+    """(policy, train config) from a policy export; no argument: the shipped one (a bank
+    of several policies has no one policy: name an export inside it)."""
+    path = os.path.abspath(path or SHIPPED_POLICY)
+    bank = load_bank(path)
+    if bank.single is None:
+        from dnpr.agents.policy import PolicyLoadError
+
+        raise PolicyLoadError(f"{path} is a bank of several policies ({BANK_FILE}); load one "
+                              "of its exports, or pass the directory itself as policy=")
+    r = next(iter(bank.routes.values()))
+    return r.policy, r.cfg
+
+
+def resolve(policy) -> Bank:
+    """The ``policy`` argument of the planning API -> a ``Bank``.
+
+    None: the shipped checkpoint; a str or path: a policy export or bank directory; a
+    (Policy, TrainConfig) pair as ``load_policy`` returns; a bare Policy: with the default
+    env; a Bank: itself.
+    """
+    from dnpr.agents.policy import Policy
+    from dnpr.config import TrainConfig
+
+    if isinstance(policy, Bank):
+        return policy
+    if policy is None or isinstance(policy, (str, os.PathLike)):
+        return load_bank(os.path.abspath(SHIPPED_POLICY if policy is None
+                                         else os.fspath(policy)))
+    if (isinstance(policy, tuple) and len(policy) == 2 and isinstance(policy[0], Policy)
+            and isinstance(policy[1], TrainConfig)):
+        p, cfg = policy
+    elif isinstance(policy, Policy):
+        p, cfg = policy, None
+    else:
+        raise TypeError("policy must be None (the shipped checkpoint), a policy export or "
+                        "bank directory, a (Policy, TrainConfig) pair as load_policy returns, "
+                        f"or a Policy; got {type(policy).__name__}")
+    known = _EVALUATED.get(id(p))
+    if known is not None and known[0] is p and cfg is not None:
+        return known[1]
+    return Bank(_routes({n: (p, cfg, False) for n in targets.TARGETS},
+                        lambda n, c: fallback_q5(n, _q5_range(c))))
+
+
+def resolve_policy(policy, target=None):
+    """(Policy, env) that plans ``target`` directly; with no target, the one policy of
+    ``policy`` (a ValueError for a bank of several, or a chained target)."""
+    bank = resolve(policy)
+    if target is None:
+        one = bank.single
+        if one is None:
+            raise ValueError("this bank plans each target with its own policy: name the target")
+        return one
+    r = bank.route(target)
+    return r.policy, r.env
+
+
+@functools.lru_cache(maxsize=1)
+def shipped_env_config():
+    """The env the shipped policy (its first target's) was trained in: what ``simulate``
+    and the viewer use for a plan that does not carry its own."""
+    r = next(iter(resolve(None).routes.values()))
+    return r.cfg.env
+
+
+def q5_choice(policy=None) -> dict:
+    """{target: the q5 ``dnpr.plan`` uses for it when none is given} for ``policy``."""
+    return {n: r.q5 for n, r in resolve(policy).routes.items()}
+
+
+__all__ = ["Bank", "Route", "BankError", "UnsolvedTargetWarning", "resolve", "resolve_policy",
+           "load_policy", "load_bank", "planning_env", "shipped_env_config", "q5_choice",
+           "best_q5", "fallback_q5", "Q5_BIN_MIN_RUNS"]

@@ -1,0 +1,179 @@
+"""Policy banks (which policy plans which target), the q5 choice, and 180 degrees as two
+90-degree plans with a return home between them (dnpr.planning.policies, .chain)."""
+
+import json
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import dnpr
+from dnpr import control, targets
+from dnpr.agents import normalization as norm
+from dnpr.agents.networks import make_networks
+from dnpr.agents.policy import PolicyLoadError, make_policy, save_policy
+from dnpr.config import PPOConfig, TrainConfig
+from dnpr.envs.reorient import ReorientEnv
+from dnpr.planning import chain, policies
+from dnpr.planning.planner import plan_params
+
+BOX = dnpr.ObjectModel((0.12, 0.08, 0.06), 0.2, 0.6, 0.2)
+STEPS = 6  # each half turn's length in these tests (the planner's scan, not MJX)
+
+
+def _policy(seed):
+    cfg = TrainConfig(ppo=PPOConfig(actor_hidden=(16,), critic_hidden=(16,)))
+    obs = ReorientEnv.observation_size
+    nets = make_networks(cfg.ppo, obs, 6)
+    params = nets.init(jax.random.PRNGKey(seed))
+    return make_policy(cfg.ppo, 6, params.actor, norm.init(obs["actor"])), cfg
+
+
+@pytest.fixture(scope="module")
+def bank_dir(tmp_path_factory):
+    """A bank of three small (untrained) policies: pitch, roll, and the two yaws; the
+    180-degree targets chained."""
+    root = tmp_path_factory.mktemp("bank")
+    for i, name in enumerate(("pitch", "roll", "yaw")):
+        save_policy(str(root / name), *_policy(i))
+    routes = {"pitch-90": {"policy": "pitch"}, "pitch-180": {"policy": "pitch", "chain": True},
+              "roll-90": {"policy": "roll"}, "roll-180": {"policy": "roll", "chain": True},
+              "yaw-90": {"policy": "yaw"}, "yaw+90": {"policy": "yaw"}}
+    (root / "bank.json").write_text(json.dumps({"format": "dnpr-bank-1", "targets": routes}))
+    return str(root)
+
+
+def test_return_home_ends_at_rest_and_joins_smoothly():
+    """The return's accelerations bring the arm exactly home at rest under eq. (1), start
+    near the last acceleration and end near zero (least squared jerk)."""
+    q = jnp.array([0.3, -0.9, 1.4, -0.6, 1.2, 0.2])
+    qd = jnp.array([0.5, -0.2, 0.1, 0.0, 0.3, -1.0])
+    a_last = jnp.array([3.0, -2.0, 1.0, 0.0, 0.0, 5.0])
+    home = jnp.array([0.0, -math.pi / 4, math.pi / 2, -math.pi / 4, 1.2, 0.0])
+    a = chain.return_accelerations(q, qd, a_last, home, 30, 0.05)
+    qs, qds = chain.integrate_steps(q, qd, a, 0.05)
+    np.testing.assert_allclose(qs[-1], home, atol=2e-6)
+    np.testing.assert_allclose(qds[-1], 0.0, atol=2e-6)
+    # each step's change of acceleration is small next to the 5 rad/s^2 it starts from
+    jumps = np.abs(np.diff(np.concatenate([a_last[None], a, jnp.zeros((1, 6))]), axis=0))
+    assert jumps.max() < 1.5
+    # the same knots as the one integrator's resampling of the whole return
+    _, q_f, qd_f, _ = control.resample_trajectory(q, qd, a, 0.05, 20)
+    np.testing.assert_allclose(q_f[-1], home, atol=2e-6)
+
+
+def test_turned_size_permutes_extents_as_the_turn_does():
+    size = np.array([0.12, 0.08, 0.06])
+    np.testing.assert_allclose(targets.turned_size(size, targets.TARGETS["pitch-90"], np),
+                               [0.06, 0.08, 0.12])
+    np.testing.assert_allclose(targets.turned_size(size, targets.TARGETS["roll-90"], np),
+                               [0.12, 0.06, 0.08])
+    # the corners of the turned box span exactly the turned size along the frame's axes
+    corners = np.array(np.meshgrid(*[[-s / 2, s / 2] for s in size])).reshape(3, -1)
+    for name in ("pitch-90", "roll-90", "yaw-90"):
+        R = targets.TARGET_ROTATION[targets.TARGETS[name]]
+        span = np.ptp(R @ corners, axis=1)
+        np.testing.assert_allclose(span, targets.turned_size(size, targets.TARGETS[name], np),
+                                   atol=1e-6)
+    assert targets.HALF_INDEX.tolist() == [0, 0, 2, 2, 4, 5]
+
+
+def test_bank_routes_each_target_to_its_policy(bank_dir):
+    bank = policies.resolve(bank_dir)
+    r = {n: bank.route(n) for n in targets.TARGETS}
+    assert r["pitch-180"].policy is r["pitch-90"].policy and r["pitch-180"].chain
+    assert r["roll-180"].policy is r["roll-90"].policy and r["roll-180"].chain
+    assert r["yaw-90"].policy is r["yaw+90"].policy and not r["yaw-90"].chain
+    assert len({id(x.policy) for x in r.values()}) == 3
+    assert bank.single is None
+    with pytest.raises(ValueError, match="name the target"):
+        policies.resolve_policy(bank_dir)
+    with pytest.raises(PolicyLoadError, match="bank of several"):
+        dnpr.load_policy(bank_dir)
+
+
+def test_bank_file_refuses_what_it_cannot_plan(tmp_path, bank_dir):
+    good = json.loads(open(f"{bank_dir}/bank.json").read())
+    cases = [({**good, "format": "x"}, "format tag"),
+             ({**good, "targets": {k: v for k, v in good["targets"].items() if k != "roll-90"}},
+              "six targets"),
+             ({**good, "targets": {**good["targets"], "yaw-90": {"policy": "yaw", "chain": True}}},
+              "no half turn"),
+             ({**good, "targets": {**good["targets"], "roll-90": {"policy": "nowhere"}}},
+              "policy export directory")]
+    for i, (data, what) in enumerate(cases):
+        d = tmp_path / str(i)
+        d.mkdir()
+        for sub in ("pitch", "roll", "yaw"):
+            (d / sub).symlink_to(f"{bank_dir}/{sub}")
+        (d / "bank.json").write_text(json.dumps(data))
+        with pytest.raises(policies.BankError, match=what):
+            policies.load_bank(str(d))
+
+
+def test_q5_chosen_from_the_evaluation_bins_else_by_axis(bank_dir):
+    """No evaluation: pitch at the top of the q5 range, roll and yaw at the bottom. With
+    one: the centre of the target's best bin that holds enough runs."""
+    choice = policies.q5_choice(bank_dir)
+    assert choice["pitch-90"] == choice["pitch-180"] == pytest.approx(math.pi / 2)
+    assert choice["roll-90"] == choice["yaw+90"] == 0.0
+    edges = list(np.linspace(0, math.pi / 2, 5))
+    per = {n: {"n": 40, "success": 0.5, "success_by_q5": [0.1, 0.9, 0.95, 0.2],
+               "n_by_q5": [10, 10, 5, 15]} for n in targets.TARGETS}
+    ev = {"mean": {"q5_bin_edges": edges, "per_target": per}}
+    # bin 2 has the best rate but too few runs: bin 1 speaks
+    assert policies.best_q5(ev, "roll-90", (0, math.pi / 2)) == pytest.approx(
+        0.5 * (edges[1] + edges[2]))
+    per["yaw-90"]["success_by_q5"] = [0.0] * 4  # nothing succeeded anywhere: by axis
+    assert policies.best_q5(ev, "yaw-90", (0, math.pi / 2)) == 0.0
+
+
+def test_plan_dispatches_and_chains_a_half_turn_twice(bank_dir):
+    """dnpr.plan with a bank: pitch-180 is the pitch policy's half turn, a return home at
+    rest, then the half turn again for the box relabelled as it lies; the plan carries its
+    env and three segments, continuous in q and qd, and round-trips through its file."""
+    bank = policies.resolve(bank_dir)
+    p = dnpr.plan(BOX, "pitch-180", policy=bank_dir, steps=STEPS)
+    assert p.segments == (STEPS, chain.RETURN_STEPS, STEPS) and p.q5 == pytest.approx(math.pi / 2)
+    assert p.env == bank.route("pitch-90").cfg.env and p.qdd.shape == (sum(p.segments), 6)
+    # the first part is the direct pitch-90 plan; the last, a pitch-90 plan of the turned box
+    half = dnpr.plan(BOX, "pitch-90", policy=bank_dir, steps=STEPS)
+    np.testing.assert_allclose(p.qdd[:STEPS], half.qdd, atol=1e-6)
+    route = bank.route("pitch-90")
+    turned = dnpr.ObjectModel(tuple(targets.turned_size(np.array(BOX.size), 0, np)), BOX.mass,
+                              BOX.friction, BOX.restitution)
+    second = jax.jit(lambda pol, prm: plan_params(pol, route.env, prm, STEPS))(
+        route.policy, turned.to_params(targets.TARGETS["pitch-90"], p.q5))
+    np.testing.assert_allclose(p.qdd[-STEPS:], second[0], atol=1e-5)
+    # q and qd continuous at the joins: eq. (1) from the start reproduces every knot
+    _, q_f, qd_f, _ = control.resample_trajectory(p.q[0], p.qd[0], p.qdd, p.dt, 20)
+    np.testing.assert_allclose(q_f, p.q, atol=1e-4)
+    np.testing.assert_allclose(qd_f, p.qd, atol=1e-4)
+    join = STEPS + chain.RETURN_STEPS
+    home = np.asarray(route.env.scene.home_q(p.q5))
+    np.testing.assert_allclose(p.q[join], home, atol=1e-5)
+    np.testing.assert_allclose(p.qd[join], 0.0, atol=1e-5)
+    # the yaw plan is a plain one of the yaw policy
+    y = dnpr.plan(BOX, "yaw-90", policy=bank_dir, steps=STEPS)
+    assert y.segments is None and y.qdd.shape == (STEPS, 6)
+
+
+def test_chained_plan_file_and_servoj_round_trip(bank_dir, tmp_path):
+    p = dnpr.plan(BOX, "roll-180", policy=bank_dir, steps=STEPS)
+    back = dnpr.Plan.load(p.save(str(tmp_path / "chain.npz")))
+    assert back.segments == p.segments and back.env == p.env and back.target == "roll-180"
+    np.testing.assert_array_equal(back.qdd, p.qdd)
+    csv = p.to_servoj_csv(str(tmp_path / "chain.csv"), 500, override_limits=True)
+    rows = np.loadtxt(csv, delimiter=",", skiprows=2)
+    assert rows.shape == (sum(p.segments) * 25 + 1, 13)
+    np.testing.assert_allclose(rows[:, 1:7], p.resample(500)[1], atol=1e-6)
+    np.testing.assert_allclose(rows[::25, 1:7], p.q, atol=1e-4)
+
+
+def test_plans_of_other_envs_or_lengths_are_not_simulated_together(bank_dir):
+    a = dnpr.plan(BOX, "pitch-180", policy=bank_dir, steps=STEPS)
+    b = dnpr.plan(BOX, "pitch-90", policy=bank_dir, steps=STEPS)
+    with pytest.raises(ValueError, match="different lengths"):
+        dnpr.simulate([a, b])
