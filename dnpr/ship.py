@@ -76,9 +76,17 @@ def ship(run_dir: str, eval_json: str, dest: str) -> dict:
     return result
 
 
+def _export_of(run: str) -> str:
+    """A training run's policy export (RUN/policy), or ``run`` itself where it is one (a
+    shipped policy, a bank's member)."""
+    sub = os.path.join(run, "policy")
+    return sub if os.path.isfile(os.path.join(sub, "policy.json")) else run
+
+
 def ship_bank(routes: dict, dest: str, eval_json: str | None = None) -> dict | None:
     """Write a bank (``dnpr.planning.policies``) to ``dest``, replacing it whole: ``routes``
-    maps each of the six targets to a training run directory, or to ``"chain"`` for a
+    maps each of the six targets to a training run directory (or a policy export: a
+    shipped policy, another bank's member), or to ``"chain"`` for a
     180-degree target made as two of its half turn's plans. Each run's export, config,
     metrics and curves go in a subdirectory named after the first target it plans. With
     ``eval_json`` (``dnpr eval --checkpoint`` of the bank as written, ``--json``), the
@@ -106,7 +114,7 @@ def ship_bank(routes: dict, dest: str, eval_json: str | None = None) -> dict | N
             if run == "chain":
                 raise ValueError(f"{name}: its half turn {targets.HALF_TURNS[name]} needs a run")
         sub = runs.setdefault(os.path.abspath(run), name)
-        policy, cfg = load_policy(os.path.join(run, "policy"))
+        policy, cfg = load_policy(_export_of(run))
         if chain and cfg.env.targets_frame != "tray":
             raise ValueError(f"{name}: chaining needs a run with tray-relative targets")
         entries[name] = (policy, cfg, chain)
@@ -126,10 +134,9 @@ def ship_bank(routes: dict, dest: str, eval_json: str | None = None) -> dict | N
         out = os.path.join(stage, sub)
         os.makedirs(out)
         for f in ("policy.json", "arrays.npz"):
-            shutil.copy2(os.path.join(run, "policy", f), out)
+            shutil.copy2(os.path.join(_export_of(run), f), out)
         with open(os.path.join(out, "config.yaml"), "w") as f:
-            yaml.safe_dump(to_dict(load_policy(os.path.join(run, "policy"))[1]), f,
-                           sort_keys=False)
+            yaml.safe_dump(to_dict(load_policy(_export_of(run))[1]), f, sort_keys=False)
         if os.path.exists(os.path.join(run, "metrics.csv")):
             shutil.copy2(os.path.join(run, "metrics.csv"), out)
             plot_curves(out, os.path.join(out, "curves.png"))

@@ -177,3 +177,37 @@ def test_plans_of_other_envs_or_lengths_are_not_simulated_together(bank_dir):
     b = dnpr.plan(BOX, "pitch-90", policy=bank_dir, steps=STEPS)
     with pytest.raises(ValueError, match="different lengths"):
         dnpr.simulate([a, b])
+
+
+def test_the_return_home_leaves_a_resting_box_where_it_lies():
+    """Out from home to a tilted, turned pose and back by two ``RETURN_STEPS`` returns,
+    simulated in MJX with a low-friction box (mu 0.3): it stays put on the tray (4.6 mm of
+    creep and 0.1 degrees on this CPU; under 1 cm and 2 degrees asserted), so the second
+    half turn starts from where the first left it."""
+    from dnpr.config import EnvConfig
+
+    env_cfg = EnvConfig()
+    env = policies.planning_env(env_cfg)
+    q5 = 1.2
+    home = env.scene.home_q(q5)
+    # panned, yawed by q5, tilted by the lifting joints (6 degrees) and by q6 (the flange,
+    # the tray's own x: 6 degrees), about as far as the half-turn plans end from home
+    away = home + jnp.array([0.3, -0.1, 0.1, 0.1, -0.2, 0.1])
+    n, dt = chain.RETURN_STEPS, env_cfg.ctrl_dt
+    out = chain.return_accelerations(home, jnp.zeros(6), jnp.zeros(6), away, n, dt)
+    back = chain.return_accelerations(away, jnp.zeros(6), jnp.zeros(6), home, n, dt)
+    qdd = jnp.concatenate([out, back])
+    q, qd = chain.integrate_steps(home, jnp.zeros(6), qdd, dt)
+    p = dnpr.Plan(np.asarray(qdd), np.concatenate([home[None], q]),
+                  np.concatenate([np.zeros((1, 6)), qd]),
+                  dnpr.ObjectModel((0.1, 0.08, 0.06), 0.3, 0.3, 0.5), "pitch-90", q5, dt, env_cfg)
+    assert p.limit_violations() == []
+    o = dnpr.simulate(p)
+    rel = lambda k: np.asarray(o.tray_rot[k]).T @ np.asarray(o.box_pos[k] - o.tray_pos[k])
+    print(f"box moved {1000 * np.linalg.norm(rel(-1) - rel(0)):.2f} mm on the tray")
+    assert np.linalg.norm(rel(-1) - rel(0)) < 0.01
+    R0 = o.tray_rot[0].T @ o.box_rot[0]
+    R1 = o.tray_rot[-1].T @ o.box_rot[-1]
+    angle = np.degrees(np.arccos(np.clip((np.trace(R0.T @ R1) - 1) / 2, -1, 1)))
+    print(f"and turned {angle:.2f} degrees")
+    assert angle < 2.0 and not o.terminated
