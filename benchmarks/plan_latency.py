@@ -29,8 +29,8 @@ def main():
     import jax
 
     import dnpr
-    from dnpr.planning.api import _env
     from dnpr.planning.objects import stack_params
+    from dnpr.planning.policies import resolve
     from dnpr.planning.planner import compiled_planner
 
     say = lambda *a: print(*a, flush=True)
@@ -43,13 +43,13 @@ def main():
     for _ in range(args.repeats):
         dnpr.plan(box, "pitch-180")
     single = (time.perf_counter() - t0) / args.repeats
-    say(f"single plan after compile (dnpr.plan, 100 steps): {single * 1e3:.2f} ms")
-    policy, cfg = dnpr.load_policy()
-    env = _env(cfg.env)
-    fn = compiled_planner(env, cfg.env.episode_length, True)
+    say(f"single plan after compile (dnpr.plan pitch-180, two half turns): {single * 1e3:.2f} ms")
+    route = resolve(None).route("pitch-90")  # one plan of one piece per object
+    policy, env = route.policy, route.env
+    fn = compiled_planner(env, env.cfg.episode_length, True)
     say(f"{'batch':>8} {'plans/s':>12}")
     for n in args.batch:
-        params = stack_params([box] * n, [1] * n)
+        params = stack_params([box] * n, [0] * n, route.q5)
         jax.block_until_ready(fn(policy, params))
         t0 = time.perf_counter()
         for _ in range(5):

@@ -26,7 +26,7 @@ def main():
     args = ap.parse_args()
     K = args.samples
     box = dnpr.ObjectModel((0.1, 0.08, 0.06), 0.2, 0.5, 0.2)
-    policy, env = resolve_policy(None)
+    policy, env = resolve_policy(None, "yaw-90")
     params = box.to_params(targets.target_index("yaw-90"), 0.0)
     T = env.cfg.episode_length
     theta = jnp.array([box.mass, box.friction], jnp.float32)

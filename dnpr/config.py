@@ -355,8 +355,32 @@ def _check_choice(path: str, value: str, choices: Sequence[str]) -> None:
         raise ConfigError(f"{path}: '{value}' is not " + " or ".join(f"'{c}'" for c in choices))
 
 
+POSITIVE_FIELDS = ("num_envs", "num_updates", "updates_per_chunk", "checkpoint_every",
+                   "keep_checkpoints", "env.substeps", "env.episode_length", "env.ctrl_dt",
+                   "env.action_scale", "ppo.horizon", "ppo.num_epochs", "ppo.num_minibatches",
+                   "ppo.learning_rate", "ppo.min_lr", "ppo.max_lr", "ppo.kl_threshold",
+                   "ppo.clip_eps", "ppo.max_grad_norm", "env.reward.dist_threshold")
+"""Counts, durations, rates and sizes that must be > 0: checked first, before any work."""
+
+
+def _field(cfg, path: str):
+    for key in path.split("."):
+        cfg = getattr(cfg, key)
+    return cfg
+
+
 def validate(cfg: TrainConfig, num_devices: int = 1) -> TrainConfig:
-    """Check cross-field consistency; raise ConfigError naming the field."""
+    """Check each field's range, then cross-field consistency; raise ConfigError naming
+    the field."""
+    for path in POSITIVE_FIELDS:
+        v = _field(cfg, path)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                or not v > 0:
+            raise ConfigError(f"{path}: {v!r} must be a positive number")
+    for path in ("ppo.actor_hidden", "ppo.critic_hidden"):
+        v = _field(cfg, path)
+        if not v or not all(isinstance(x, int) and x > 0 for x in v):
+            raise ConfigError(f"{path}: {v!r} must be one or more positive layer widths")
     r = cfg.env.randomization
     for name in ("size", "mass", "friction", "restitution", "q5"):
         lo, hi = getattr(r, name)
@@ -370,8 +394,11 @@ def validate(cfg: TrainConfig, num_devices: int = 1) -> TrainConfig:
                           f"target in the order {', '.join(targets.TARGETS)}")
     if r.size[0] <= 0 or r.mass[0] <= 0:
         raise ConfigError("env.randomization.size/mass must be positive")
-    if r.friction[0] < 0 or not 0.0 <= r.restitution[0] <= r.restitution[1] <= 1.0:
-        raise ConfigError("env.randomization: friction >= 0 and restitution within [0, 1]")
+    if not r.friction[0] > 0:
+        raise ConfigError(f"env.randomization.friction: {tuple(r.friction)} must be > 0")
+    if not 0.0 <= r.restitution[0] <= r.restitution[1] <= 1.0:
+        raise ConfigError(f"env.randomization.restitution: {tuple(r.restitution)} must lie "
+                          "within [0, 1]")
     if cfg.env.substeps < 1 or cfg.env.episode_length < 1:
         raise ConfigError("env.substeps and env.episode_length must be >= 1")
     if not (cfg.env.hold_kp >= 0 and cfg.env.hold_kd >= 0):

@@ -15,9 +15,14 @@ import os
 
 from dnpr.files import atomic_write
 
-SHIPPED_POLICY = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                              "checkpoints", "reorient")
-"""The policy ``dnpr.plan`` uses by default, with its evaluation (``dnpr ship`` writes it)."""
+_CHECKPOINTS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                            "checkpoints")
+SHIPPED_POLICY = os.path.join(_CHECKPOINTS, "bank")
+"""What ``dnpr.plan`` uses by default: the bank of policies, one route per target
+(``dnpr.planning.policies``), with its evaluation (``dnpr ship --route`` writes it)."""
+LEGACY_POLICY = os.path.join(_CHECKPOINTS, "reorient")
+"""The earlier one-network policy (the legacy conventions), kept with its train state; the
+bank's yaw member is a copy of its export."""
 
 BAR_MEAN, BAR_MIN = 0.85, 0.60
 """Issue 4's bar: deployment-mode success averaged over the six directions, and the least

@@ -6,7 +6,9 @@
 # run directory into $OUT. --resume unpacks runs/gpu from .device_in/gpu_run.tgz: copy the
 # previous call's $OUT/gpu_run.tgz there and name both .whl and .device_in in the run's carry;
 # on a still-warm machine runs/gpu is still there (ignored outputs stay) and is used as it is.
-# --from-shipped continues the train state committed in checkpoints/reorient/train_state.
+# --from-shipped continues the train state committed in $SHIPPED/train_state (SHIPPED=path,
+# environment; default checkpoints/reorient; the bank's specialists keep theirs in
+# checkpoints/bank/pitch-90 and checkpoints/bank/roll-90).
 # Both continue the checkpoint's own config (not configs/gpu.yaml): the overrides given
 # need only name the fields that change, and a field outside train.RESUMABLE_FIELDS is refused.
 # CONFIG=path (environment) is a fresh run's config (default configs/authors.yaml).
@@ -34,8 +36,8 @@ while [ $# -gt 0 ]; do
     --resume) resume=(--resume runs/$run)  # in place on a warm machine, else the carried tarball
       [ -d runs/$run/checkpoints ] || tar xzf .device_in/${run}_run.tgz || exit 1; shift ;;
     --from-shipped) resume=(--resume runs/$run); mkdir -p runs/$run/checkpoints
-      cp -r checkpoints/reorient/train_state/* runs/$run/checkpoints/
-      cp checkpoints/reorient/metrics.csv runs/$run/; shift ;;
+      cp -r "${SHIPPED:-checkpoints/reorient}"/train_state/* runs/$run/checkpoints/
+      cp "${SHIPPED:-checkpoints/reorient}"/metrics.csv runs/$run/; shift ;;
     *) break ;;
   esac
 done

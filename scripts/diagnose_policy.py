@@ -23,12 +23,13 @@ def first(mask):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--policy", default=None, help="policy export dir (default: shipped)")
+    ap.add_argument("--policy", default=None,
+                    help="policy export dir (default: the shipped bank's yaw policy)")
     ap.add_argument("--plans", type=int, default=512)
     ap.add_argument("--sims", type=int, default=24)
     ap.add_argument("--seed", type=int, default=7)
     args = ap.parse_args()
-    policy, env = resolve_policy(args.policy)
+    policy, env = resolve_policy(args.policy, None if args.policy else "yaw-90")
     T = env.cfg.episode_length
     draw = lambda n: jax.vmap(lambda k: sample_params(k, env.cfg))(
         jax.random.split(jax.random.PRNGKey(args.seed), n))

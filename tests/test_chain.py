@@ -126,6 +126,9 @@ def test_q5_chosen_from_the_evaluation_bins_else_by_axis(bank_dir):
     # bin 2 has the best rate but too few runs: bin 1 speaks
     assert policies.best_q5(ev, "roll-90", (0, math.pi / 2)) == pytest.approx(
         0.5 * (edges[1] + edges[2]))
+    # a specialist trained on the top half of q5 only: its best bin there
+    assert policies.best_q5(ev, "roll-90", (0.8, math.pi / 2)) == pytest.approx(
+        0.5 * (edges[3] + edges[4]))
     per["yaw-90"]["success_by_q5"] = [0.0] * 4  # nothing succeeded anywhere: by axis
     assert policies.best_q5(ev, "yaw-90", (0, math.pi / 2)) == 0.0
 

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import dnpr
+from dnpr.evalfile import LEGACY_POLICY
 from dnpr import cli, console
 from dnpr.planning.simulate import Outcome
 
@@ -318,7 +319,7 @@ def test_eval_bar_counts_batches(quiet, monkeypatch, capsys):
     monkeypatch.setattr(ev, "plan_and_simulate", fake)
     ev._run.cache_clear()  # its jitted functions call plan_and_simulate when traced
     console.set_quiet(quiet)
-    policy, cfg = dnpr.load_policy()
+    policy, cfg = dnpr.load_policy(LEGACY_POLICY)
     res = ev.evaluate(policy, cfg, n=5, seed=0, batch=2, progress=True)
     assert res["n"] == 5 and res["success_mean_over_targets"] == 1.0
     assert ("3/3" in capsys.readouterr().err) != quiet

@@ -184,7 +184,7 @@ def test_rotation_reward_rewards_a_small_turn_toward_each_target(env):
 def test_target_weights_shape_the_draw_and_uniform_is_randint():
     from dnpr.config import uniform_targets
     from dnpr.envs import sample_params
-    from dnpr.planning.api import _env
+    from dnpr.planning.policies import planning_env as _env
 
     keys = jax.random.split(jax.random.PRNGKey(3), 6000)
     draw = lambda cfg: np.asarray(jax.vmap(lambda k: sample_params(k, cfg.env))(keys).target)

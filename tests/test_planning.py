@@ -12,14 +12,14 @@ import pytest
 import dnpr
 from dnpr import control
 from dnpr.config import uniform_targets
-from dnpr.planning.api import SHIPPED_POLICY
+from dnpr.evalfile import LEGACY_POLICY as SHIPPED_POLICY
 
 BOX = dnpr.ObjectModel(size=(0.1, 0.08, 0.06), mass=0.2, friction=0.5, restitution=0.2)
 
 
 @pytest.fixture(scope="module")
 def shipped():
-    return dnpr.load_policy()
+    return dnpr.load_policy(SHIPPED_POLICY)
 
 
 def test_load_policy_defaults_to_the_shipped_checkpoint(shipped):
@@ -313,7 +313,7 @@ def test_plan_warns_for_targets_its_evaluation_has_unsolved(shipped, tmp_path):
     for name, v in result["mean"]["per_target"].items():  # the shipped policy, as shipped
         with warnings.catch_warnings(record=True) as w:
             warnings.simplefilter("always")
-            dnpr.plan(BOX, name, q5=0.0)  # the first q5 bin's rate where it has the runs
+            dnpr.plan(BOX, name, policy=SHIPPED_POLICY, q5=0.0)  # the first q5 bin's rate
         binned = v.get("n_by_q5", [0])[0] >= Q5_BIN_MIN_RUNS
         rate = v["success_by_q5"][0] if binned else v["success"]
         hit = [x for x in w if issubclass(x.category, dnpr.UnsolvedTargetWarning)]

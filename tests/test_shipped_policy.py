@@ -1,11 +1,9 @@
-"""The shipped policy, end to end on a CPU: plan 8 Table I objects from their models alone
-(mean actions, the planner's own q, qd) and execute each plan open loop in MJX.
+"""The shipped bank, end to end on a CPU: its evaluation is of its routes, each target goes
+to its own policy, and 8 Table I objects of the directions the evaluation counts as solved
+(at least 60% deployment-mode success) are planned from their models alone (mean actions,
+the planner's own q, qd) and executed open loop in MJX, in the env of the route's policy.
 
 The objects come from ``sample_params`` with PRNGKey(2026), a seed training never uses.
-Their targets cycle through the directions the shipped evaluation JSON (``eval_*.json``
-beside the policy, written by ``python -m dnpr eval`` for these very arrays) counts as
-solved, at least 60% deployment-mode success: the interim policy's two yaw directions now,
-all six once a policy meets issue 4's bar and ``python -m dnpr ship`` puts it there.
 """
 
 import math
@@ -14,32 +12,55 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+import dnpr
 from dnpr import evalfile, targets
-from dnpr.agents.policy import fingerprint
 from dnpr.envs import sample_params
-from dnpr.planning.api import SHIPPED_POLICY, load_policy, resolve_policy
+from dnpr.planning import policies
+from dnpr.planning.api import SHIPPED_POLICY
 from dnpr.planning.simulate import compiled_plan_and_simulate
 
 N = 8
+BOX = dnpr.ObjectModel((0.1, 0.08, 0.06), 0.2, 0.5, 0.2)
 
 
-def test_shipped_evaluation_is_of_the_shipped_arrays():
+def test_shipped_evaluation_is_of_the_shipped_routes():
     result = evalfile.shipped_eval(SHIPPED_POLICY)
-    policy, _ = load_policy()
-    assert result["policy"]["fingerprint"] == fingerprint(policy), result["path"]
+    bank = policies.resolve(None)
+    assert bank.evaluation is not None and bank.evaluation["path"] == result["path"]
+    assert result["policy"]["fingerprint"] == bank.fingerprint, result["path"]
     assert evalfile.solved_targets(result), f"{result['path']}: no direction reaches 60%"
+    # every 180-degree target the bank chains is planned by its half turn's policy
+    for name, half in targets.HALF_TURNS.items():
+        r = bank.route(name)
+        if r.chain:
+            assert r.policy is bank.route(half).policy
+    # q5 of each route: within its policy's trained range
+    for r in bank.routes.values():
+        lo, hi = r.cfg.env.randomization.q5
+        assert lo <= r.q5 <= hi, (r.target, r.q5, (lo, hi))
 
 
-def test_shipped_policy_reorients_most_boxes_in_deployment_mode():
-    policy, cfg = load_policy()
-    _, env = resolve_policy((policy, cfg))
-    result = evalfile.shipped_eval(SHIPPED_POLICY)
+def test_shipped_half_turn_plans_are_within_ur5e_limits():
+    """The shipped 180-degree plans (two half turns and the return home, from the planner
+    alone) and their half turns stay within the UR5e's joint ranges, speeds and torques."""
+    for name in ("pitch-90", "pitch-180", "roll-90", "roll-180"):
+        p = dnpr.plan(BOX, name)
+        assert p.limit_violations() == [], (name, p.limit_violations()[:3])
+
+
+def test_shipped_bank_reorients_most_boxes_in_deployment_mode():
+    bank = policies.resolve(None)
+    result = bank.evaluation
     solved = evalfile.solved_targets(result)
-    params = jax.vmap(lambda k: sample_params(k, env.cfg))(
-        jax.random.split(jax.random.PRNGKey(2026), N))
     ids = [targets.TARGETS[solved[i % len(solved)]] for i in range(N)]
-    params = params.replace(target=jnp.asarray(ids, jnp.int32))
-    out = jax.device_get(compiled_plan_and_simulate(env)(policy, params, params))
+    routes = {id(bank.route(i).policy): bank.route(i) for i in ids}
+    assert len(routes) == 1, "the solved directions share one route here (one compile)"
+    (r,) = routes.values()
+    params = jax.vmap(lambda k: sample_params(k, r.env.cfg))(
+        jax.random.split(jax.random.PRNGKey(2026), N))
+    params = params.replace(target=jnp.asarray(ids, jnp.int32),
+                            q5=jnp.full((N,), r.q5, jnp.float32))
+    out = jax.device_get(compiled_plan_and_simulate(r.env, r.chain)(r.policy, params, params))
     ori, dist = np.asarray(out.ori_error), np.asarray(out.distance)
     assert np.all(np.isfinite(ori) & np.isfinite(dist)), "a simulation diverged"
     succ = np.asarray(out.success)
@@ -48,7 +69,7 @@ def test_shipped_policy_reorients_most_boxes_in_deployment_mode():
                        for n, s, o, d in zip(names, succ, ori, dist))
     print(report)
     # what the evaluation's success rates predict for these 8, less two (the binomial
-    # spread of 8 runs at 85% is one): 6 of 8 for the interim policy's yaw rates
+    # spread of 8 runs at 85% is one)
     expected = sum(result["mean"]["per_target"][n]["success"] for n in names)
     need = math.ceil(expected - 2)
     assert succ.sum() >= need, f"{succ.sum()} of {N} succeeded, {need} needed ({report})"

@@ -92,7 +92,7 @@ def test_shipped_gpu_checkpoint_restores_on_cpu(tmp_path):
     only resumable fields overridden (the curriculum and entropy bonus of the next call)."""
     from dnpr.config import from_dict, to_dict
     from dnpr.envs import make
-    from dnpr.planning.api import SHIPPED_POLICY
+    from dnpr.evalfile import LEGACY_POLICY as SHIPPED_POLICY
     from dnpr.train import make_train, restore_checkpoint, saved_config
 
     os.symlink(os.path.abspath(os.path.join(SHIPPED_POLICY, "train_state")),

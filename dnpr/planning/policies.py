@@ -81,12 +81,14 @@ def fallback_q5(target: str, q5_range) -> float:
 
 def best_q5(evaluation: dict | None, target: str, q5_range) -> float:
     """The centre of the q5 bin where ``target`` succeeded most often in ``evaluation``
-    (bins of at least ``Q5_BIN_MIN_RUNS`` runs; the lower bin on a tie), else
+    (bins of at least ``Q5_BIN_MIN_RUNS`` runs whose centre lies in the policy's trained
+    ``q5_range``, which a specialist may have narrowed; the lower bin on a tie), else
     ``fallback_q5``."""
     if evaluation is not None:
         edges = evaluation["mean"]["q5_bin_edges"]
         v = evaluation["mean"]["per_target"].get(target)
-        bins = [b for b in q5_bins(v, edges) if b is not None] if v else []
+        inside = lambda b: q5_range[0] <= 0.5 * (b[0] + b[1]) <= q5_range[1]
+        bins = [b for b in q5_bins(v, edges) if b is not None and inside(b)] if v else []
         if bins and max(b[2] for b in bins) > 0:
             lo, hi, _, _ = max(bins, key=lambda b: (b[2], -b[0]))
             return float(0.5 * (lo + hi))
@@ -167,7 +169,7 @@ class Bank:
                 f"{name}: this policy's plans succeeded in {rate:.0%} of {runs} deployment-"
                 f"mode runs{where} ({os.path.basename(result['path'])}){hint}; check the "
                 "plan with dnpr.simulate before executing it", UnsolvedTargetWarning,
-                stacklevel=4)
+                stacklevel=3)
 
 
 def _routes(entries: dict, q5_of) -> dict:
