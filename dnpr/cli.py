@@ -115,14 +115,9 @@ def plan(argv):
     from dnpr.planning.api import npz_path
 
     ap = console.parser("dnpr plan", plan.__doc__, EXIT_CODES_HELP)
-    ap.add_argument("--size", type=float, nargs=3, required=True, metavar=("W", "L", "H"),
-                    help="box size [m]")
-    ap.add_argument("--mass", type=float, required=True, help="box mass [kg]")
-    ap.add_argument("--friction", type=float, required=True, metavar="MU",
-                    help="box-tray friction coefficient (MuJoCo has one: mu_s = mu_k)")
-    ap.add_argument("--restitution", type=float, default=0.0,
-                    help="box-tray coefficient of restitution, 0 to 1")
-    ap.add_argument("--target", required=True, help=TARGET_HELP)
+    console.add_object_options(ap, {"restitution": 0.0})
+    ap.add_argument("--target", required=True, choices=list(TARGETS), metavar="TARGET",
+                    help=TARGET_HELP)
     ap.add_argument("--q5", type=float, default=None,
                     help="initial wrist-2 angle [rad] (default: the one that suits the "
                          "target, from the policy's per-q5 evaluation: the centre of its "
@@ -141,6 +136,8 @@ def plan(argv):
     console.add_quiet(ap)
     args = ap.parse_args(argv)
     console.set_quiet(args.quiet)
+    if args.out and os.path.isdir(args.out):  # else numpy would write OUT.npz beside it
+        refuse("dnpr plan", f"--out {args.out}: is a directory")
     out = npz_path(args.out) if args.out else None
     console.check_outputs("dnpr plan", {"--out": out, "--csv": args.csv, "--html": args.html})
     if args.html:
@@ -243,16 +240,12 @@ def sweep(argv):
     """Fig. 4: success against mass/friction/restitution errors and placement/COM offsets,
     around one ground-truth object."""
     ap = console.parser("dnpr sweep", sweep.__doc__)
-    ap.add_argument("--size", type=float, nargs=3, default=(0.1, 0.08, 0.06),
-                    metavar=("W", "L", "H"), help="true box size [m]")
-    ap.add_argument("--mass", type=float, default=0.2, help="true box mass [kg]")
-    ap.add_argument("--friction", type=float, default=0.5, metavar="MU",
-                    help="true box-tray friction coefficient")
-    ap.add_argument("--restitution", type=float, default=0.25,
-                    help="true coefficient of restitution")
-    ap.add_argument("--targets", nargs="+", default=None,
+    console.add_object_options(ap, {"size": (0.1, 0.08, 0.06), "mass": 0.2, "friction": 0.5,
+                                    "restitution": 0.25}, role="true box")
+    ap.add_argument("--targets", nargs="+", default=None, choices=list(TARGETS), metavar="TARGET",
                     help=f"targets to sweep (default: all six: {', '.join(TARGETS)})")
-    ap.add_argument("--points", type=int, default=7, help="error values per kind")
+    ap.add_argument("--points", type=console.positive(int), default=7,
+                    help="error values per kind")
     ap.add_argument("--policy", default=None, help=POLICY_HELP)
     ap.add_argument("--png", default="sweep.png", help="plot of the sweep")
     ap.add_argument("--allow-extrapolation", action="store_true",

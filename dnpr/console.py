@@ -5,6 +5,7 @@ before any work, help text with defaults, and progress on stderr (``--quiet`` si
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import textwrap
@@ -82,11 +83,64 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
         return f"{text} (default: {default})"
 
 
+class Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose refusals are one line, ``prog: message``, status 2 (argparse
+    prints its usage first; ``--help`` shows it)."""
+
+    def error(self, message):
+        refuse(self.prog, message)
+
+
 def parser(prog: str, description: str, epilog: str | None = None) -> argparse.ArgumentParser:
-    """An ArgumentParser with ``HelpFormatter``; ``description`` (a docstring will do) is
+    """A ``Parser`` with ``HelpFormatter``; ``description`` (a docstring will do) is
     refilled, ``epilog`` shown as written."""
-    return argparse.ArgumentParser(prog=prog, description=textwrap.fill(" ".join(
-        description.split()), 88), epilog=epilog, formatter_class=HelpFormatter)
+    return Parser(prog=prog, description=textwrap.fill(" ".join(description.split()), 88),
+                  epilog=epilog, formatter_class=HelpFormatter)
+
+
+def positive(kind=float, zero: bool = False):
+    """An argparse ``type``: a number of ``kind`` > 0 (>= 0 with ``zero``), else the
+    option's one-line refusal naming the value."""
+    def convert(text):
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a {kind.__name__} number") from None
+        if not math.isfinite(v) or v < 0 or (v == 0 and not zero):
+            raise argparse.ArgumentTypeError(
+                f"must be {'>= 0' if zero else '> 0'}, got {text}")
+        return v
+
+    convert.__name__ = kind.__name__  # argparse names the type in its messages
+    return convert
+
+
+OBJECT_FIELDS = ("size", "mass", "friction", "restitution")
+
+
+def add_object_options(ap, defaults: dict | None = None, fields=OBJECT_FIELDS,
+                       role: str = "box") -> None:
+    """The object model's options, declared once for every command that takes a box:
+    ``--size W L H`` [m], ``--mass`` [kg], ``--friction MU``, ``--restitution``, each
+    checked as a positive number (restitution >= 0); a field without a default in
+    ``defaults`` is required. ``role`` names the box in the help ("true box", ...)."""
+    defaults = defaults or {}
+    g = ap.add_argument_group("object model")
+    spec = {
+        "size": dict(type=positive(), nargs=3, metavar=("W", "L", "H"), help=f"{role} size [m]"),
+        "mass": dict(type=positive(), help=f"{role} mass [kg]"),
+        "friction": dict(type=positive(), metavar="MU",
+                         help=f"{role}-tray friction coefficient (MuJoCo has one: mu_s = mu_k)"),
+        "restitution": dict(type=positive(zero=True),
+                            help=f"{role}-tray coefficient of restitution, 0 to 1"),
+    }
+    for name in fields:
+        kw = dict(spec[name])
+        if name in defaults:
+            kw["default"] = defaults[name]
+        else:
+            kw["required"] = True
+        g.add_argument(f"--{name}", **kw)
 
 
 def add_quiet(ap: argparse.ArgumentParser) -> None:

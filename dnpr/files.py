@@ -30,3 +30,25 @@ def atomic_write(path, write) -> str:
             os.remove(tmp)
         raise
     return path
+
+
+def read_npz(path, what: str, error=ValueError) -> dict:
+    """The arrays of the .npz at ``path`` as a dict, never unpickling anything. A missing
+    file raises FileNotFoundError; a directory, a file that is not an .npz archive or a
+    corrupt one raises ``error`` naming the path and ``what`` it should be ("a dnpr plan")."""
+    import zipfile
+
+    import numpy as np
+
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"no file at {path} ({what} was expected)")
+    if os.path.isdir(path):
+        raise error(f"{path} is a directory, not {what}")
+    if not zipfile.is_zipfile(path):  # (numpy would offer to unpickle it)
+        raise error(f"{path} is not {what}: not an .npz archive")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: np.asarray(z[k]) for k in z.files}
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError) as e:
+        raise error(f"{path} is not a readable .npz ({what}): {e}") from None

@@ -189,19 +189,24 @@ def main(argv=None):
         bad = [r for r in args.route if "=" not in r]
         if bad:
             ap.error(f"--route {bad[0]}: expected TARGET=RUN or TARGET=chain")
+        if args.eval is not None and not os.path.exists(args.eval):
+            ap.error(f"--eval {args.eval}: no such file")
         routes = dict(r.split("=", 1) for r in args.route)
         try:
             result = ship_bank(routes, args.dest, args.eval)
         except (ValueError, FileNotFoundError, PolicyLoadError) as e:
-            raise SystemExit(f"dnpr ship: {e}") from None
+            con.refuse("dnpr ship", str(e))
         print(f"bank written to {args.dest}" + ("" if result is None else f":\n{report(result)}"))
         return con.EXIT_OK
     if args.run_dir is None or args.eval is None:
         ap.error("RUN_DIR and --eval are needed (or --route for a bank)")
+    for flag, path in (("RUN_DIR", args.run_dir), ("--eval", args.eval)):
+        if not os.path.exists(path):
+            ap.error(f"{flag} {path}: no such file or directory")
     try:
         result = ship(args.run_dir, args.eval, args.dest)
     except (ValueError, FileNotFoundError, PolicyLoadError, CheckpointError) as e:
-        raise SystemExit(f"dnpr ship: {e}") from None
+        con.refuse("dnpr ship", str(e))
     print(f"shipped {args.run_dir} -> {args.dest} (evaluated on {result['policy']['device']}, "
           f"n {result['mean']['n']}):\n{report(result)}\n"
           "left to the shipper: the README's account of the shipped policy, BUILD_NOTES.md, "

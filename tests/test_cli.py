@@ -3,6 +3,7 @@ progress on stderr, readable results. No test here compiles MJX: the planner and
 simulator are replaced by stand-ins where a command would reach them."""
 
 import argparse
+import os
 import collections
 import subprocess
 import sys
@@ -344,3 +345,44 @@ def test_sensitivity_says_what_runs(method, said, monkeypatch, capsys):
     assert said in capsys.readouterr().err
     sn.sensitivity(BOX, "yaw-90", method=method, samples=2)  # progress off: silent
     assert capsys.readouterr().err == ""
+
+
+BAD_INPUTS = [  # (argv, the field the one line names); {tmp} is the test's directory
+    (["train", "--config", "configs/smoke.yaml", "num_envs=0"], "num_envs"),
+    (["train", "--config", "{tmp}/neg.yaml"], "num_envs"),
+    (["train", "--config", "configs/smoke.yaml", "ppo.horizon=0"], "ppo.horizon"),
+    (["train", "--config", "configs/smoke.yaml", "num_updates=-2"], "num_updates"),
+    (["train", "--config", "configs/smoke.yaml", "num_updates=-1"], "num_updates"),
+    (["sysid", "excite", "{tmp}/e.csv", "--duration", "-1"], "--duration"),
+    (["sysid", "synth-obs", "{tmp}/o.npz", "--friction", "-0.5"], "--friction"),
+    (["sysid", "slide", "{tmp}/s.csv", "--mass", "-1"], "--mass"),
+    (["sysid", "excite", "{tmp}/e.csv", "--hz", "0"], "--hz"),
+    (["sysid", "object", "{tmp}/text.npz"], "not an observation or motion file"),
+    (PLAN_ARGS + ["--out", "{tmp}/somedir"], "--out"),
+    (["ship", "{tmp}/somedir", "--eval", "{tmp}/missing.json"], "--eval"),
+    (PLAN_ARGS[:-1] + ["pitch+90"], "--target"),
+]
+
+
+@pytest.mark.parametrize("argv, field", BAD_INPUTS)
+def test_bad_input_is_one_line_naming_the_field_and_writes_nothing(argv, field, tmp_path,
+                                                                   monkeypatch, capsys):
+    """Each row (found by trying a fresh clone as a new user would): status 2, one line on
+    stderr naming the field, before any work, and no file or directory written."""
+    from dnpr.planning import policies
+
+    for module, name in ((dnpr, "plan"), (policies, "load_bank")):
+        monkeypatch.setattr(module, name, _no_work)
+    monkeypatch.chdir(tmp_path)
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    (tmp_path / "configs").symlink_to(os.path.join(root, "configs"))
+    (tmp_path / "neg.yaml").write_text("name: neg\nnum_envs: -4\n")
+    (tmp_path / "text.npz").write_text("not an archive")
+    (tmp_path / "somedir").mkdir()
+    before = sorted(p.name for p in tmp_path.rglob("*") if "configs" not in p.parts)
+    status, err = _exit([a.format(tmp=tmp_path) for a in argv], capsys)
+    lines = [x for x in err.splitlines() if x.strip()]
+    assert status == console.EXIT_BAD_INPUT, err
+    assert len(lines) == 1 and field in lines[0], err
+    after = sorted(p.name for p in tmp_path.rglob("*") if "configs" not in p.parts)
+    assert after == before, (after, before)

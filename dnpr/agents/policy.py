@@ -15,7 +15,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import zipfile
 from typing import Any
 
 import jax
@@ -26,7 +25,7 @@ from flax import struct, traverse_util
 from dnpr.agents import normalization
 from dnpr.agents.networks import Actor, gaussian_log_prob
 from dnpr.config import ConfigError, TrainConfig, from_dict, to_dict
-from dnpr.files import atomic_write
+from dnpr.files import atomic_write, read_npz
 
 FORMAT = "dnpr-policy"
 VERSION = 1
@@ -151,11 +150,7 @@ def _read_arrays(path: str) -> dict[str, np.ndarray]:
     file = os.path.join(path, _NPZ)
     if not os.path.isfile(file):
         raise FileNotFoundError(f"policy export not found: {file} is missing")
-    try:
-        with np.load(file, allow_pickle=False) as data:
-            return {k: np.asarray(data[k]) for k in data.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
-        raise PolicyLoadError(f"{file}: corrupt policy arrays ({e})") from e
+    return read_npz(file, "the policy's arrays (corrupt?)", PolicyLoadError)
 
 
 def _check_expected(path: str, saved: TrainConfig, meta: dict, expected: TrainConfig | None,

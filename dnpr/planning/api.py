@@ -11,7 +11,6 @@ import functools
 import json
 import math
 import os
-import zipfile
 
 import jax
 import jax.numpy as jnp
@@ -20,6 +19,7 @@ import numpy as np
 from dnpr import control, targets
 from dnpr.config import EnvConfig, from_dict, to_dict
 from dnpr.evalfile import SHIPPED_POLICY
+from dnpr.files import read_npz
 from dnpr.planning import chain, export
 from dnpr.planning.objects import (ObjectModel, as_float, check_inputs, offsets_array,
                                    refuse_or_warn, stack_params)
@@ -133,18 +133,7 @@ class Plan:
 
     @classmethod
     def load(cls, path: str) -> "Plan":
-        if not os.path.exists(path):
-            raise FileNotFoundError(f"no plan file at {path}")
-        if os.path.isdir(path):
-            raise ValueError(f"{path} is a directory, not a dnpr plan")
-        if not zipfile.is_zipfile(path):  # (numpy would offer to unpickle it)
-            raise ValueError(f"{path} is not a dnpr plan: not an .npz archive (a plan is "
-                             "written by `dnpr plan --out` or Plan.save)")
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                f = {k: z[k] for k in z.files}
-        except (zipfile.BadZipFile, OSError, EOFError, ValueError) as e:
-            raise ValueError(f"{path} is not a readable dnpr plan: {e}") from None
+        f = read_npz(path, "a dnpr plan")
         if str(f.get("format", "")) != "dnpr-plan-1":
             raise ValueError(f"{path} is not a dnpr plan (no dnpr-plan-1 format tag)")
         missing = [k for k in ("qdd", "q", "qd", "size", "mass", "friction", "restitution",

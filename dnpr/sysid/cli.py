@@ -37,10 +37,12 @@ def gains(argv):
                         "(its columns: the README, or dnpr.sysid.logs).")
     ap.add_argument("log", help="CSV with t, q_cmd_0..5, q_0..5, qd_0..5 [, qd_cmd_0..5]")
     ap.add_argument("--out", default=None, help="config fragment (default: LOG.gains.yaml)")
-    ap.add_argument("--population", type=int, default=1024, help="CEM population (envs)")
-    ap.add_argument("--iterations", type=int, default=6, help="CEM iterations")
-    ap.add_argument("--refine-iterations", type=int, default=12, help="Gauss-Newton iterations")
-    ap.add_argument("--duration", type=float, default=None, metavar="S",
+    ap.add_argument("--population", type=console.positive(int), default=1024,
+                    help="CEM population (envs)")
+    ap.add_argument("--iterations", type=console.positive(int), default=6, help="CEM iterations")
+    ap.add_argument("--refine-iterations", type=console.positive(int, zero=True), default=12,
+                    help="Gauss-Newton iterations")
+    ap.add_argument("--duration", type=console.positive(), default=None, metavar="S",
                     help="use the first S seconds (default: the whole log)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the search")
     ap.add_argument("--config", default=None, help=CONFIG_HELP)
@@ -75,16 +77,16 @@ def object_(argv):
     ap.add_argument("obs", help="OBS.npz (format: dnpr.sysid.observe)")
     ap.add_argument("--motion", default=None,
                     help="the motion .npz `sysid slide` wrote (default: the one in OBS.npz)")
-    ap.add_argument("--size", type=float, nargs=3, default=None, metavar=("W", "L", "H"),
-                    help="box size [m] (default: the guess in OBS.npz)")
-    ap.add_argument("--mass", type=float, default=None,
-                    help="box mass [kg], weighed (default: the guess in OBS.npz)")
+    console.add_object_options(ap, {"size": None, "mass": None}, ("size", "mass"))
     ap.add_argument("--fit-mass", action="store_true", help="fit the mass too (poorly observable)")
-    ap.add_argument("--population", type=int, default=16,
+    ap.add_argument("--population", type=console.positive(int), default=16,
                     help="simulations per search iteration")
-    ap.add_argument("--starts", type=int, default=2, help="independent starts of the search")
-    ap.add_argument("--iterations", type=int, default=4, help="search iterations per start")
-    ap.add_argument("--noise", type=float, default=1e-3, help="observation noise [m]")
+    ap.add_argument("--starts", type=console.positive(int), default=2,
+                    help="independent starts of the search")
+    ap.add_argument("--iterations", type=console.positive(int), default=4,
+                    help="search iterations per start")
+    ap.add_argument("--noise", type=console.positive(), default=1e-3,
+                    help="observation noise [m]")
     ap.add_argument("--method", default="smoothed", choices=("smoothed", "ad"),
                     help="derivatives: Gaussian-smoothed, or raw forward-mode AD")
     ap.add_argument("--config", default=None, help=CONFIG_HELP)
@@ -124,8 +126,9 @@ def object_(argv):
 def excite(argv):
     ap = console.parser("dnpr sysid excite", "Export the joint excitation as a servoJ CSV.")
     ap.add_argument("out", help="servoJ CSV to write")
-    ap.add_argument("--duration", type=float, default=10.0, help="length of the excitation [s]")
-    ap.add_argument("--hz", type=float, default=500.0, help="servoJ rate [Hz]")
+    ap.add_argument("--duration", type=console.positive(), default=10.0,
+                    help="length of the excitation [s]")
+    ap.add_argument("--hz", type=console.positive(), default=500.0, help="servoJ rate [Hz]")
     ap.add_argument("--override-limits", action="store_true",
                     help="write it even where it exceeds a UR5e limit")
     args = ap.parse_args(argv)
@@ -146,13 +149,12 @@ def slide(argv):
     ap = console.parser("dnpr sysid slide", "Export the forward-backward tray motion "
                         "(servoJ CSV and motion .npz).")
     ap.add_argument("out", help="servoJ CSV to write (the motion goes beside it, .motion.npz)")
-    ap.add_argument("--size", type=float, nargs=3, default=(0.1, 0.1, 0.05),
-                    metavar=("W", "L", "H"), help="box size [m] (for the torque limits)")
-    ap.add_argument("--mass", type=float, default=0.2, help="box mass [kg] (for the torque limits)")
-    ap.add_argument("--acceleration", type=float, default=25.0,
+    console.add_object_options(ap, {"size": (0.1, 0.1, 0.05), "mass": 0.2}, ("size", "mass"),
+                               role="box (for the torque limits)")
+    ap.add_argument("--acceleration", type=console.positive(), default=25.0,
                     help="peak tray acceleration of the sharp stroke [m/s^2]")
     ap.add_argument("--q5", type=float, default=0.0, help="wrist-2 angle [rad]")
-    ap.add_argument("--hz", type=float, default=500.0, help="servoJ rate [Hz]")
+    ap.add_argument("--hz", type=console.positive(), default=500.0, help="servoJ rate [Hz]")
     args = ap.parse_args(argv)
     check_outputs("dnpr sysid slide", {"OUT": args.out,
                                        "its motion": os.path.splitext(args.out)[0] + ".motion.npz"})
@@ -178,7 +180,8 @@ def synth_log(argv):
                     help="hidden proportional gains per joint")
     ap.add_argument("--kd", type=float, nargs=6, default=(300, 200, 250, 150, 280, 220),
                     help="hidden derivative gains per joint")
-    ap.add_argument("--duration", type=float, default=1.0, help="length of the log [s]")
+    ap.add_argument("--duration", type=console.positive(), default=1.0,
+                    help="length of the log [s]")
     ap.add_argument("--seed", type=int, default=0, help="seed of the encoder noise")
     args = ap.parse_args(argv)
     check_outputs("dnpr sysid synth-log", {"OUT": args.out})
@@ -198,11 +201,10 @@ def synth_obs(argv):
                         "simulator with a hidden friction (to try `sysid object` without a "
                         "robot).")
     ap.add_argument("out", help="observation .npz to write")
-    ap.add_argument("--friction", type=float, default=0.4, help="hidden friction coefficient")
-    ap.add_argument("--mass", type=float, default=0.2, help="box mass [kg]")
-    ap.add_argument("--size", type=float, nargs=3, default=(0.1, 0.1, 0.05),
-                    metavar=("W", "L", "H"), help="box size [m]")
-    ap.add_argument("--noise", type=float, default=1e-3, help="observation noise [m]")
+    console.add_object_options(ap, {"size": (0.1, 0.1, 0.05), "mass": 0.2, "friction": 0.4},
+                               ("size", "mass", "friction"), role="hidden box")
+    ap.add_argument("--noise", type=console.positive(zero=True), default=1e-3,
+                    help="observation noise [m]")
     ap.add_argument("--seed", type=int, default=0, help="seed of the observation noise")
     args = ap.parse_args(argv)
     check_outputs("dnpr sysid synth-obs", {"OUT": args.out})

@@ -20,10 +20,10 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import zipfile
 
 import numpy as np
 
+from dnpr.files import read_npz
 from dnpr.planning.objects import ObjectModel
 from dnpr.sysid.motions import Motion
 
@@ -141,13 +141,7 @@ def _motion_from(f, path) -> Motion | None:
 
 
 def _read_npz(path):
-    if not os.path.exists(path):
-        raise FileNotFoundError(f"no file at {path}")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
-    except (zipfile.BadZipFile, OSError, EOFError, ValueError) as e:
-        raise ObservationError(f"{path} is not a readable .npz: {e}") from None
+    return read_npz(path, "an observation or motion file", ObservationError)
 
 
 def load_motion(path: str) -> Motion:
