@@ -84,10 +84,11 @@ def test_api_sensitivity_runs_every_execution_in_one_call():
     (the fused layout puts each plan with its true object), and the API's result is finite
     and scores that execution."""
     box = dnpr.ObjectModel((0.1, 0.08, 0.06), 0.2, 0.5, 0.2)
-    policy, env = resolve_policy(None)
+    policy, env = resolve_policy(None, "yaw-90")  # the shipped bank's yaw route
     params = box.to_params(targets.target_index("yaw-90"), 0.0)
     theta = jnp.array([box.mass, box.friction], jnp.float32)
-    v = np.asarray(_smoothed_scores(env, 10)(policy, params, theta, jnp.zeros((2, 2)),
+    # the key dnpr.sensitivity uses below (env, steps, chained): one compile for both
+    v = np.asarray(_smoothed_scores(env, 10, False)(policy, params, theta, jnp.zeros((2, 2)),
                                              jnp.zeros((2, 2))))
     assert v.shape == (9,) and np.isfinite(v).all()
     np.testing.assert_allclose(v, v[0], atol=1e-6)
