@@ -494,6 +494,20 @@ def read_yaml(path) -> Any:
     return {} if data is None else data
 
 
+def packaged_config(name: str) -> str:
+    """The path of a config that ships inside the package (``dnpr/configs/NAME.yaml``;
+    ``configs/`` at the checkout's top links to it): found from an installed wheel and from
+    any working directory. ValueError naming the ones there for an unknown name."""
+    from importlib import resources
+
+    folder = resources.files("dnpr") / "configs"
+    path = folder / f"{name}.yaml"
+    if not path.is_file():
+        have = sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
+        raise ValueError(f"no packaged config '{name}'; there are: {', '.join(have)}")
+    return str(path)
+
+
 def load_config(path: str | None = None, overrides: Sequence[str] = ()) -> TrainConfig:
     """Load ``path`` (YAML) with overrides; ``None`` gives the defaults."""
     data: dict = {}

@@ -26,3 +26,28 @@ def test_atomic_write_gives_the_usual_mode_and_leaves_nothing_on_error(tmp_path)
             atomic_write(tmp_path / "missing" / "x.html", fail)
     finally:
         os.umask(mask)
+
+
+def test_packaged_configs_ship_inside_the_package_and_read_from_anywhere(tmp_path):
+    """The configs the library reads at run time (eval --ranges authors) are package data
+    (dnpr/configs, listed in pyproject's package-data; configs/ links there) and are found
+    from another working directory."""
+    import subprocess
+    import sys
+    import tomllib
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    with open(os.path.join(root, "pyproject.toml"), "rb") as f:
+        data = tomllib.load(f)["tool"]["setuptools"]["package-data"]["dnpr"]
+    assert "configs/*.yaml" in data
+    assert os.path.realpath(os.path.join(root, "configs")) == os.path.join(root, "dnpr", "configs")
+    code = ("from dnpr.config import TrainConfig, packaged_config; "
+            "from dnpr.planning.evaluate import with_object_ranges; "
+            "r = with_object_ranges(TrainConfig(), 'authors').env.randomization; "
+            "print(packaged_config('authors'), tuple(r.friction), r.mass_distribution)")
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    path, rest = out.stdout.split(" ", 1)
+    assert path.endswith(os.path.join("dnpr", "configs", "authors.yaml"))
+    assert rest.strip() == "(0.3, 1.0) log_uniform"

@@ -459,10 +459,10 @@ def test_evaluation_summary_splits_targets_and_q5_bins():
     (["eval", "--n", "4", "--json", "/no/such/dir/eval.json"],
      "no directory /no/such/dir to write eval.json into"),
     (["eval", "--n", "4", "--matmul-precision", "tf32"], "invalid choice: 'tf32'"),
-    (["sweep", "--points", "0"], "--points must be at least 1"),
-    (["sweep", "--mass", "-2"], "mass must be a positive finite value"),
+    (["sweep", "--points", "0"], "--points: must be > 0, got 0"),
+    (["sweep", "--mass", "-2"], "--mass: must be > 0, got -2"),
     (["plan", "--size", "0.1", "0.08", "0.06", "--mass", "0.2", "--friction", "0.5",
-      "--target", "yaw90"], "unknown target 'yaw90'"),
+      "--target", "yaw90"], "--target: invalid choice: 'yaw90'"),
     (["plan", "--size", "0.1", "0.08", "0.06", "--mass", "0.2", "--friction", "0.5", "0.5",
       "0.4", "--target", "yaw-90"], "unrecognized arguments: 0.5 0.4"),  # one mu
     (["plot-curves", "/no/such/run"], "no metrics.csv at /no/such/run/metrics.csv"),

@@ -151,7 +151,7 @@ def test_bad_inputs_raise_named_errors_and_leave_no_file(plan, outcome, tmp_path
         (42, ValueError, "cannot replay a int"),
         (_nan_plan(plan), ValueError, r"plan\.q contains NaN"),
         ((plan, nan_box), ValueError, r"outcome\.box_pos contains NaN"),
-        (str(tmp_path / "missing.npz"), FileNotFoundError, "no plan file"),
+        (str(tmp_path / "missing.npz"), FileNotFoundError, "no file at .*a dnpr plan"),
         ((plan, plan), ValueError, "one dnpr Plan and one Outcome"),
     ]
     for src, err, msg in cases:
@@ -202,7 +202,7 @@ def test_main_writes_the_replay_of_a_saved_plan(plan, outcome, tmp_path, capsys)
                  "--joints", str(tmp_path / "j.png")])
     assert "replay:" in capsys.readouterr().out
     assert (tmp_path / "replay.html").stat().st_size > 500_000 and (tmp_path / "j.png").exists()
-    with pytest.raises(SystemExit, match="no plan file"):
+    with pytest.raises(SystemExit, match="no file at .*a dnpr plan"):
         viewer.main([str(tmp_path / "nope.npz"), "--html", str(tmp_path / "x.html")])
     assert not (tmp_path / "x.html").exists()
 

@@ -283,6 +283,9 @@ def simulate(plans, true_object: ObjectModel | None = None, placement_offset=(0.
                          "half turns is longer): simulate them in calls of their own")
     env = planning_env(cfgs[0])
     for i, p in enumerate(plans):
+        if abs(p.dt - env.cfg.ctrl_dt) > 1e-6 * env.cfg.ctrl_dt:
+            raise ValueError(f"plan {i} ({p.target}) holds {p.dt * 1000:g} ms steps, the simulator "
+                             f"executes {env.cfg.ctrl_dt * 1000:g} ms ones")
         home = np.asarray(env.scene.home_q(p.q5))
         if not np.allclose(np.asarray(p.q[0], float), home, atol=1e-4):
             raise ValueError(f"plan {i} ({p.target}) starts at q {np.round(p.q[0], 4).tolist()}, "
@@ -294,9 +297,6 @@ def simulate(plans, true_object: ObjectModel | None = None, placement_offset=(0.
         if p.nonfinite_field():
             raise ValueError(f"plan {i} ({p.target}) holds a NaN or infinite joint value: "
                              "nothing to execute")
-        if abs(p.dt - env.cfg.ctrl_dt) > 1e-6 * env.cfg.ctrl_dt:
-            raise ValueError(f"plan {i} ({p.target}) holds {p.dt * 1000:g} ms steps, the simulator "
-                             f"executes {env.cfg.ctrl_dt * 1000:g} ms ones")
     objs = [true_object or p.object for p in plans]
     params = stack_params(objs, [targets.TARGETS[p.target] for p in plans],
                           [p.q5 for p in plans])

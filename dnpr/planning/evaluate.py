@@ -107,13 +107,12 @@ initial wrist-2 angle's (Table I draws q5 too; a specialist may have trained on 
 def with_object_ranges(train_cfg, ranges: str):
     """``train_cfg`` with its object ranges replaced by Table I's ('table1', the
     RandomizationConfig defaults) or the authors' code's ('authors', configs/authors.yaml)."""
-    from dnpr.config import RandomizationConfig, load_config
+    from dnpr.config import RandomizationConfig, load_config, packaged_config
 
     if ranges == "table1":
         src = RandomizationConfig()
     elif ranges == "authors":
-        here = os.path.dirname(os.path.abspath(__file__))
-        src = load_config(os.path.join(here, "..", "..", "configs", "authors.yaml")).env.randomization
+        src = load_config(packaged_config("authors")).env.randomization
     else:
         raise ValueError(f"ranges: '{ranges}' is not 'table1' or 'authors'")
     r = dataclasses.replace(train_cfg.env.randomization,
