@@ -1,6 +1,8 @@
-"""Ship a trained run as the policy ``dnpr.plan`` uses by default (``checkpoints/reorient``).
+"""Ship a trained run as a single policy (``ship``), or a bank of them (``ship_bank``,
+the default that ``dnpr.plan`` uses: ``checkpoints/bank``).
 
-    python -m dnpr ship RUN_DIR --eval EVAL.json [--dest checkpoints/reorient]
+    python -m dnpr ship RUN_DIR --eval EVAL.json --dest DIR
+    python -m dnpr ship --route TARGET=RUN|chain ... --dest DIR [--eval EVAL.json]
 
 RUN_DIR is a training run directory (``policy/``, ``checkpoints/``, ``metrics.csv``) and
 EVAL.json what ``python -m dnpr eval --checkpoint RUN_DIR/policy --json EVAL.json`` wrote
@@ -24,7 +26,7 @@ import shutil
 
 import yaml
 
-from dnpr.evalfile import BAR_MEAN, BAR_MIN, SHIPPED_POLICY, eval_file_name, read_eval, write_eval
+from dnpr.evalfile import BAR_MEAN, BAR_MIN, eval_file_name, read_eval, write_eval
 
 
 def ship(run_dir: str, eval_json: str, dest: str) -> dict:
@@ -159,55 +161,3 @@ def report(result: dict) -> str:
     lines.append(f"{'average':>10} {mean:6.3f}  (issue 4's bar: >= {BAR_MEAN} on average, none "
                  f"< {BAR_MIN}: {'met' if ok else 'NOT met'})")
     return "\n".join(lines)
-
-
-def main(argv=None):
-    from dnpr import console
-
-    ap = console.parser("dnpr ship", "Ship a trained run as the policy dnpr.plan uses by "
-                        "default, after checking that the evaluation is of its arrays, the "
-                        "latest checkpoint is the exported update and the configs agree.")
-    ap.add_argument("run_dir", nargs="?", default=None,
-                    help="training run directory (policy/, checkpoints/, metrics.csv); "
-                         "leave out with --route")
-    ap.add_argument("--eval", default=None,
-                    help="dnpr eval --json output for RUN_DIR/policy (or for the bank as "
-                         "--route writes it; then optional)")
-    ap.add_argument("--route", action="append", default=[], metavar="TARGET=RUN|chain",
-                    help="write a bank instead: one per target, the run that plans it, or "
-                         "'chain' for a 180-degree target made as two of its half turn's plans")
-    ap.add_argument("--dest", default=SHIPPED_POLICY,
-                    help="the directory to replace with the shipped policy or bank")
-    args = ap.parse_args(argv)
-    from dnpr import console as con
-    from dnpr.agents.policy import PolicyLoadError
-    from dnpr.train import CheckpointError
-
-    if args.route:
-        if args.run_dir is not None:
-            ap.error("give RUN_DIR or --route, not both")
-        bad = [r for r in args.route if "=" not in r]
-        if bad:
-            ap.error(f"--route {bad[0]}: expected TARGET=RUN or TARGET=chain")
-        if args.eval is not None and not os.path.exists(args.eval):
-            ap.error(f"--eval {args.eval}: no such file")
-        routes = dict(r.split("=", 1) for r in args.route)
-        try:
-            result = ship_bank(routes, args.dest, args.eval)
-        except (ValueError, FileNotFoundError, PolicyLoadError) as e:
-            con.refuse("dnpr ship", str(e))
-        print(f"bank written to {args.dest}" + ("" if result is None else f":\n{report(result)}"))
-        return con.EXIT_OK
-    if args.run_dir is None or args.eval is None:
-        ap.error("RUN_DIR and --eval are needed (or --route for a bank)")
-    for flag, path in (("RUN_DIR", args.run_dir), ("--eval", args.eval)):
-        if not os.path.exists(path):
-            ap.error(f"{flag} {path}: no such file or directory")
-    try:
-        result = ship(args.run_dir, args.eval, args.dest)
-    except (ValueError, FileNotFoundError, PolicyLoadError, CheckpointError) as e:
-        con.refuse("dnpr ship", str(e))
-    print(f"shipped {args.run_dir} -> {args.dest} (evaluated on {result['policy']['device']}, "
-          f"n {result['mean']['n']}):\n{report(result)}\n"
-          "left to the shipper: the README's account of the shipped policy, BUILD_NOTES.md, "
-          "and `python -m pytest tests/test_shipped_policy.py tests/test_train_reorient.py`")

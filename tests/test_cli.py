@@ -202,7 +202,7 @@ def _parsers(monkeypatch, capsys):
 
     monkeypatch.setattr(argparse.ArgumentParser, "parse_args", catch)
     monkeypatch.setattr(argparse.ArgumentParser, "parse_intermixed_args", catch)
-    from dnpr.sysid.cli import COMMANDS as SYSID
+    from dnpr.cli.sysid import COMMANDS as SYSID
 
     found = {}
     commands = [[c] for c in cli.COMMANDS if c != "sysid"]

@@ -18,7 +18,8 @@ import pytest
 
 from dnpr.config import load_config
 from dnpr.envs.toy import PointMass
-from dnpr.train import check_distributed_flags, main, make_train, restore_checkpoint
+from dnpr.cli.train import main
+from dnpr.train import check_distributed_flags, make_train, restore_checkpoint
 
 ARGS = ["num_updates=2", "num_envs=8", "updates_per_chunk=2", "checkpoint_every=2",
         "keep_checkpoints=2", "checkpoint_env_state=true", "ppo.actor_hidden=[16,16]",

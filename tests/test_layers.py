@@ -2,7 +2,9 @@
 
 Read from the source with ``ast`` (no import, no compile; well under a second). Every
 ``import dnpr...`` counts, also those inside functions: a deferred import is still a
-dependency. A package's ``__init__`` re-exporting its own submodules is not an edge.
+dependency. A package's ``__init__`` importing its own submodules is an edge too, so a
+circle through it (``viewer/__init__`` -> ``viewer.cli`` -> ``cli`` -> ``viewer``) is found;
+``from pkg import sub`` of a submodule is an edge to the submodule alone.
 """
 
 import ast
@@ -32,10 +34,12 @@ def _graph() -> dict[str, set[str]]:
             if isinstance(node, ast.Import):
                 names = [a.name for a in node.names]
             elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-                names = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+                subs = [f"{node.module}.{a.name}" for a in node.names]
+                names = [s for s in subs if s in mods] or [node.module]
+                if len(names) < len(subs):  # names from the module itself, too
+                    names.append(node.module)
             deps |= {owner(n) for n in names if n.split(".")[0] == "dnpr"}
-        graph[m] = {d for d in deps if d and d != m and not d.startswith(m + ".")
-                    and d != "dnpr"}
+        graph[m] = {d for d in deps if d and d != m and d != "dnpr"}
     return graph
 
 
@@ -80,3 +84,18 @@ def test_planning_does_not_import_the_layers_above_it():
           for m, deps in graph.items() if m.startswith("dnpr.planning")}
     assert {m: d for m, d in up.items() if d} == {}
     assert not {d for d in graph["dnpr.evalfile"] if d.startswith(("dnpr.planning", *UPPER))}
+
+
+def test_a_cycle_through_a_package_init_is_found():
+    """The circle the house once had: a package's __init__ imports its command module,
+    which imports the command line, which imports the package."""
+    graph = {"dnpr.viewer": {"dnpr.viewer.cli"}, "dnpr.viewer.cli": {"dnpr.cli"},
+             "dnpr.cli": {"dnpr.viewer"}}
+    assert _cycles(graph) == [["dnpr.cli", "dnpr.viewer", "dnpr.viewer.cli"]]
+
+
+def test_every_command_line_lives_in_the_cli_package():
+    """``def main`` only under dnpr/cli/: the library modules keep no command line."""
+    found = [str(p.relative_to(ROOT)) for p in (ROOT / "dnpr").rglob("*.py")
+             if "def main(" in p.read_text() and "cli" not in p.relative_to(ROOT).parts]
+    assert found == []

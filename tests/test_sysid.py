@@ -173,7 +173,7 @@ def test_log_csv_roundtrip_and_bad_csv(gains_case, tmp_path):
 
 
 def test_cli_gains(gains_case, tmp_path, capsys):
-    from dnpr.sysid.cli import main
+    from dnpr.cli.sysid import main
 
     path = sysid.write_log(str(tmp_path / "log.csv"), gains_case[2])
     main(["gains", path, "--population", str(P_GAINS), "--iterations", "1",

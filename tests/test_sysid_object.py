@@ -114,7 +114,7 @@ def test_observation_file_roundtrip_and_bad_files(slide_cases, tmp_path):
 
 
 def test_cli_object(slide_cases, tmp_path, capsys):
-    from dnpr.sysid.cli import main
+    from dnpr.cli.sysid import main
 
     path = str(tmp_path / "obs.npz")
     main(["synth-obs", path, "--friction", "0.4"])

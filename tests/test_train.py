@@ -17,7 +17,8 @@ import yaml
 from dnpr.agents.policy import load_policy
 from dnpr.config import ConfigError, from_dict, to_dict, validate
 from dnpr.envs.toy import PointMass
-from dnpr.train import (CheckpointError, _drop_closed_loop_errors, check_resume_config, main,
+from dnpr.cli.train import main
+from dnpr.train import (CheckpointError, _drop_closed_loop_errors, check_resume_config,
                         make_train, restore_checkpoint, run, saved_config)
 
 TINY = {

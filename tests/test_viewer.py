@@ -196,14 +196,16 @@ def test_plots_write_pngs(plan, outcome, tmp_path):
     assert np.isnan(plots._running_mean(np.array([np.nan, 2.0]), 1)[0])
 
 
-def test_main_writes_the_replay_of_a_saved_plan(plan, outcome, tmp_path, capsys):
+def test_replay_command_writes_the_replay_of_a_saved_plan(plan, outcome, tmp_path, capsys):
+    from dnpr import cli
+
     path = plan.save(str(tmp_path / "plan.npz"))
-    viewer.main([path, "--html", str(tmp_path / "replay.html"), "--no-simulate",
-                 "--joints", str(tmp_path / "j.png")])
+    cli.main(["replay", path, "--html", str(tmp_path / "replay.html"), "--no-simulate",
+              "--joints", str(tmp_path / "j.png")])
     assert "replay:" in capsys.readouterr().out
     assert (tmp_path / "replay.html").stat().st_size > 500_000 and (tmp_path / "j.png").exists()
     with pytest.raises(SystemExit, match="no file at .*a dnpr plan"):
-        viewer.main([str(tmp_path / "nope.npz"), "--html", str(tmp_path / "x.html")])
+        cli.main(["replay", str(tmp_path / "nope.npz"), "--html", str(tmp_path / "x.html")])
     assert not (tmp_path / "x.html").exists()
 
 

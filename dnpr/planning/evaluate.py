@@ -1,6 +1,6 @@
 """Deployment-mode evaluation: plan offline from the object model alone, execute open loop.
 
-    python -m dnpr eval --checkpoint checkpoints/reorient --n 4096 --seed 12345
+    python -m dnpr eval --checkpoint checkpoints/bank --n 4096 --seed 24680 --ranges table1
 
 Objects, targets and q5 are drawn from the policy's config ranges (``--ranges table1`` or
 ``authors`` for others) with a seed that training never uses (training seeds
@@ -13,19 +13,14 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import os
-import time
 
 import chex
 import jax
 import numpy as np
 
-from dnpr import console, evalfile, targets
-from dnpr.agents.policy import PolicyLoadError
-from dnpr.config import MATMUL_PRECISIONS
+from dnpr import console, targets
 from dnpr.envs import sample_params
 from dnpr.planning import policies
-from dnpr.planning.api import SHIPPED_POLICY
 from dnpr.planning.objects import q5_bin
 from dnpr.planning.simulate import plan_and_simulate
 
@@ -151,98 +146,3 @@ def summarize(target, success, terminated, ori_error, distance, q5, q5_range=(0.
         "median_ori_error_deg": float(np.degrees(np.nanmedian(ori_error))),
         "median_distance_m": float(np.nanmedian(distance)),
     }
-
-
-def main(argv=None):
-    ap = console.parser("dnpr eval", "Deployment-mode evaluation: plan for objects, targets "
-                        "and initial wrist angles drawn from Table I (the policy's config "
-                        "ranges) and execute each plan open loop in MJX; prints the success "
-                        "per target and per q5 bin.", console.EXIT_CODES_HELP)
-    ap.add_argument("--checkpoint", default=None,
-                    help="policy export or bank directory (default: the shipped one)")
-    ap.add_argument("--n", type=int, default=4096, help="number of objects drawn")
-    ap.add_argument("--seed", type=int, default=12345,
-                    help="seed of the draw (training never uses it)")
-    ap.add_argument("--batch", type=int, default=1024,
-                    help="objects planned and simulated per device call")
-    ap.add_argument("--json", default=None, help="write the results here (default: not written)")
-    ap.add_argument("--mean-only", action="store_true",
-                    help="skip the sampled-action evaluation (one compile instead of two)")
-    ap.add_argument("--matmul-precision", choices=MATMUL_PRECISIONS, default=None,
-                    help="the physics' env.matmul_precision (default: the checkpoint "
-                         "config's); 'default' on a GPU = TensorFloat-32 products")
-    ap.add_argument("--targets", nargs="+", default=None, choices=list(targets.TARGETS),
-                    help="evaluate only these targets (each drawn object gets one in turn; "
-                         "default: the six, drawn uniformly)")
-    ap.add_argument("--q5", choices=("drawn", "chosen"), default="drawn",
-                    help="initial wrist-2 angle of each plan: drawn from the trained range "
-                         "(Table I), or the one dnpr.plan picks for its target (read from "
-                         "the evaluation beside the checkpoint)")
-    ap.add_argument("--ranges", choices=("policy", "table1", "authors"), default="policy",
-                    help="where the objects are drawn from: the policy's training ranges, "
-                         "the paper's Table I, or the authors' code's (configs/authors.yaml)")
-    console.add_quiet(ap)
-    args = ap.parse_args(argv)
-    console.set_quiet(args.quiet)
-    for flag in ("n", "batch"):
-        if getattr(args, flag) < 1:
-            ap.error(f"--{flag} must be at least 1, got {getattr(args, flag)}")
-    why = args.json is not None and console.output_problem(args.json)
-    if why:  # found now, not after the whole evaluation has run
-        ap.error(f"--json {args.json}: {why}")
-    try:
-        # the arrays alone ('drawn'): an evaluation beside them, even a corrupt one, is what
-        # this command replaces, so it is not read; 'chosen' reads its q5 choice from it
-        bank = policies.load_bank(os.path.abspath(args.checkpoint or SHIPPED_POLICY),
-                                  with_evaluation=args.q5 == "chosen")
-    except (FileNotFoundError, PolicyLoadError, policies.BankError) as e:
-        ap.error(f"--checkpoint: {e}")
-    if args.q5 == "chosen" and bank.evaluation is None:
-        ap.error(f"--q5 chosen: {args.checkpoint or SHIPPED_POLICY} holds no evaluation of "
-                 "its arrays to choose q5 from (evaluate it with --q5 drawn first)")
-
-    def edit(cfg):
-        if args.matmul_precision:
-            cfg = dataclasses.replace(cfg, env=dataclasses.replace(
-                cfg.env, matmul_precision=args.matmul_precision))
-        return cfg if args.ranges == "policy" else with_object_ranges(cfg, args.ranges)
-
-    fp = bank.fingerprint
-    bank = bank.with_cfgs(edit)
-    cfg = next(iter(bank.routes.values())).cfg
-    t0 = time.perf_counter()
-    batch = min(args.batch, args.n)
-    mean = evaluate(bank, None, args.n, args.seed, batch, progress=True, q5=args.q5,
-                    only=args.targets)
-    smp = None if args.mean_only else evaluate(bank, None, args.n, args.seed, batch,
-                                               sampled=True, progress=True, q5=args.q5,
-                                               only=args.targets)
-    col = lambda x: f"{'-':>17}" if x is None else f"{x:>17.3f}"  # sampled: not run -> "-"
-    smp_rate = {} if smp is None else {n: v["success"] for n, v in smp["per_target"].items()}
-    print(f"deployment-mode evaluation: {args.n} objects ({args.ranges} ranges), seed {args.seed}, "
-          f"{jax.devices()[0].device_kind}, physics matmul precision "
-          f"{cfg.env.matmul_precision}, {time.perf_counter() - t0:.1f} s")
-    print(f"{'target':>10} {'n':>6} {'success(mean)':>14} {'success(sampled)':>17} {'drops':>7}")
-    for name in targets.TARGETS:
-        a = mean["per_target"][name]
-        print(f"{name:>10} {a['n']:>6} {a['success']:>14.3f} {col(smp_rate.get(name))} "
-              f"{a['drops']:>7.3f}")
-    print(f"{'average':>10} {args.n:>6} {mean['success_mean_over_targets']:>14.3f} "
-          f"{col(smp and smp['success_mean_over_targets'])} {mean['drop_rate']:>7.3f}")
-    edges = mean["q5_bin_edges"]
-    print(f"mean-action success by q5 bin, edges {np.round(edges, 2).tolist()} rad:")
-    for name in targets.TARGETS:
-        print(f"{name:>10} " + " ".join(f"{x:6.3f}" for x in mean["per_target"][name]["success_by_q5"]))
-    print(f"diverged simulations (counted as failures): {mean['diverged']} mean, "
-          f"{smp['diverged'] if smp is not None else '-'} sampled")
-    res = [mean] if smp is None else [mean, smp]
-    if args.json:
-        # which arrays were evaluated, on what: `dnpr ship` and the planner check the
-        # fingerprint against the arrays beside the shipped copy of this file
-        about = {"checkpoint": args.checkpoint or "shipped", "fingerprint": fp,
-                 "device": jax.devices()[0].device_kind,
-                 "physics_matmul_precision": cfg.env.matmul_precision,
-                 "object_ranges": args.ranges, "targets": args.targets or "all"}
-        out = {"policy": about, "mean": mean, **({"sampled": smp} if smp is not None else {})}
-        evalfile.write_eval(args.json, out)  # strict JSON: a rate of no runs is null, not NaN
-    return res

@@ -1,4 +1,5 @@
-"""``dnpr sysid COMMAND``: fit the simulator to the real robot (USAGE lists the commands)."""
+"""``dnpr sysid COMMAND``: fit the simulator to the real robot (USAGE lists the commands;
+``dnpr.sysid`` does the work)."""
 
 from __future__ import annotations
 
@@ -241,7 +242,3 @@ def main(argv=None):
         print(said + USAGE, end="", file=sys.stderr)
         sys.exit(2)
     COMMANDS[argv[0]](argv[1:])
-
-
-if __name__ == "__main__":
-    main()

@@ -1,5 +1,5 @@
-"""Command line: ``dnpr COMMAND [options]`` (or ``python -m dnpr``); ``dnpr --help`` lists
-the commands, ``dnpr COMMAND --help`` their options. Exit statuses: ``dnpr.console``."""
+"""The planning commands (plan, replay, sweep, plot-curves, demo) and the helpers the
+commands share."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import time
 import warnings
 
 from dnpr import console
-from dnpr.console import EXIT_BAD_INPUT, EXIT_CODES_HELP, EXIT_FAILED, EXIT_OK, refuse
+from dnpr.console import EXIT_CODES_HELP, EXIT_FAILED, EXIT_OK, refuse
 from dnpr.targets import TARGETS
 
 TARGET_HELP = "target rotation: " + ", ".join(TARGETS)
@@ -214,13 +214,6 @@ def replay(argv):
     return status
 
 
-def evaluate(argv):
-    from dnpr.planning import evaluate as ev
-
-    ev.main(argv)
-    return EXIT_OK
-
-
 def plot_curves(argv):
     """Plot a training run's learning curves (Fig. 3) from its metrics.csv."""
     ap = console.parser("dnpr plot-curves", plot_curves.__doc__)
@@ -274,56 +267,3 @@ def sweep(argv):
     for kind, r in res.items():
         print(f"{kind:>12}: " + "  ".join(f"{e:+.3g}:{s:.2f}" for e, s in zip(r["errors"], r["success"])))
     print(f"{time.perf_counter() - t0:.1f} s; plot: {plot_sweep(res, args.png, f'{obj} on {names}')}")
-
-
-def train(argv):
-    from dnpr import train as train_mod
-
-    return train_mod.main(argv)
-
-
-def ship(argv):
-    from dnpr import ship as ship_mod
-
-    ship_mod.main(argv)
-
-
-def sysid(argv):
-    from dnpr.sysid.cli import main as sysid_main
-
-    return sysid_main(argv)
-
-
-COMMANDS = {
-    "plan": (plan, "plan one box's throw (save, servoJ CSV, --simulate, --html replay)"),
-    "replay": (replay, "simulate a saved plan and write its 3D replay as one HTML file"),
-    "eval": (evaluate, "deployment-mode evaluation: success per target over Table I objects"),
-    "sweep": (sweep, "Fig. 4: success against object-model errors around one object"),
-    "train": (train, "train the PPO policy (config file, key=value overrides, --resume)"),
-    "plot-curves": (plot_curves, "plot a training run's learning curves (Fig. 3)"),
-    "ship": (ship, "make a trained, evaluated run the default policy"),
-    "sysid": (sysid, "system identification: joint PD gains, box friction on the tray"),
-    "demo": (demo, "roll out the env with random actions (the env smoke job)"),
-}
-
-
-def usage() -> str:
-    width = max(map(len, COMMANDS))
-    return ("usage: dnpr COMMAND [options]   (or python -m dnpr; dnpr COMMAND --help for its "
-            "options)\n\ncommands:\n"
-            + "\n".join(f"  {name:<{width}}  {text}" for name, (_, text) in COMMANDS.items())
-            + f"\n\n{EXIT_CODES_HELP}\n")
-
-
-def main(argv=None):
-    """Run one command; returns its exit status (train's 130 when interrupted)."""
-    argv = sys.argv[1:] if argv is None else list(argv)
-    if argv and argv[0] in ("-h", "--help"):
-        print(usage(), end="")
-        return EXIT_OK
-    if not argv or argv[0] not in COMMANDS:
-        said = f"dnpr: unknown command {argv[0]!r}\n" if argv else "dnpr: a command is needed\n"
-        print(said + usage(), end="", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    status = COMMANDS[argv[0]][0](argv[1:])
-    return EXIT_OK if status is None else status

@@ -1,0 +1,60 @@
+"""``dnpr ship``: ship a run, or write a bank (``dnpr.ship`` does the work)."""
+
+from __future__ import annotations
+
+import os
+
+from dnpr.evalfile import SHIPPED_POLICY
+from dnpr.ship import report, ship, ship_bank
+
+
+def main(argv=None):
+    from dnpr import console
+
+    ap = console.parser("dnpr ship", "Ship a trained run as the policy dnpr.plan uses by "
+                        "default, after checking that the evaluation is of its arrays, the "
+                        "latest checkpoint is the exported update and the configs agree.")
+    ap.add_argument("run_dir", nargs="?", default=None,
+                    help="training run directory (policy/, checkpoints/, metrics.csv); "
+                         "leave out with --route")
+    ap.add_argument("--eval", default=None,
+                    help="dnpr eval --json output for RUN_DIR/policy (or for the bank as "
+                         "--route writes it; then optional)")
+    ap.add_argument("--route", action="append", default=[], metavar="TARGET=RUN|chain",
+                    help="write a bank instead: one per target, the run that plans it, or "
+                         "'chain' for a 180-degree target made as two of its half turn's plans")
+    ap.add_argument("--dest", default=SHIPPED_POLICY,
+                    help="the directory to replace with the shipped policy or bank")
+    args = ap.parse_args(argv)
+    from dnpr import console as con
+    from dnpr.agents.policy import PolicyLoadError
+    from dnpr.train import CheckpointError
+
+    if args.route:
+        if args.run_dir is not None:
+            ap.error("give RUN_DIR or --route, not both")
+        bad = [r for r in args.route if "=" not in r]
+        if bad:
+            ap.error(f"--route {bad[0]}: expected TARGET=RUN or TARGET=chain")
+        if args.eval is not None and not os.path.exists(args.eval):
+            ap.error(f"--eval {args.eval}: no such file")
+        routes = dict(r.split("=", 1) for r in args.route)
+        try:
+            result = ship_bank(routes, args.dest, args.eval)
+        except (ValueError, FileNotFoundError, PolicyLoadError) as e:
+            con.refuse("dnpr ship", str(e))
+        print(f"bank written to {args.dest}" + ("" if result is None else f":\n{report(result)}"))
+        return con.EXIT_OK
+    if args.run_dir is None or args.eval is None:
+        ap.error("RUN_DIR and --eval are needed (or --route for a bank)")
+    for flag, path in (("RUN_DIR", args.run_dir), ("--eval", args.eval)):
+        if not os.path.exists(path):
+            ap.error(f"{flag} {path}: no such file or directory")
+    try:
+        result = ship(args.run_dir, args.eval, args.dest)
+    except (ValueError, FileNotFoundError, PolicyLoadError, CheckpointError) as e:
+        con.refuse("dnpr ship", str(e))
+    print(f"shipped {args.run_dir} -> {args.dest} (evaluated on {result['policy']['device']}, "
+          f"n {result['mean']['n']}):\n{report(result)}\n"
+          "left to the shipper: the README's account of the shipped policy, BUILD_NOTES.md, "
+          "and `python -m pytest tests/test_shipped_policy.py tests/test_train_reorient.py`")
