@@ -20,6 +20,7 @@ policy and BUILD_NOTES.md are the shipper's to update.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import os
 import shutil
@@ -58,24 +59,39 @@ def ship(run_dir: str, eval_json: str, dest: str) -> dict:
         raise ValueError(f"{ckpt}'s config differs from {run_dir}/policy's ("
                          + "; ".join(differ) + ")")
 
+    with _replaced_whole(dest) as stage:
+        for name in ("policy.json", "arrays.npz"):
+            shutil.copy2(os.path.join(run_dir, "policy", name), stage)
+        with open(os.path.join(stage, "config.yaml"), "w") as f:
+            yaml.safe_dump(to_dict(cfg), f, sort_keys=False)
+        shutil.copy2(metrics, stage)
+        plot_curves(stage, os.path.join(stage, "curves.png"))
+        shutil.copytree(ckpt, os.path.join(stage, "train_state", str(step)))
+        write_eval(os.path.join(stage, eval_file_name(result)), result)
+    from dnpr.planning.policies import clear_caches
+
+    clear_caches()
+    return result
+
+
+@contextlib.contextmanager
+def _replaced_whole(dest: str):
+    """A fresh staging directory to fill; on leaving, it replaces ``dest`` as a whole (a
+    half-shipped directory is never left behind; on an error, ``dest`` stays as it was)."""
     dest = os.path.abspath(dest)
     stage, old = dest + ".shipping", dest + ".replaced"
     for d in (stage, old):
         shutil.rmtree(d, ignore_errors=True)
     os.makedirs(stage)
-    for name in ("policy.json", "arrays.npz"):
-        shutil.copy2(os.path.join(run_dir, "policy", name), stage)
-    with open(os.path.join(stage, "config.yaml"), "w") as f:
-        yaml.safe_dump(to_dict(cfg), f, sort_keys=False)
-    shutil.copy2(metrics, stage)
-    plot_curves(stage, os.path.join(stage, "curves.png"))
-    shutil.copytree(ckpt, os.path.join(stage, "train_state", str(step)))
-    write_eval(os.path.join(stage, eval_file_name(result)), result)
+    try:
+        yield stage
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise
     if os.path.exists(dest):
         os.replace(dest, old)
     os.replace(stage, dest)
     shutil.rmtree(old, ignore_errors=True)
-    return result
 
 
 def _export_of(run: str) -> str:
@@ -127,29 +143,24 @@ def ship_bank(routes: dict, dest: str, eval_json: str | None = None) -> dict | N
         if result["policy"]["fingerprint"] != fingerprint_routes(entries):
             raise ValueError(f"{eval_json} evaluated {result['policy']['fingerprint']}, not "
                              "this bank's routes: evaluate the bank as written")
-    dest = os.path.abspath(dest)
-    stage, old = dest + ".shipping", dest + ".replaced"
-    for d in (stage, old):
-        shutil.rmtree(d, ignore_errors=True)
-    os.makedirs(stage)
-    for run, sub in runs.items():
-        out = os.path.join(stage, sub)
-        os.makedirs(out)
-        for f in ("policy.json", "arrays.npz"):
-            shutil.copy2(os.path.join(_export_of(run), f), out)
-        with open(os.path.join(out, "config.yaml"), "w") as f:
-            yaml.safe_dump(to_dict(load_policy(_export_of(run))[1]), f, sort_keys=False)
-        if os.path.exists(os.path.join(run, "metrics.csv")):
-            shutil.copy2(os.path.join(run, "metrics.csv"), out)
-            plot_curves(out, os.path.join(out, "curves.png"))
-    with open(os.path.join(stage, BANK_FILE), "w") as f:
-        json.dump({"format": BANK_FORMAT, "targets": files}, f, indent=1)
-    if result is not None:
-        write_eval(os.path.join(stage, eval_file_name(result)), result)
-    if os.path.exists(dest):
-        os.replace(dest, old)
-    os.replace(stage, dest)
-    shutil.rmtree(old, ignore_errors=True)
+    with _replaced_whole(dest) as stage:
+        for run, sub in runs.items():
+            out = os.path.join(stage, sub)
+            os.makedirs(out)
+            for f in ("policy.json", "arrays.npz"):
+                shutil.copy2(os.path.join(_export_of(run), f), out)
+            with open(os.path.join(out, "config.yaml"), "w") as f:
+                yaml.safe_dump(to_dict(load_policy(_export_of(run))[1]), f, sort_keys=False)
+            if os.path.exists(os.path.join(run, "metrics.csv")):
+                shutil.copy2(os.path.join(run, "metrics.csv"), out)
+                plot_curves(out, os.path.join(out, "curves.png"))
+        with open(os.path.join(stage, BANK_FILE), "w") as f:
+            json.dump({"format": BANK_FORMAT, "targets": files}, f, indent=1)
+        if result is not None:
+            write_eval(os.path.join(stage, eval_file_name(result)), result)
+    from dnpr.planning.policies import clear_caches
+
+    clear_caches()  # a bank read before from this path is not the one there now
     return result
 
 

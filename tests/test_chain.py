@@ -214,3 +214,36 @@ def test_the_return_home_leaves_a_resting_box_where_it_lies():
     angle = np.degrees(np.arccos(np.clip((np.trace(R0.T @ R1) - 1) / 2, -1, 1)))
     print(f"and turned {angle:.2f} degrees")
     assert angle < 2.0 and not o.terminated
+
+
+def test_ship_bank_writes_routes_and_ships_only_an_evaluation_of_them(bank_dir, tmp_path):
+    """dnpr ship --route: each target's run (or export) in a subdirectory, bank.json saying
+    which plans what, the evaluation beside it only if it is of exactly these routes."""
+    from dnpr import evalfile
+    from dnpr.ship import ship_bank
+
+    routes = {"pitch-90": f"{bank_dir}/pitch", "pitch-180": "chain",
+              "roll-90": f"{bank_dir}/roll", "roll-180": "chain",
+              "yaw-90": f"{bank_dir}/yaw", "yaw+90": f"{bank_dir}/yaw"}
+    dest = tmp_path / "bank"
+    assert ship_bank(routes, str(dest)) is None
+    bank = policies.load_bank(str(dest))
+    assert bank.route("roll-180").chain and bank.evaluation is None
+    assert sorted(p.name for p in dest.iterdir()) == ["bank.json", "pitch-90", "roll-90", "yaw-90"]
+    edges = list(np.linspace(0, math.pi / 2, 5))
+    per = {n: {"n": 40, "success": 0.7, "success_by_q5": [0.6, 0.7, 0.8, 0.9],
+               "n_by_q5": [10] * 4} for n in targets.TARGETS}
+    result = {"policy": {"fingerprint": bank.fingerprint, "device": "cpu"},
+              "mean": {"n": 240, "seed": 1, "success_mean_over_targets": 0.7,
+                       "q5_bin_edges": edges, "per_target": per}}
+    good = evalfile.write_eval(str(tmp_path / "e.json"), result)
+    bad = evalfile.write_eval(str(tmp_path / "b.json"), {
+        **result, "policy": {**result["policy"], "fingerprint": "bank-0"}})
+    with pytest.raises(ValueError, match="not this bank's routes"):
+        ship_bank(routes, str(dest), bad)
+    with pytest.raises(ValueError, match="only pitch-180, roll-180 can be chained"):
+        ship_bank({**routes, "yaw-90": "chain"}, str(tmp_path / "x"))
+    ship_bank(routes, str(dest), good)
+    shipped = policies.load_bank(str(dest))
+    assert shipped.evaluation["path"].endswith("eval_cpu_n240_seed1.json")
+    assert shipped.route("yaw-90").q5 == pytest.approx(0.5 * (edges[3] + edges[4]))

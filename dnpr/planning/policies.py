@@ -273,6 +273,14 @@ def load_bank(path: str, with_evaluation: bool = True) -> Bank:
     return bank
 
 
+def clear_caches() -> None:
+    """Forget the banks and exports read so far (after a bank or export was rewritten in
+    place, as ``dnpr.ship`` does)."""
+    load_bank.cache_clear()
+    _read_export.cache_clear()
+    shipped_env_config.cache_clear()
+
+
 _EVALUATED: dict[int, tuple] = {}
 """id(policy) -> (policy, Bank) for single policies read by ``load_bank``: a
 ``load_policy`` pair passed back to the API keeps its evaluation's warnings and q5."""
