@@ -386,3 +386,17 @@ def test_bad_input_is_one_line_naming_the_field_and_writes_nothing(argv, field, 
     assert len(lines) == 1 and field in lines[0], err
     after = sorted(p.name for p in tmp_path.rglob("*") if "configs" not in p.parts)
     assert after == before, (after, before)
+
+
+def test_readme_sample_output_has_the_shape_the_cli_prints():
+    """The README's sample plan and outcome lines (regenerated from a real run) have the
+    shape `dnpr plan --simulate` prints today: the same words, numbers anywhere."""
+    import re
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    lines = [x.strip() for x in open(os.path.join(root, "README.md")).read().splitlines()]
+    shape = lambda s: re.sub(r"-?\d+(\.\d+)?", "N", s)
+    shown_plan = next(x for x in lines if x.startswith("plan for yaw-90:"))
+    shown_outcome = next(x for x in lines if x.startswith("simulated open loop:"))
+    assert shape(_plan().summary()) == shape(shown_plan)
+    assert shape(f"simulated open loop: {_outcome(True).summary()}") == shape(shown_outcome)

@@ -1,4 +1,4 @@
-# A CPU smoke run of the real env: a few tiny PPO updates (3-4 minutes on 2 cores, most of
+# A CPU smoke run of the real env: a few tiny PPO updates (80 s on 2 cores, most of
 # it MJX compilation).
 name: smoke
 seed: 0
