@@ -21,7 +21,6 @@ policy and BUILD_NOTES.md are the shipper's to update.
 from __future__ import annotations
 
 import contextlib
-import csv
 import os
 import shutil
 
@@ -34,7 +33,7 @@ def ship(run_dir: str, eval_json: str, dest: str) -> dict:
     """Check the run against its evaluation, then replace ``dest`` with it -> the evaluation."""
     from dnpr.agents.policy import fingerprint, load_policy
     from dnpr.config import flatten, from_dict, to_dict
-    from dnpr.plots import plot_curves
+    from dnpr.plots import plot_curves, read_metrics
     from dnpr.train import latest_checkpoint, saved_config
 
     policy, cfg = load_policy(os.path.join(run_dir, "policy"))
@@ -45,13 +44,12 @@ def ship(run_dir: str, eval_json: str, dest: str) -> dict:
                          f"{run_dir}/policy holds {fingerprint(policy)}: evaluate this run")
     step, ckpt = latest_checkpoint(run_dir)
     metrics = os.path.join(run_dir, "metrics.csv")
-    with open(metrics) as f:
-        rows = list(csv.DictReader(f))
-    if not rows:
-        raise ValueError(f"{metrics} has no rows: the run finished no update")
-    if int(rows[-1]["update"]) != step:
-        raise ValueError(f"{metrics} ends at update {rows[-1]['update']}, the latest "
-                         f"checkpoint is {step}")
+    try:
+        last = int(read_metrics(metrics)["update"][-1])
+    except ValueError:
+        raise ValueError(f"{metrics} has no rows: the run finished no update") from None
+    if last != step:
+        raise ValueError(f"{metrics} ends at update {last}, the latest checkpoint is {step}")
     a, b = flatten(to_dict(from_dict(saved_config(run_dir)))), flatten(to_dict(cfg))
     differ = [f"{k}: {a.get(k)!r} vs {b.get(k)!r}" for k in sorted(set(a) | set(b))
               if a.get(k) != b.get(k)]

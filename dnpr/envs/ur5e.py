@@ -116,13 +116,22 @@ def _rot_x(alpha):
     return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
 
 
-def _quat(R):
-    """Rotation matrix -> MuJoCo quaternion (w, x, y, z)."""
+def quat_from_matrix(R):
+    """Rotation matrix [3, 3] -> MuJoCo quaternion (w, x, y, z), numpy."""
     import mujoco
 
     q = np.zeros(4)
     mujoco.mju_mat2Quat(q, np.asarray(R, float).reshape(9))
     return q
+
+
+def matrix_from_quat(q):
+    """MuJoCo quaternion (w, x, y, z) -> rotation matrix [3, 3], numpy."""
+    import mujoco
+
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, np.asarray(q, float))
+    return R.reshape(3, 3)
 
 
 def _fmt(v):
@@ -170,8 +179,8 @@ def scene_mjcf(cfg) -> str:
         r, length, axis = LINK_CYLINDER[i]
         inertia = _cylinder_inertia(LINK_MASS[i], r, length, axis)
         parent_pos = (0, 0, 0) if i == 0 else np.array([DH_A[i - 1], 0.0, DH_D[i - 1]])
-        parent_quat = (_quat(base_rotation(cfg.base_yaw)) if i == 0
-                       else _quat(_rot_x(DH_ALPHA[i - 1])))
+        parent_quat = (quat_from_matrix(base_rotation(cfg.base_yaw)) if i == 0
+                       else quat_from_matrix(_rot_x(DH_ALPHA[i - 1])))
         lo, hi = JOINT_RANGE[i]
         geoms = "".join(
             f'<geom type="capsule" fromto="{_fmt(a)} {_fmt(b)}" size="{rad}" class="visual"/>'
@@ -202,7 +211,8 @@ def scene_mjcf(cfg) -> str:
         f'<geom name="tray" type="box" pos="{_fmt(plate_pos)}" size="{_fmt(plate_size)}" '
         f'rgba="0.75 0.75 0.8 1"/>'
         f'<site name="flange" pos="0 0 0" size="0.01"/>'
-        f'<site name="tray_top" pos="{_fmt(site_pos)}" quat="{_fmt(_quat(site_R))}" size="0.01"/>'
+        f'<site name="tray_top" pos="{_fmt(site_pos)}" '
+        f'quat="{_fmt(quat_from_matrix(site_R))}" size="0.01"/>'
         f"</body>"
     )
     actuators = "".join(

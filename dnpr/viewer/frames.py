@@ -8,21 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-
-def _quat_from_mat(R):
-    import mujoco
-
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.asarray(R, float).reshape(9))
-    return q
-
-
-def _mat_from_quat(q):
-    import mujoco
-
-    R = np.zeros(9)
-    mujoco.mju_quat2Mat(R, np.asarray(q, float))
-    return R.reshape(3, 3)
+from dnpr.envs.ur5e import matrix_from_quat as _mat_from_quat
+from dnpr.envs.ur5e import quat_from_matrix as _quat_from_mat
 
 
 def _slerp(q0, q1, u):
