@@ -29,7 +29,7 @@ def main():
     import jax
 
     import dnpr
-    from dnpr.planning.objects import stack_params
+    from dnpr.robot.objects import stack_params
     from dnpr.planning.policies import resolve
     from dnpr.planning.planner import compiled_planner
 

@@ -23,7 +23,7 @@ def main():
     args = ap.parse_args()
 
     from dnpr import sysid
-    from dnpr.planning.objects import ObjectModel
+    from dnpr.robot.objects import ObjectModel
 
     dev = jax.devices()[0]
     print(f"device: {dev.platform} {dev.device_kind}; log {args.duration} s at 120 Hz")

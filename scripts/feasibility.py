@@ -78,9 +78,9 @@ from dnpr.config import MATMUL_PRECISIONS, load_config
 from dnpr.envs import sample_params, ur5e
 from dnpr.envs.physics import physics_precision
 from dnpr.envs.reorient import ReorientEnv
-from dnpr.planning.api import Plan
+from dnpr.planning.plans import Plan
 from dnpr.planning.evaluate import Q5_BINS
-from dnpr.planning.objects import ObjectModel, q5_bin
+from dnpr.robot.objects import ObjectModel, q5_bin
 from dnpr.planning.planner import rollout
 from dnpr.planning.simulate import simulate_params
 

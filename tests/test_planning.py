@@ -104,7 +104,7 @@ def test_save_load_and_servoj_export(shipped, tmp_path):
 
 
 def test_limit_check_names_joint_time_and_value():
-    from dnpr.planning import export
+    from dnpr.robot import export
 
     t = np.arange(3) * 0.002
     q = np.tile(dnpr.envs.ur5e.Q_HOME, (3, 1))

@@ -13,7 +13,7 @@ import pytest
 from dnpr import sysid
 from dnpr.config import EnvConfig
 from dnpr.envs import physics
-from dnpr.planning.objects import ObjectModel
+from dnpr.robot.objects import ObjectModel
 from dnpr.sysid import objects, observe
 
 P_OBJECT = 16
@@ -63,7 +63,7 @@ def test_slide_motion_returns_to_rest_within_limits():
     np.testing.assert_allclose(m.qd[-1], 0, atol=1e-5)
     t, q, qd, qdd = m.resample(500)
     assert np.abs(q[:, 1] + q[:, 2] - q[0, 1] - q[0, 2]).max() < 1e-5  # tray keeps level
-    from dnpr.planning.export import check_limits
+    from dnpr.robot.export import check_limits
 
     assert check_limits(t, q, qd, qdd, BOX, 0.2) == []
 

@@ -112,7 +112,7 @@ def demo(argv):
 def plan(argv):
     """Plan one box with the shipped (or a given) policy; optionally save it, export the
     servoJ trajectory, simulate it open loop and write a replay."""
-    from dnpr.planning.api import npz_path
+    from dnpr.planning.plans import npz_path
 
     ap = console.parser("dnpr plan", plan.__doc__, EXIT_CODES_HELP)
     console.add_object_options(ap, {"restitution": 0.0})
@@ -194,7 +194,7 @@ def replay(argv):
     _need_meshcat("replay", "--html")
 
     from dnpr import viewer
-    from dnpr.planning.api import Plan
+    from dnpr.planning.plans import Plan
 
     try:
         p = Plan.load(args.plan)

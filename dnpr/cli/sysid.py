@@ -94,7 +94,7 @@ def object_(argv):
     args = ap.parse_args(argv)
 
     from dnpr.config import ConfigError
-    from dnpr.planning.objects import ObjectModel
+    from dnpr.robot.objects import ObjectModel
     from dnpr.sysid.friction import identify_object
     from dnpr.sysid.observe import ObservationError, load_motion, load_observation
 
@@ -134,7 +134,7 @@ def excite(argv):
                     help="write it even where it exceeds a UR5e limit")
     args = ap.parse_args(argv)
     check_outputs("dnpr sysid excite", {"OUT": args.out})
-    from dnpr.planning.export import LimitError
+    from dnpr.robot.export import LimitError
     from dnpr.sysid.motions import excitation
 
     ex = excitation(args.duration)
@@ -159,7 +159,7 @@ def slide(argv):
     args = ap.parse_args(argv)
     check_outputs("dnpr sysid slide", {"OUT": args.out,
                                        "its motion": os.path.splitext(args.out)[0] + ".motion.npz"})
-    from dnpr.planning.export import LimitError
+    from dnpr.robot.export import LimitError
     from dnpr.sysid.motions import slide_motion
     from dnpr.sysid.observe import save_motion
 
@@ -211,7 +211,7 @@ def synth_obs(argv):
     check_outputs("dnpr sysid synth-obs", {"OUT": args.out})
     import jax
 
-    from dnpr.planning.objects import ObjectModel
+    from dnpr.robot.objects import ObjectModel
     from dnpr.sysid.motions import slide_motion
     from dnpr.sysid.objects import synthesize_observation
     from dnpr.sysid.observe import save_observation

@@ -21,7 +21,7 @@ import numpy as np
 from dnpr import console, targets
 from dnpr.envs import sample_params
 from dnpr.planning import policies
-from dnpr.planning.objects import q5_bin
+from dnpr.robot.objects import q5_bin
 from dnpr.planning.simulate import plan_and_simulate
 
 

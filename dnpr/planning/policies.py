@@ -32,7 +32,7 @@ from dnpr import targets
 from dnpr.config import uniform_targets
 from dnpr.envs import make
 from dnpr.evalfile import BAR_MIN, SHIPPED_POLICY, check_eval, shipped_eval
-from dnpr.planning.objects import q5_bin
+from dnpr.robot.objects import q5_bin
 
 BANK_FILE, BANK_FORMAT = "bank.json", "dnpr-bank-1"
 

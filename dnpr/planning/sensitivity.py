@@ -27,7 +27,7 @@ import numpy as np
 
 from dnpr import console, targets
 from dnpr.envs.physics import ObjectParams
-from dnpr.planning.objects import ObjectModel, check_inputs
+from dnpr.robot.objects import ObjectModel, check_inputs
 from dnpr.planning.chain import plan_chained
 from dnpr.planning.planner import plan_params
 from dnpr.planning.simulate import simulate_params

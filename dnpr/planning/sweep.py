@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dnpr import console, targets
-from dnpr.planning.objects import TRAY_HALF, ObjectModel, check_inputs
+from dnpr.robot.objects import TRAY_HALF, ObjectModel, check_inputs
 from dnpr.planning.simulate import compiled_plan_and_simulate
 
 DEFAULT_ERRORS = {

@@ -1,6 +1,7 @@
-"""The one trajectory type of the robot floor: 20 Hz knots of eq. (1), what a plan and a
-system-identification motion both are, with their duration, resampling, UR5e limit check
-and servoJ export.
+"""The trajectory types of the robot floor: ``Trajectory`` (anything that resamples to
+(t, q, qd, qdd), with the UR5e limit check and the servoJ export: the sysid excitation)
+and ``KnotTrajectory``, 20 Hz knots of eq. (1) with their duration and resampling, what a
+plan and a sysid motion both are.
 """
 
 from __future__ import annotations
@@ -11,18 +12,11 @@ from dnpr import control
 from dnpr.robot import export
 
 
-class KnotTrajectory:
-    """Mixin for a dataclass with ``qdd`` [T, 6] (each held for ``dt`` seconds) and ``q``,
-    ``qd`` [T+1, 6] at the knots (eq. (1)): ``dnpr.Plan``, ``dnpr.sysid.Motion``."""
-
-    @property
-    def duration(self) -> float:
-        return self.qdd.shape[0] * self.dt
+class Trajectory:
+    """Mixin for anything with ``resample(hz) -> (t, q, qd, qdd)``."""
 
     def resample(self, hz: float):
-        """(t, q, qd, qdd) at ``hz`` (120 sim, 480 paper robot, 500 servoJ), from eq. (1)."""
-        t, q, qd, qdd = control.resample_trajectory(self.q[0], self.qd[0], self.qdd, self.dt, hz)
-        return tuple(np.asarray(x) for x in (t, q, qd, qdd))
+        raise NotImplementedError
 
     def violations_with(self, size, mass: float, hz: float = 500, cfg=None) -> list[str]:
         """What breaks a UR5e limit at ``hz`` with a box (size, mass) on the tray."""
@@ -34,3 +28,17 @@ class KnotTrajectory:
         trajectory over a UR5e limit unless ``override_limits``."""
         return export.export_servoj(path, *self.resample(hz), size, mass, hz, override_limits,
                                     what)
+
+
+class KnotTrajectory(Trajectory):
+    """Mixin for a dataclass with ``qdd`` [T, 6] (each held for ``dt`` seconds) and ``q``,
+    ``qd`` [T+1, 6] at the knots (eq. (1)): ``dnpr.Plan``, ``dnpr.sysid.Motion``."""
+
+    @property
+    def duration(self) -> float:
+        return self.qdd.shape[0] * self.dt
+
+    def resample(self, hz: float):
+        """(t, q, qd, qdd) at ``hz`` (120 sim, 480 paper robot, 500 servoJ), from eq. (1)."""
+        t, q, qd, qdd = control.resample_trajectory(self.q[0], self.qd[0], self.qdd, self.dt, hz)
+        return tuple(np.asarray(x) for x in (t, q, qd, qdd))

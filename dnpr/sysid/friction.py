@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dnpr.config import EnvConfig
-from dnpr.planning.objects import ObjectModel
+from dnpr.robot.objects import ObjectModel
 from dnpr.sysid.objects import (FRICTION_RANGE, _compiled, _motion_arrays, check_motion,
                                 make_problem, population_losses, residuals, simulate_boxes)
 

@@ -1,7 +1,7 @@
 """Robot motions for identification: sinusoidal joint excitation (gains) and a
 forward-backward tray jerk that makes a box slide (friction).
 
-Both are exported like a plan: a servoJ CSV at 500 Hz through ``dnpr.planning.export``
+Both are exported like a plan: a servoJ CSV at 500 Hz through ``dnpr.robot.export``
 (limit check first: joint ranges, the UR5e's pi rad/s and joint torques from inverse
 dynamics), so a user can run them on the robot and log the response.
 
@@ -25,7 +25,7 @@ import numpy as np
 from dnpr import control
 from dnpr.config import EnvConfig
 from dnpr.envs import ur5e
-from dnpr.planning import export
+from dnpr.robot.trajectory import KnotTrajectory, Trajectory
 
 DEFAULT_FREQUENCIES = (
     (0.45, 1.15, 2.35, 3.6),
@@ -66,7 +66,7 @@ def _window(t, duration, ramp):
 
 
 @dataclasses.dataclass(frozen=True)
-class Excitation:
+class Excitation(Trajectory):
     """q0 [6]; amplitude, frequency [Hz], sign [6, K]; duration and ramp [s]."""
 
     q0: np.ndarray
@@ -98,13 +98,11 @@ class Excitation:
         return (t, *self.sample(t))
 
     def limit_violations(self, hz: float = 500, cfg: EnvConfig | None = None) -> list[str]:
-        t, q, qd, qdd = self.resample(hz)
-        return export.check_limits(t, q, qd, qdd, LOAD_SIZE, 0.0, cfg)
+        return self.violations_with(LOAD_SIZE, 0.0, hz, cfg)
 
     def to_servoj_csv(self, path: str, hz: float = 500, override_limits: bool = False) -> str:
         """Write the servoJ trajectory; refuse (LimitError) one over a UR5e limit."""
-        return export.export_servoj(path, *self.resample(hz), LOAD_SIZE, 0.0, hz,
-                                    override_limits, "excitation")
+        return self.servoj_with(path, LOAD_SIZE, 0.0, hz, override_limits, "excitation")
 
 
 def excitation(duration: float = 10.0, q0=None, frequencies=DEFAULT_FREQUENCIES,
@@ -139,7 +137,7 @@ def excitation(duration: float = 10.0, q0=None, frequencies=DEFAULT_FREQUENCIES,
 
 # --------------------------------------------------------------------------- sliding
 @dataclasses.dataclass(frozen=True)
-class Motion:
+class Motion(KnotTrajectory):
     """A known 20 Hz tray motion: qdd [T, 6] held per step, q, qd [T+1, 6] at the knots
     (eq. (1), like a ``dnpr.Plan``); q5 its start's wrist-2 angle."""
 
@@ -149,19 +147,10 @@ class Motion:
     dt: float
     q5: float = 0.0
 
-    @property
-    def duration(self) -> float:
-        return self.qdd.shape[0] * self.dt
-
-    def resample(self, hz: float):
-        t, q, qd, qdd = control.resample_trajectory(self.q[0], self.qd[0], self.qdd, self.dt, hz)
-        return tuple(np.asarray(x) for x in (t, q, qd, qdd))
-
     def to_servoj_csv(self, path: str, size, mass: float, hz: float = 500,
                       override_limits: bool = False) -> str:
         """servoJ CSV of the motion with the box (size, mass) on the tray; limit-checked."""
-        return export.export_servoj(path, *self.resample(hz), size, mass, hz,
-                                    override_limits, "motion")
+        return self.servoj_with(path, size, mass, hz, override_limits, "motion")
 
 
 def motion_from_qdd(qdd, q5: float = 0.0, cfg: EnvConfig | None = None) -> Motion:

@@ -25,7 +25,7 @@ from flax import struct
 from dnpr import control
 from dnpr.config import EnvConfig
 from dnpr.envs.physics import BOX_QPOS, ObjectParams, get_scene
-from dnpr.planning.objects import ObjectModel
+from dnpr.robot.objects import ObjectModel
 from dnpr.sysid.observe import (BoxObservation, ObservationError, interpolate, interpolation,
                                 quat_to_mat)
 

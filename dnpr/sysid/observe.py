@@ -19,12 +19,11 @@ tray.
 from __future__ import annotations
 
 import dataclasses
-import os
 
 import numpy as np
 
 from dnpr.files import read_npz
-from dnpr.planning.objects import ObjectModel
+from dnpr.robot.objects import ObjectModel
 from dnpr.sysid.motions import Motion
 
 FORMAT = "dnpr-box-obs-1"

@@ -69,7 +69,7 @@ def plot_orientation_error(outcome, target, path: str, dt: float = 0.05) -> str:
     success threshold (each of the box's z and y axes within 60 degrees) is drawn.
     """
     from dnpr.config import RewardConfig
-    from dnpr.planning.api import Plan
+    from dnpr.planning.plans import Plan
 
     plan = target if isinstance(target, Plan) else None
     if plan is not None:

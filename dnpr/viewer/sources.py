@@ -16,7 +16,7 @@ def _scene(plan=None):
     """The scene of ``plan``'s env (``Plan.env``: its base, home and target frame), else
     the shipped policy's, as ``simulate``'s."""
     from dnpr.envs.physics import get_scene
-    from dnpr.planning.api import shipped_env_config
+    from dnpr.planning.policies import shipped_env_config
 
     env = getattr(plan, "env", None)
     return get_scene(env if env is not None else shipped_env_config())
@@ -68,7 +68,8 @@ def _check_outcome(outcome):
 
 def _resolve(source, plan=None):
     """(plan or None, outcome or None) from any accepted source; raises on bad input."""
-    from dnpr.planning.api import Outcome, Plan
+    from dnpr.planning.plans import Plan
+    from dnpr.planning.simulate import Outcome
 
     outcome = None
     if isinstance(source, (str, os.PathLike)):
@@ -120,7 +121,7 @@ def _check_until(until):
 
 def _box_size(plan, true_object):
     """Full edges [3] of the box to draw, or None for the model's default."""
-    from dnpr.planning.objects import ObjectModel
+    from dnpr.robot.objects import ObjectModel
 
     if true_object is not None:
         if not isinstance(true_object, ObjectModel):
