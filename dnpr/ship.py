@@ -34,7 +34,7 @@ def ship(run_dir: str, eval_json: str, dest: str) -> dict:
     from dnpr.agents.policy import fingerprint, load_policy
     from dnpr.config import flatten, from_dict, to_dict
     from dnpr.plots import plot_curves, read_metrics
-    from dnpr.train import latest_checkpoint, saved_config
+    from dnpr.training import latest_checkpoint, saved_config
 
     policy, cfg = load_policy(os.path.join(run_dir, "policy"))
     result = read_eval(eval_json)

@@ -10,7 +10,7 @@
 # environment; default checkpoints/reorient; the bank's specialists keep theirs in
 # checkpoints/bank/pitch-90 and checkpoints/bank/roll-90).
 # Both continue the checkpoint's own config (not configs/gpu.yaml): the overrides given
-# need only name the fields that change, and a field outside train.RESUMABLE_FIELDS is refused.
+# need only name the fields that change, and a field outside training.RESUMABLE_FIELDS is refused.
 # CONFIG=path (environment) is a fresh run's config (default configs/authors.yaml).
 # RUN=name (environment) uses runs/name and $OUT/name_run.tgz instead of gpu: two chunks of
 # different settings in one call. While it trains, the run directory is also tarred into
@@ -53,7 +53,7 @@ snapshot() {  # complete archives only: write aside ($1), then rename over the l
 ( while sleep "${SNAPSHOT_S:-60}"; do snapshot "$OUT/${run}_run.part"; done ) &
 saver=$!
 # a fresh run starts from $CONFIG (default configs/authors.yaml); a resumed one from its
-# checkpoint's own config (overrides then name only what changes: train.RESUMABLE_FIELDS)
+# checkpoint's own config (overrides then name only what changes: training.RESUMABLE_FIELDS)
 config=(--config "${CONFIG:-configs/authors.yaml}"); [ ${#resume[@]} -gt 0 ] && config=()
 timeout -k 60 -s INT "$secs" python3 -m dnpr train "${config[@]}" \
   --run-dir runs/$run "${resume[@]}" --no-progress "$@" 2>&1 | grep -v warp | tail -40 \

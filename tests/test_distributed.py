@@ -19,7 +19,7 @@ import pytest
 from dnpr.config import load_config
 from dnpr.envs.toy import PointMass
 from dnpr.cli.train import main
-from dnpr.train import check_distributed_flags, make_train, restore_checkpoint
+from dnpr.training import check_distributed_flags, make_train, restore_checkpoint
 
 ARGS = ["num_updates=2", "num_envs=8", "updates_per_chunk=2", "checkpoint_every=2",
         "keep_checkpoints=2", "checkpoint_env_state=true", "ppo.actor_hidden=[16,16]",
@@ -34,10 +34,10 @@ TIMEOUT = 240  # s for all three processes together; a stuck collective must not
 WORKER = """
 import sys
 from jax._src import xla_bridge
-import dnpr, dnpr.cli, dnpr.train
+import dnpr, dnpr.cli, dnpr.training
 assert not xla_bridge.backends_are_initialized(), "importing dnpr started a JAX backend"
-result, real_run = {}, dnpr.train.run
-dnpr.train.run = lambda *a, **k: result.setdefault("out", real_run(*a, **k))
+result, real_run = {}, dnpr.training.run
+dnpr.training.run = lambda *a, **k: result.setdefault("out", real_run(*a, **k))
 dnpr.cli.main(["train", *sys.argv[1:]])
 import jax
 obs = result["out"]["train_state"].env_state.obs["actor"]

@@ -18,8 +18,9 @@ from dnpr.agents.policy import load_policy
 from dnpr.config import ConfigError, from_dict, to_dict, validate
 from dnpr.envs.toy import PointMass
 from dnpr.cli.train import main
-from dnpr.train import (CheckpointError, _drop_closed_loop_errors, check_resume_config,
-                        make_train, restore_checkpoint, run, saved_config)
+from dnpr.training import (CheckpointError, check_resume_config, make_train, restore_checkpoint,
+                           run, saved_config)
+from dnpr.training.checkpoints import _drop_closed_loop_errors
 
 TINY = {
     "num_envs": 8,
@@ -99,7 +100,7 @@ def test_resume_without_env_states(tmp_path):
 
 
 def test_csv_log_continues_an_older_file(tmp_path):
-    from dnpr.train import _CsvLog
+    from dnpr.training.loop import _CsvLog
 
     path = str(tmp_path / "metrics.csv")
     with open(path, "w") as f:

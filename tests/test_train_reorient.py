@@ -14,7 +14,7 @@ from dnpr import evalfile, plots, ship, targets
 from dnpr.agents.policy import fingerprint, load_policy
 from dnpr.config import load_config
 from dnpr.planning.evaluate import summarize
-from dnpr.train import run
+from dnpr.training import run
 
 SMOKE = os.path.join(os.path.dirname(__file__), "..", "configs", "smoke.yaml")
 OVERRIDES = ["num_envs=4", "ppo.horizon=4", "ppo.num_minibatches=2", "ppo.num_epochs=1",
@@ -93,7 +93,7 @@ def test_shipped_gpu_checkpoint_restores_on_cpu(tmp_path):
     from dnpr.config import from_dict, to_dict
     from dnpr.envs import make
     from dnpr.evalfile import LEGACY_POLICY as SHIPPED_POLICY
-    from dnpr.train import make_train, restore_checkpoint, saved_config
+    from dnpr.training import make_train, restore_checkpoint, saved_config
 
     os.symlink(os.path.abspath(os.path.join(SHIPPED_POLICY, "train_state")),
                tmp_path / "checkpoints")

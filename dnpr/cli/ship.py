@@ -28,7 +28,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     from dnpr import console as con
     from dnpr.agents.policy import PolicyLoadError
-    from dnpr.train import CheckpointError
+    from dnpr.training import CheckpointError
 
     if args.route:
         if args.run_dir is not None:

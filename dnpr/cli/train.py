@@ -1,4 +1,4 @@
-"""``dnpr train``: the training driver's command line (``dnpr.train`` holds the driver)."""
+"""``dnpr train``: the training driver's command line (``dnpr.training`` holds the driver)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from typing import Sequence
 import jax
 
 from dnpr.config import ConfigError, from_dict, load_config
-from dnpr.train import CheckpointError, init_distributed, latest_checkpoint, run, saved_config
+from dnpr.training import CheckpointError, init_distributed, latest_checkpoint, run, saved_config
 
 
 def _same_dir(a: str, b: str) -> bool:

@@ -1,0 +1,14 @@
+"""PPO training driver, by concern: ``loop`` (``run``: jitted chunks, metrics.csv, progress,
+policy export), ``checkpoints`` (orbax checkpoints, resume, ``RESUMABLE_FIELDS``) and
+``distributed`` (several processes); ``make_train`` (``dnpr.agents.ppo``) builds the pure
+jitted functions. The command line is ``dnpr.cli.train``."""
+
+from dnpr.agents.ppo import TrainState, make_train
+from dnpr.training.checkpoints import (RESUMABLE_FIELDS, CheckpointError, check_resume_config,
+                                       latest_checkpoint, restore_checkpoint, saved_config)
+from dnpr.training.distributed import check_distributed_flags, init_distributed
+from dnpr.training.loop import run
+
+__all__ = ["TrainState", "make_train", "run", "restore_checkpoint", "saved_config",
+           "latest_checkpoint", "check_resume_config", "check_distributed_flags",
+           "init_distributed", "CheckpointError", "RESUMABLE_FIELDS"]

@@ -1,0 +1,222 @@
+"""Checkpoints and resume: orbax CheckpointManager under RUN_DIR/checkpoints ({state: the
+full TrainState, config: dict}), restored on any machine, and the fields a resumed run may
+change."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+
+import jax
+import numpy as np
+import orbax.checkpoint as ocp
+
+from dnpr.agents.ppo import TrainFns, TrainState
+from dnpr.config import ConfigError, TrainConfig, flatten, to_dict
+
+
+# loss, exploration, curriculum and logging settings that change no array of the saved state
+# (the entropy bonus, correlated noise, a std floor: a run whose action std collapsed can be
+# continued with them; target weights: a run that solved some directions can train the
+# others more often; the object ranges: a run trained on narrow ones can widen them; the q5
+# range: a specialist can narrow it to the wrist angles its direction is planned at)
+RESUMABLE_FIELDS = ("num_updates", "updates_per_chunk", "checkpoint_every", "name", "reg_scale_min",
+                    "ppo.entropy_coef", "ppo.noise_rho", "ppo.min_log_std",
+                    "env.randomization.target_weights", "env.randomization.mass",
+                    "env.randomization.mass_distribution", "env.randomization.friction",
+                    "env.randomization.restitution", "env.randomization.q5")
+"""Config fields a resumed run may change; any other difference is refused."""
+
+
+# ---------------------------------------------------------------------------------------
+# Checkpoints. Typed PRNG keys (if an env uses them) are stored as their raw uint32 data.
+
+def _is_key(x) -> bool:
+    return jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key)
+
+
+def _is_empty(x) -> bool:
+    return int(np.prod(x.shape)) == 0
+
+
+def _to_saveable(tree):
+    """Keys as raw uint32; zero-size arrays (orbax refuses them) as None."""
+    return jax.tree.map(
+        lambda x: None if _is_empty(x) else (jax.random.key_data(x) if _is_key(x) else x), tree
+    )
+
+
+def _abstract_saveable(abstract):
+    def conv(a):
+        if _is_empty(a):
+            return None
+        if not _is_key(a):
+            return a
+        raw = jax.eval_shape(jax.random.key_data, a)
+        return jax.ShapeDtypeStruct(raw.shape, raw.dtype, sharding=a.sharding)
+
+    return jax.tree.map(conv, abstract)
+
+
+def _from_saveable(tree, abstract):
+    """Inverse of ``_to_saveable`` given the abstract target (same structure, None holes)."""
+    # None in the abstract state: a part left out of checkpoints (env states); None in the
+    # restored tree: that part, or a zero-size array's hole
+    is_none = lambda x: x is None
+    flat_a, treedef = jax.tree.flatten(abstract, is_leaf=is_none)
+    flat_t = jax.tree.leaves(tree, is_leaf=is_none)
+    if len(flat_a) != len(flat_t):
+        raise ValueError("checkpoint structure does not match the train state")
+
+    def conv(x, a):
+        if a is None:
+            return None
+        if _is_empty(a):  # (from a callback: also right for a mesh over several processes)
+            return jax.make_array_from_callback(
+                a.shape, a.sharding, lambda idx: np.zeros(a.shape, a.dtype)[idx]
+            )
+        if not _is_key(a):
+            return x
+        return jax.random.wrap_key_data(x, impl=getattr(a.dtype, "_impl", None))
+
+    return jax.tree.unflatten(treedef, [conv(x, a) for x, a in zip(flat_t, flat_a)])
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint that is there but cannot be read (truncated, corrupt, half-written)."""
+
+
+def _drop_closed_loop_errors(hook):
+    """``hook`` (a sys.unraisablehook) without orbax's "Event loop is closed" leftovers."""
+    def filtered(unraisable):
+        e = unraisable.exc_value
+        if not (isinstance(e, RuntimeError) and str(e) == "Event loop is closed"):
+            hook(unraisable)
+    filtered.drops_closed_loop_errors = True
+    return filtered
+
+
+def _quiet_closed_loop_errors() -> None:
+    """After a failed read, orbax's background reads go on calling into a closed event
+    loop, each printing a traceback that buries the error (~80 for one corrupt train
+    state). Those, and only those, are dropped, by a filter in front of the process's
+    unraisable hook, put there once (before the first read: some fire during it) and left."""
+    if not getattr(sys.unraisablehook, "drops_closed_loop_errors", False):
+        sys.unraisablehook = _drop_closed_loop_errors(sys.unraisablehook)
+
+
+@contextlib.contextmanager
+def _reading(where: str):
+    """An orbax restore; its failure as a CheckpointError naming the checkpoint, with the
+    first line of the reason (tensorstore's run to kilobytes of JSON spec)."""
+    _quiet_closed_loop_errors()
+    try:
+        yield
+    except Exception as e:  # noqa: BLE001 - orbax/tensorstore raise many kinds
+        reason = (str(e).strip().splitlines() or [""])[0]
+        if len(reason) > 300:
+            reason = reason[:300] + " ..."
+        raise CheckpointError(f"{where}: corrupt or unreadable checkpoint ({type(e).__name__}: "
+                              f"{reason}); resume from an earlier one or start afresh") from e
+
+
+def _manager(directory: str, cfg: TrainConfig | None = None) -> ocp.CheckpointManager:
+    keep = cfg.keep_checkpoints if cfg is not None else None
+    options = ocp.CheckpointManagerOptions(max_to_keep=keep, create=cfg is not None)
+    return ocp.CheckpointManager(os.path.abspath(directory), options=options)
+
+
+def check_resume_config(saved: dict, cfg: TrainConfig, source: str) -> None:
+    """Raise ConfigError naming the first field (other than RESUMABLE_FIELDS) that differs."""
+    old, new = flatten(saved), flatten(to_dict(cfg))
+    # a field added after the checkpoint was written: it trained with that field's default
+    defaults = flatten(to_dict(TrainConfig()))
+    for name in sorted(set(old) | set(new)):
+        if name in RESUMABLE_FIELDS:
+            continue
+        a, b = old.get(name, defaults.get(name, "<absent>")), new.get(name, "<absent>")
+        if a != b:
+            raise ConfigError(
+                f"{name}: cannot resume from {source}: checkpoint has {a!r}, config has {b!r} "
+                f"(only {', '.join(RESUMABLE_FIELDS)} may change)"
+            )
+
+
+def _open_latest(run_dir: str) -> tuple[ocp.CheckpointManager, int, str]:
+    """(manager, latest step, directory) of ``run_dir/checkpoints``; the caller closes it."""
+    directory = os.path.join(run_dir, "checkpoints")
+    if not os.path.isdir(directory):
+        raise FileNotFoundError(f"no checkpoints to resume: {directory} does not exist")
+    mngr = _manager(directory)
+    step = mngr.latest_step()
+    if step is None:
+        mngr.close()
+        raise FileNotFoundError(f"no checkpoints to resume in {directory}")
+    return mngr, step, directory
+
+
+def latest_checkpoint(run_dir: str) -> tuple[int, str]:
+    """(update, directory) of the latest checkpoint under ``run_dir/checkpoints``."""
+    mngr, step, directory = _open_latest(run_dir)
+    mngr.close()
+    return step, os.path.join(directory, str(step))
+
+
+def _restore_config(mngr: ocp.CheckpointManager, step: int) -> dict:
+    with _reading(f"{mngr.directory}/{step} (its config)"):
+        config = mngr.restore(step, args=ocp.args.Composite(config=ocp.args.JsonRestore()))["config"]
+    if not isinstance(config, dict):
+        raise CheckpointError(f"{mngr.directory}/{step}: its config is {type(config).__name__}, "
+                              "not a mapping: corrupt checkpoint")
+    return config
+
+
+def saved_config(run_dir: str) -> dict:
+    """The config (a plain dict) stored with the latest checkpoint under ``run_dir``: what
+    ``train --resume DIR`` continues when no ``--config`` is given."""
+    mngr, step, _ = _open_latest(run_dir)
+    try:
+        return _restore_config(mngr, step)
+    finally:
+        mngr.close()
+
+
+def restore_checkpoint(run_dir: str, cfg: TrainConfig, fns: TrainFns) -> TrainState:
+    """Latest TrainState under ``run_dir/checkpoints``, placed on ``fns``' mesh.
+
+    The restore target is the abstract state of *this* process's devices/shardings, so a
+    checkpoint written on a GPU host restores on a CPU (and vice versa)."""
+    mngr, step, directory = _open_latest(run_dir)
+    try:
+        check_resume_config(_restore_config(mngr, step), cfg, f"{directory}/{step}")
+        abstract = _checkpointed(fns.abstract_state, cfg)
+        target = _abstract_saveable(abstract)
+        with _reading(f"{directory}/{step} (its train state)"):
+            restored = mngr.restore(
+                step, args=ocp.args.Composite(state=ocp.args.StandardRestore(target))
+            )
+    finally:
+        mngr.close()
+    ts = _from_saveable(restored["state"], abstract)
+    if not cfg.checkpoint_env_state:  # episodes restart from fresh envs (not bit-exact)
+        fresh = fns.init(jax.random.PRNGKey(cfg.seed + int(ts.update)))
+        ts = ts.replace(env_state=fresh.env_state, episode_length=fresh.episode_length,
+                        episode_return=fresh.episode_return)
+    return ts
+
+
+def _checkpointed(ts, cfg: TrainConfig):
+    """The part of a TrainState written to checkpoints (env states only if configured)."""
+    if cfg.checkpoint_env_state:
+        return ts
+    return ts.replace(env_state=None, episode_length=None, episode_return=None)
+
+
+def _save(mngr: ocp.CheckpointManager, ts: TrainState, cfg: TrainConfig) -> None:
+    step = int(ts.update)
+    args = ocp.args.Composite(
+        state=ocp.args.StandardSave(_to_saveable(_checkpointed(ts, cfg))),
+        config=ocp.args.JsonSave(to_dict(cfg)),
+    )
+    mngr.save(step, args=args, force=True)
