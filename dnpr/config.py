@@ -14,13 +14,25 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-from typing import Any, Mapping, Sequence
+from typing import Any, Literal, Mapping, Sequence, get_args, get_origin, get_type_hints
 
 import yaml
 
 from dnpr import targets
 
 Range = tuple[float, float]
+
+RESUMABLE = {"resumable": True}
+"""Field metadata: a resumed run may change this field (it changes no array of the saved
+state: loss, exploration, curriculum and logging settings, the object and q5 ranges)."""
+MassDistribution = Literal["uniform", "log_uniform"]
+RewardVariant = Literal["paper", "authors"]
+SignalScope = Literal["batch", "per_target"]
+MatmulPrecision = Literal["highest", "default"]
+TargetsFrame = Literal["tray", "world"]
+Cone = Literal["pyramidal", "elliptic"]
+LrSchedule = Literal["adaptive", "fixed", "linear"]
+Activation = Literal["elu", "gelu", "relu", "tanh", "silu"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -29,26 +41,28 @@ class RandomizationConfig:
 
     size: Range = (0.05, 0.15)
     """Box width/length/height [m], each drawn independently."""
-    mass: Range = (0.05, 0.5)
+    mass: Range = dataclasses.field(default=(0.05, 0.5), metadata=RESUMABLE)
     """Box mass [kg]."""
-    mass_distribution: str = "uniform"
+    mass_distribution: MassDistribution = dataclasses.field(default="uniform",
+                                                            metadata=RESUMABLE)
     """How the mass is drawn within ``mass``: 'uniform' (Table I) or 'log_uniform' (the
     authors' code)."""
-    friction: Range = (0.1, 1.0)
+    friction: Range = dataclasses.field(default=(0.1, 1.0), metadata=RESUMABLE)
     """Object/tray friction; one coefficient used as both mu_s and mu_k."""
-    restitution: Range = (0.0, 1.0)
+    restitution: Range = dataclasses.field(default=(0.0, 1.0), metadata=RESUMABLE)
     """Object/tray coefficient of restitution, mapped to MuJoCo solref."""
-    q5: Range = (0.0, math.pi / 2)
+    q5: Range = dataclasses.field(default=(0.0, math.pi / 2), metadata=RESUMABLE)
     """Initial wrist-2 (fifth joint) angle [rad]: yaws the horizontal tray."""
-    target_weights: tuple[float, ...] = (1.0,) * targets.NUM_TARGETS
+    target_weights: tuple[float, ...] = dataclasses.field(
+        default=(1.0,) * targets.NUM_TARGETS, metadata=RESUMABLE)
     """Relative probability of each rotation direction, in ``dnpr.targets.TARGET_LIST``
     order (pitch-90, pitch-180, roll-90, roll-180, yaw-90, yaw+90). The paper: uniform. A
     training curriculum may favour unsolved directions; evaluation always draws uniformly."""
 
 
-REWARD_VARIANTS = ("paper", "authors")
+REWARD_VARIANTS = get_args(RewardVariant)
 """RewardConfig.variant's values (dnpr.envs.rewards)."""
-SIGNAL_SCOPES = ("batch", "per_target")
+SIGNAL_SCOPES = get_args(SignalScope)
 """RewardConfig.signals' values."""
 
 
@@ -56,11 +70,11 @@ SIGNAL_SCOPES = ("batch", "per_target")
 class RewardConfig:
     """Reward weights (paper Table III), success-kernel constants and the success test."""
 
-    variant: str = "paper"
+    variant: RewardVariant = "paper"
     """'paper': Table III with these weights; 'authors': the reward of the authors' code,
     with its curriculum on the mean episode step (dnpr.envs.rewards; its constants are
     theirs and fixed, only the success test below is shared)."""
-    signals: str = "batch"
+    signals: SignalScope = "batch"
     """What the authors' batch signals (rho, which gates the penalties, and the mean episode
     step of the curriculum s) average over: 'batch', the whole batch as in their code;
     'per_target', each env's own target's envs (so one direction's successes do not set
@@ -95,9 +109,9 @@ class RewardConfig:
     """Success needs the EE/object distance d_p below this [m]."""
 
 
-MATMUL_PRECISIONS = ("highest", "default")
+MATMUL_PRECISIONS = get_args(MatmulPrecision)
 """EnvConfig.matmul_precision's values (dnpr.envs.physics.physics_precision)."""
-TARGET_FRAMES = ("tray", "world")
+TARGET_FRAMES = get_args(TargetsFrame)
 """EnvConfig.targets_frame's values."""
 
 
@@ -112,7 +126,7 @@ class EnvConfig:
     home: tuple[float, ...] = (0.0, -math.pi / 4, math.pi / 2, -math.pi / 4, 0.0, 0.0)
     """Home joint angles [rad] (the authors': tray out in front, elbow mid-range); joints
     2+3+4 must sum to 0 (tray horizontal for every q5); joint 5 is replaced by the drawn q5."""
-    targets_frame: str = "tray"
+    targets_frame: TargetsFrame = "tray"
     """'tray': the box starts aligned with the tray, and the goal, r_Rot's axis U and the
     success test turn with the tray (the authors' code); 'world': the box starts aligned
     with the robot base and the targets are fixed in the world (kept for comparison). The
@@ -141,9 +155,9 @@ class EnvConfig:
     a box on a tilted tray slide where friction should hold it, 6 matches 20)."""
     ls_iterations: int = 6
     """MJX line-search iterations."""
-    cone: str = "pyramidal"
+    cone: Cone = "pyramidal"
     """Friction cone: 'pyramidal' or 'elliptic'."""
-    matmul_precision: str = "highest"
+    matmul_precision: MatmulPrecision = "highest"
     """Precision of the physics' float32 matrix products: 'highest' (full float32 on every
     backend) or 'default' (the backend's own: TensorFloat-32, 10 mantissa bits, on NVIDIA
     Ampere and later GPUs, which the GPU runs before this option used; a CPU computes
@@ -183,19 +197,19 @@ class PPOConfig:
     """Actor MLP hidden layer sizes."""
     critic_hidden: tuple[int, ...] = (512, 256, 128)
     """Critic MLP hidden layer sizes."""
-    activation: str = "elu"
+    activation: Activation = "elu"
     """Hidden activation: 'elu', 'gelu', 'relu', 'tanh' or 'silu'."""
     init_log_std: float = 0.0
     """Initial state-independent log standard deviation of the actions."""
-    min_log_std: float | None = None
+    min_log_std: float | None = dataclasses.field(default=None, metadata=RESUMABLE)
     """Floor of that log standard deviation (None: none, the paper). Resumable: a run
     whose std collapsed can be continued with its exploration held at exp(min_log_std)."""
-    noise_rho: float = 0.0
+    noise_rho: float = dataclasses.field(default=0.0, metadata=RESUMABLE)
     """Step-to-step correlation of the exploration noise, in [0, 1): AR(1) noise
     eps_t = rho eps_{t-1} + sqrt(1 - rho^2) xi_t (0: i.i.d., plain PPO; 0.9: ~10 steps)."""
     learning_rate: float = 1e-3
     """Initial Adam learning rate."""
-    lr_schedule: str = "adaptive"
+    lr_schedule: LrSchedule = "adaptive"
     """'adaptive' (KL-driven, RL-Games) or 'fixed' (constant) or 'linear' (decay to 0)."""
     kl_threshold: float = 0.008
     """Adaptive schedule: KL target; lr /1.5 above 2x, x1.5 below 0.5x."""
@@ -211,7 +225,7 @@ class PPOConfig:
     """Surrogate and value clipping range."""
     value_coef: float = 2.0
     """Value-loss coefficient (RL-Games critic_coef)."""
-    entropy_coef: float = 0.0
+    entropy_coef: float = dataclasses.field(default=0.0, metadata=RESUMABLE)
     """Entropy bonus coefficient."""
     bounds_coef: float = 1e-3
     """Bounds loss on the action mean beyond +-bound."""
@@ -235,17 +249,17 @@ class PPOConfig:
 class TrainConfig:
     """A training run: env, PPO and driver settings."""
 
-    name: str = "run"
+    name: str = dataclasses.field(default="run", metadata=RESUMABLE)
     """Run name (directory under runs/ by default)."""
     seed: int = 0
     """Root PRNG seed."""
     num_envs: int = 4096
     """Parallel environments (divisible by the device count)."""
-    num_updates: int = 1000
+    num_updates: int = dataclasses.field(default=1000, metadata=RESUMABLE)
     """PPO updates in total."""
-    updates_per_chunk: int = 10
+    updates_per_chunk: int = dataclasses.field(default=10, metadata=RESUMABLE)
     """Updates per jitted chunk between logs/checkpoints."""
-    checkpoint_every: int = 50
+    checkpoint_every: int = dataclasses.field(default=50, metadata=RESUMABLE)
     """Updates between checkpoints."""
     keep_checkpoints: int = 3
     """Checkpoints kept by the orbax manager."""
@@ -253,7 +267,7 @@ class TrainConfig:
     """Save env states in checkpoints (exact resume); off for big GPU runs (~12 KB per env)."""
     reg_success_scale: bool = True
     """Scale regularization penalties by the running mean success reward (paper III-A-4)."""
-    reg_scale_min: float = 0.0
+    reg_scale_min: float = dataclasses.field(default=0.0, metadata=RESUMABLE)
     """Floor of that scale (0: the paper). A departure for runs where the unregularized arm
     flails until it flings the box away (BUILD_NOTES.md, the first GPU runs)."""
     env: EnvConfig = EnvConfig()
@@ -349,10 +363,39 @@ def _nested_set(data: dict, keys: Sequence[str], value: Any) -> None:
     data[keys[-1]] = value
 
 
-def _check_choice(path: str, value: str, choices: Sequence[str]) -> None:
-    """ConfigError naming ``path`` unless ``value`` is one of ``choices``."""
-    if value not in choices:
-        raise ConfigError(f"{path}: '{value}' is not " + " or ".join(f"'{c}'" for c in choices))
+def _sections(cfg, prefix: str = ""):
+    """(dotted path prefix, section) for ``cfg`` and every config section inside it."""
+    yield prefix, cfg
+    for f in dataclasses.fields(cfg):
+        v = getattr(cfg, f.name)
+        if dataclasses.is_dataclass(v):
+            yield from _sections(v, f"{prefix}{f.name}.")
+
+
+def _check_choices(cfg) -> None:
+    """Every field annotated with a ``Literal`` holds one of its values (ConfigError naming
+    the field): the one check of every choice field."""
+    for prefix, section in _sections(cfg):
+        hints = get_type_hints(type(section))
+        for f in dataclasses.fields(section):
+            if get_origin(hints[f.name]) is Literal:
+                choices, value = get_args(hints[f.name]), getattr(section, f.name)
+                if value not in choices:
+                    raise ConfigError(f"{prefix}{f.name}: '{value}' is not "
+                                      + " or ".join(f"'{c}'" for c in choices))
+
+
+def resumable_fields(cls=None, prefix: str = "") -> tuple[str, ...]:
+    """The dotted paths of the fields marked ``RESUMABLE`` (field metadata): what a resumed
+    run may change."""
+    cls = cls or TrainConfig
+    out = []
+    for f in dataclasses.fields(cls):
+        if dataclasses.is_dataclass(f.default):
+            out += resumable_fields(type(f.default), f"{prefix}{f.name}.")
+        elif f.metadata.get("resumable"):
+            out.append(prefix + f.name)
+    return tuple(out)
 
 
 POSITIVE_FIELDS = ("num_envs", "num_updates", "updates_per_chunk", "checkpoint_every",
@@ -408,12 +451,7 @@ def validate(cfg: TrainConfig, num_devices: int = 1) -> TrainConfig:
         raise ConfigError(f"env.action_delta must be within [0, 1], got {cfg.env.action_delta}")
     if len(cfg.env.kp) != 6 or len(cfg.env.kd) != 6:
         raise ConfigError("env.kp and env.kd need 6 values, one per joint")
-    _check_choice("env.cone", cfg.env.cone, ("pyramidal", "elliptic"))
-    _check_choice("env.randomization.mass_distribution", r.mass_distribution,
-                  ("uniform", "log_uniform"))
-    _check_choice("env.targets_frame", cfg.env.targets_frame, TARGET_FRAMES)
-    _check_choice("env.reward.variant", cfg.env.reward.variant, REWARD_VARIANTS)
-    _check_choice("env.reward.signals", cfg.env.reward.signals, SIGNAL_SCOPES)
+    _check_choices(cfg)
     home = cfg.env.home
     if len(home) != 6 or not all(math.isfinite(x) for x in home):
         raise ConfigError(f"env.home: {tuple(home)} must be 6 finite joint angles [rad]")
@@ -428,7 +466,6 @@ def validate(cfg: TrainConfig, num_devices: int = 1) -> TrainConfig:
     if not 0.0 < cfg.env.reward.axis_cos_threshold < 1.0:
         raise ConfigError(f"env.reward.axis_cos_threshold: {cfg.env.reward.axis_cos_threshold}"
                           " is not within (0, 1)")
-    _check_choice("env.matmul_precision", cfg.env.matmul_precision, MATMUL_PRECISIONS)
     if cfg.num_envs % num_devices:
         raise ConfigError(
             f"num_envs: {cfg.num_envs} is not divisible by the {num_devices} devices"
@@ -438,8 +475,6 @@ def validate(cfg: TrainConfig, num_devices: int = 1) -> TrainConfig:
             f"ppo.num_minibatches: {cfg.ppo.num_minibatches} does not divide the batch "
             f"num_envs*horizon = {cfg.batch_size}"
         )
-    if cfg.ppo.lr_schedule not in ("adaptive", "fixed", "linear"):
-        raise ConfigError(f"ppo.lr_schedule: unknown schedule '{cfg.ppo.lr_schedule}'")
     m = cfg.ppo.min_log_std
     if m is not None and (isinstance(m, bool) or not isinstance(m, (int, float))
                           or not math.isfinite(m)):

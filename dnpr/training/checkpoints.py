@@ -13,19 +13,10 @@ import numpy as np
 import orbax.checkpoint as ocp
 
 from dnpr.agents.ppo import TrainFns, TrainState
-from dnpr.config import ConfigError, TrainConfig, flatten, to_dict
+from dnpr.config import ConfigError, TrainConfig, flatten, resumable_fields, to_dict
 
 
-# loss, exploration, curriculum and logging settings that change no array of the saved state
-# (the entropy bonus, correlated noise, a std floor: a run whose action std collapsed can be
-# continued with them; target weights: a run that solved some directions can train the
-# others more often; the object ranges: a run trained on narrow ones can widen them; the q5
-# range: a specialist can narrow it to the wrist angles its direction is planned at)
-RESUMABLE_FIELDS = ("num_updates", "updates_per_chunk", "checkpoint_every", "name", "reg_scale_min",
-                    "ppo.entropy_coef", "ppo.noise_rho", "ppo.min_log_std",
-                    "env.randomization.target_weights", "env.randomization.mass",
-                    "env.randomization.mass_distribution", "env.randomization.friction",
-                    "env.randomization.restitution", "env.randomization.q5")
+RESUMABLE_FIELDS = resumable_fields()
 """Config fields a resumed run may change; any other difference is refused."""
 
 
