@@ -119,25 +119,22 @@ class Bank:
     def single(self):
         """The one (Policy, env) that plans every target directly, or None for a bank of
         several policies or with chained targets."""
-        rs = list(self.routes.values())
-        if all(r.policy is rs[0].policy and not r.chain for r in rs):
-            return rs[0].policy, rs[0].env
-        return None
+        one = _single(self._entries())
+        return None if one is None else (one, next(iter(self.routes.values())).env)
+
+    def _entries(self) -> dict:
+        return {n: (r.policy, r.cfg, r.chain) for n, r in self.routes.items()}
 
     @property
     def fingerprint(self) -> str:
         """What an evaluation of this bank records: the one policy's array fingerprint, or
         ``fingerprint_routes`` of a bank of several (or with chained targets)."""
-        from dnpr.agents.policy import fingerprint
-
-        if self.single is not None:
-            return fingerprint(self.single[0])
-        return fingerprint_routes({n: (r.policy, r.cfg, r.chain) for n, r in self.routes.items()})
+        return _fingerprint(self._entries())
 
     def with_cfgs(self, edit) -> "Bank":
         """This bank with each route's train config replaced by ``edit(cfg)`` (e.g. other
         object ranges for an evaluation), its env with it; the evaluation is dropped."""
-        entries = {n: (r.policy, edit(r.cfg), r.chain) for n, r in self.routes.items()}
+        entries = {n: (p, edit(cfg), c) for n, (p, cfg, c) in self._entries().items()}
         q5 = {n: r.q5 for n, r in self.routes.items()}
         return Bank(_routes(entries, lambda n, c: q5[n]), None, self.path)
 
@@ -191,6 +188,23 @@ def fingerprint_routes(entries: dict) -> str:
 
     text = json.dumps({n: [fingerprint(p), bool(c)] for n, (p, _, c) in sorted(entries.items())})
     return "bank-" + hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _single(entries: dict):
+    """The one policy of {target: (policy, cfg, chain)} that plans every target directly,
+    or None."""
+    policies = {id(p): p for p, _, _ in entries.values()}
+    return None if len(policies) > 1 or any(c for _, _, c in entries.values()) \
+        else next(iter(policies.values()))
+
+
+def _fingerprint(entries: dict) -> str:
+    """What an evaluation of these routes records: the one policy's array fingerprint, or
+    ``fingerprint_routes`` of several (or with chained targets)."""
+    from dnpr.agents.policy import fingerprint
+
+    one = _single(entries)
+    return fingerprint(one) if one is not None else fingerprint_routes(entries)
 
 
 def _evaluation_of(path: str, fp: str):
@@ -259,17 +273,12 @@ def load_bank(path: str, with_evaluation: bool = True) -> Bank:
     else:
         policy, cfg = _read_export(path)
         entries = {n: (policy, cfg, False) for n in targets.TARGETS}
-    single = len({id(p) for p, _, c in entries.values()}) == 1 and not any(
-        c for _, _, c in entries.values())
-    from dnpr.agents.policy import fingerprint
-
-    first = next(iter(entries.values()))[0]
-    evaluation = None if not with_evaluation else _evaluation_of(
-        path, fingerprint(first) if single else fingerprint_routes(entries))
+    evaluation = _evaluation_of(path, _fingerprint(entries)) if with_evaluation else None
     q5_of = lambda n, cfg: best_q5(evaluation, n, _q5_range(cfg))
     bank = Bank(_routes(entries, q5_of), evaluation, path)
-    if single and with_evaluation:
-        _EVALUATED[id(first)] = (first, bank)
+    one = _single(entries)
+    if one is not None and with_evaluation:
+        _EVALUATED[id(one)] = (one, bank)
     return bank
 
 
