@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # One chunk of GPU training on the lent device machine (see BUILD_NOTES.md for each call).
-#   scripts/device_train.sh SECONDS [--bench] [--resume | --from-shipped] [train overrides ...]
+#   scripts/device_train.sh SECONDS [--bench] [--resume | --from-shipped | --from DIR] [train overrides ...]
 # Installs the carried wheels, optionally benchmarks the env, trains for at most SECONDS
 # (SIGINT at the limit: the driver saves a checkpoint and exports the policy), and tars the
 # run directory into $OUT. --resume unpacks runs/gpu from .device_in/gpu_run.tgz: copy the
@@ -8,7 +8,8 @@
 # on a still-warm machine runs/gpu is still there (ignored outputs stay) and is used as it is.
 # --from-shipped continues the train state committed in $SHIPPED/train_state (SHIPPED=path,
 # environment; default checkpoints/reorient; the bank's specialists keep theirs in
-# checkpoints/bank/pitch-90 and checkpoints/bank/roll-90).
+# checkpoints/bank/pitch-90 and checkpoints/bank/roll-90). --from DIR is --from-shipped with
+# SHIPPED=DIR, for specs of scripts/device_side.sh (which take no environment per run).
 # Both continue the checkpoint's own config (not configs/gpu.yaml): the overrides given
 # need only name the fields that change, and a field outside training.RESUMABLE_FIELDS is refused.
 # CONFIG=path (environment) is a fresh run's config (default configs/authors.yaml).
@@ -35,6 +36,7 @@ while [ $# -gt 0 ]; do
     --bench) bench=1; shift ;;
     --resume) resume=(--resume runs/$run)  # in place on a warm machine, else the carried tarball
       [ -d runs/$run/checkpoints ] || tar xzf .device_in/${run}_run.tgz || exit 1; shift ;;
+    --from) SHIPPED=$2; shift; set -- --from-shipped "${@:2}" ;;
     --from-shipped) resume=(--resume runs/$run); mkdir -p runs/$run/checkpoints
       cp -r "${SHIPPED:-checkpoints/reorient}"/train_state/* runs/$run/checkpoints/
       cp "${SHIPPED:-checkpoints/reorient}"/metrics.csv runs/$run/; shift ;;
