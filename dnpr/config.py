@@ -12,9 +12,12 @@ message that names the field.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
+import numbers
 import os
-from typing import Any, Literal, Mapping, Sequence, get_args, get_origin, get_type_hints
+from typing import (Any, Callable, Literal, Mapping, Sequence, get_args, get_origin,
+                    get_type_hints)
 
 import yaml
 
@@ -22,9 +25,6 @@ from dnpr import targets
 
 Range = tuple[float, float]
 
-RESUMABLE = {"resumable": True}
-"""Field metadata: a resumed run may change this field (it changes no array of the saved
-state: loss, exploration, curriculum and logging settings, the object and q5 ranges)."""
 MassDistribution = Literal["uniform", "log_uniform"]
 RewardVariant = Literal["paper", "authors"]
 SignalScope = Literal["batch", "per_target"]
@@ -35,26 +35,160 @@ LrSchedule = Literal["adaptive", "fixed", "linear"]
 Activation = Literal["elu", "gelu", "relu", "tanh", "silu"]
 
 
+class ConfigError(ValueError):
+    """A config file or override names an unknown field or holds an inconsistent value."""
+
+
+class FieldError(ConfigError):
+    """One field of one section holds a value outside its range (raised by the section
+    itself on construction; ``from_dict`` names the field by its dotted path)."""
+
+    def __init__(self, field: str, problem: str):
+        super().__init__(f"{field}: {problem}")
+        self.field, self.problem = field, problem
+
+
+# The range of a field is declared beside it: ``_spec(default, check, resumable)``. A check
+# takes the value and returns what is wrong with it, or None.
+Check = Callable[[Any], "str | None"]
+
+
+def _real(v) -> bool:
+    """A finite real number (numpy's scalars included), not a bool."""
+    return not isinstance(v, bool) and isinstance(v, numbers.Real) and math.isfinite(v)
+
+
+def positive(v) -> str | None:
+    """A count, duration, rate, size or gain that must be > 0."""
+    return None if _real(v) and v > 0 else f"{v!r} must be a positive number"
+
+
+def non_negative(v) -> str | None:
+    return None if _real(v) and v >= 0 else f"{v!r} must be a number >= 0"
+
+
+def finite(v) -> str | None:
+    return None if _real(v) else f"{v!r} must be a finite number"
+
+
+def within(lo: float, hi: float, *, open_lo: bool = False, open_hi: bool = False) -> Check:
+    """A number in [lo, hi] (or the open ends named)."""
+    text = f"{'(' if open_lo else '['}{lo:g}, {hi:g}{')' if open_hi else ']'}"
+
+    def check(v):
+        ok = _real(v) and (v > lo if open_lo else v >= lo) and (v < hi if open_hi else v <= hi)
+        return None if ok else f"{v!r} is not within {text}"
+    return check
+
+
+def optional(check: Check) -> Check:
+    """None, or a value passing ``check``."""
+    def checked(v):
+        problem = None if v is None else check(v)
+        return f"{problem} or null" if problem else None
+    return checked
+
+
+def span(lo: float = -math.inf, hi: float = math.inf, *, open_lo: bool = False) -> Check:
+    """A (low, high) range of finite numbers with low <= high, both within [lo, hi] (low > lo
+    with ``open_lo``)."""
+    def check(v):
+        if len(v) != 2 or not all(_real(x) for x in v):
+            return f"{tuple(v)!r} must be two finite numbers (low, high)"
+        a, b = v
+        if not a <= b:
+            return f"range ({a}, {b}) is inverted"
+        if not ((a > lo) if open_lo else (a >= lo)) or not b <= hi:
+            if hi == math.inf:
+                return f"range ({a}, {b}) must be {'>' if open_lo else '>='} {lo:g}"
+            return f"range ({a}, {b}) must lie within {'(' if open_lo else '['}{lo:g}, {hi:g}]"
+        return None
+    return check
+
+
+def per_joint(each: Check) -> Check:
+    """Six values, one per joint, each passing ``each``."""
+    def check(v):
+        if len(v) != 6:
+            return f"{tuple(v)!r} needs 6 values, one per joint"
+        bad = [p for x in v if (p := each(x))]
+        return f"{tuple(v)!r}: {bad[0]}" if bad else None
+    return check
+
+
+def widths(v) -> str | None:
+    """One or more positive layer widths."""
+    ok = v and all(isinstance(x, int) and not isinstance(x, bool) and x > 0 for x in v)
+    return None if ok else f"{v!r} must be one or more positive layer widths"
+
+
+def target_weights(v) -> str | None:
+    if (len(v) != targets.NUM_TARGETS or not all(_real(x) and x >= 0 for x in v)
+            or sum(v) <= 0):
+        return (f"{tuple(v)} must be {targets.NUM_TARGETS} finite weights >= 0, not all 0, "
+                f"one per target in the order {', '.join(targets.TARGETS)}")
+    return None
+
+
+def horizontal_home(v) -> str | None:
+    """Six finite joint angles whose joints 2 + 3 + 4 sum to 0 (the tray horizontal)."""
+    if len(v) != 6 or not all(_real(x) for x in v):
+        return f"{tuple(v)} must be 6 finite joint angles [rad]"
+    if abs(v[1] + v[2] + v[3]) > 1e-6:
+        return (f"joints 2+3+4 sum to {v[1] + v[2] + v[3]:.6g}, not 0: the tray would not "
+                "be horizontal")
+    return None
+
+
+def _spec(default, check: Check | None = None, *, resumable: bool = False):
+    """A config field with its range check and whether a resumed run may change it."""
+    meta = {"check": check} if check else {}
+    if resumable:
+        meta["resumable"] = True
+    return dataclasses.field(default=default, metadata=meta)
+
+
+@functools.cache
+def _hints(cls) -> dict:
+    return get_type_hints(cls)
+
+
+class _Section:
+    """A config section checks its own fields when it is made (from YAML, in code or by
+    ``dataclasses.replace``): each ``Literal`` field holds one of its values, each field
+    with a check passes it. FieldError names the field."""
+
+    def __post_init__(self):
+        hints = _hints(type(self))
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if get_origin(hints[f.name]) is Literal and v not in get_args(hints[f.name]):
+                raise FieldError(f.name, f"'{v}' is not "
+                                 + " or ".join(f"'{c}'" for c in get_args(hints[f.name])))
+            check = f.metadata.get("check")
+            if check is not None and (problem := check(v)):
+                raise FieldError(f.name, problem)
+
+
 @dataclasses.dataclass(frozen=True)
-class RandomizationConfig:
+class RandomizationConfig(_Section):
     """Per-episode sampling ranges (paper Table I), each drawn uniformly unless stated."""
 
-    size: Range = (0.05, 0.15)
+    size: Range = _spec((0.05, 0.15), span(0.0, open_lo=True))
     """Box width/length/height [m], each drawn independently."""
-    mass: Range = dataclasses.field(default=(0.05, 0.5), metadata=RESUMABLE)
+    mass: Range = _spec((0.05, 0.5), span(0.0, open_lo=True), resumable=True)
     """Box mass [kg]."""
-    mass_distribution: MassDistribution = dataclasses.field(default="uniform",
-                                                            metadata=RESUMABLE)
+    mass_distribution: MassDistribution = _spec("uniform", resumable=True)
     """How the mass is drawn within ``mass``: 'uniform' (Table I) or 'log_uniform' (the
     authors' code)."""
-    friction: Range = dataclasses.field(default=(0.1, 1.0), metadata=RESUMABLE)
+    friction: Range = _spec((0.1, 1.0), span(0.0, open_lo=True), resumable=True)
     """Object/tray friction; one coefficient used as both mu_s and mu_k."""
-    restitution: Range = dataclasses.field(default=(0.0, 1.0), metadata=RESUMABLE)
+    restitution: Range = _spec((0.0, 1.0), span(0.0, 1.0), resumable=True)
     """Object/tray coefficient of restitution, mapped to MuJoCo solref."""
-    q5: Range = dataclasses.field(default=(0.0, math.pi / 2), metadata=RESUMABLE)
+    q5: Range = _spec((0.0, math.pi / 2), span(), resumable=True)
     """Initial wrist-2 (fifth joint) angle [rad]: yaws the horizontal tray."""
-    target_weights: tuple[float, ...] = dataclasses.field(
-        default=(1.0,) * targets.NUM_TARGETS, metadata=RESUMABLE)
+    target_weights: tuple[float, ...] = _spec((1.0,) * targets.NUM_TARGETS, target_weights,
+                                              resumable=True)
     """Relative probability of each rotation direction, in ``dnpr.targets.TARGET_LIST``
     order (pitch-90, pitch-180, roll-90, roll-180, yaw-90, yaw+90). The paper: uniform. A
     training curriculum may favour unsolved directions; evaluation always draws uniformly."""
@@ -67,7 +201,7 @@ SIGNAL_SCOPES = get_args(SignalScope)
 
 
 @dataclasses.dataclass(frozen=True)
-class RewardConfig:
+class RewardConfig(_Section):
     """Reward weights (paper Table III), success-kernel constants and the success test."""
 
     variant: RewardVariant = "paper"
@@ -79,33 +213,33 @@ class RewardConfig:
     step of the curriculum s) average over: 'batch', the whole batch as in their code;
     'per_target', each env's own target's envs (so one direction's successes do not set
     another's penalty scale). Fixed for a run (it sets the train state's signal shape)."""
-    live: float = 1.0
+    live: float = _spec(1.0, finite)
     """Constant survival reward r_L."""
-    ori: float = 1.0
+    ori: float = _spec(1.0, finite)
     """Orientation reward r_Ori = trace(R_O^T R_goal), in [-1, 3]."""
-    rot: float = 1.0
+    rot: float = _spec(1.0, finite)
     """Rotation-direction reward r_Rot = sum_i (R_t[:, i] x R_{t-1}[:, i]) . U."""
-    pos: float = 1.0
+    pos: float = _spec(1.0, finite)
     """EE/object XY distance penalty r_p = -||p_O - p_EE||_xy."""
-    success: float = 50.0
+    success: float = _spec(50.0, finite)
     """Sparse success reward alpha * K(3 - r_Ori) * K(d_p)."""
-    joint_pos: float = 1.0
+    joint_pos: float = _spec(1.0, finite)
     """Penalty -||q - q0|| (scaled by the mean success)."""
-    joint_vel: float = 0.1
+    joint_vel: float = _spec(0.1, finite)
     """Penalty -||qd|| (Table III's r_qdot, scaled by the mean success)."""
-    action: float = 1.0
+    action: float = _spec(1.0, finite)
     """Penalty -||a|| (scaled by the mean success)."""
-    action_rate: float = 1.0
+    action_rate: float = _spec(1.0, finite)
     """Penalty -||a - a_prev|| (scaled by the mean success)."""
-    kernel_a: float = 10.0
+    kernel_a: float = _spec(10.0, positive)
     """Logistic kernel K(x) = 1 / (exp(a x) + b + exp(-a x)): sharpness a."""
-    kernel_b: float = 2.0
+    kernel_b: float = _spec(2.0, within(-2.0, math.inf, open_lo=True))
     """Logistic kernel offset b (K(0) = 1 / (2 + b))."""
-    axis_cos_threshold: float = 0.5
+    axis_cos_threshold: float = _spec(0.5, within(0.0, 1.0, open_lo=True, open_hi=True))
     """Success needs the box's z and y axes each within arccos(this) of the goal's (0.5:
     60 degrees), both in the target frame (the authors' test; the paper's r_Ori > 2 bounds
     the whole rotation by 60 degrees instead)."""
-    dist_threshold: float = 0.1
+    dist_threshold: float = _spec(0.1, positive)
     """Success needs the EE/object distance d_p below this [m]."""
 
 
@@ -116,14 +250,15 @@ TARGET_FRAMES = get_args(TargetsFrame)
 
 
 @dataclasses.dataclass(frozen=True)
-class EnvConfig:
+class EnvConfig(_Section):
     """The reorientation MDP: control, physics and episode settings."""
 
-    base_yaw: float = math.pi
+    base_yaw: float = _spec(math.pi, finite)
     """The robot base's turn about the vertical from the UR DH base frame [rad]: pi (ROS
     base_link, the authors') has the arm reach along world +X at shoulder pan 0, so the world
     is the frame of the paper's target Euler angles."""
-    home: tuple[float, ...] = (0.0, -math.pi / 4, math.pi / 2, -math.pi / 4, 0.0, 0.0)
+    home: tuple[float, ...] = _spec((0.0, -math.pi / 4, math.pi / 2, -math.pi / 4, 0.0, 0.0),
+                                    horizontal_home)
     """Home joint angles [rad] (the authors': tray out in front, elbow mid-range); joints
     2+3+4 must sum to 0 (tray horizontal for every q5); joint 5 is replaced by the drawn q5."""
     targets_frame: TargetsFrame = "tray"
@@ -132,28 +267,28 @@ class EnvConfig:
     with the robot base and the targets are fixed in the world (kept for comparison). The
     tray frame: x along the tray (the flange axis), z its normal; at home it is the world
     frame for q5 = pi/2 (tray straight out along +X) and yawed +90 degrees for q5 = 0."""
-    ctrl_dt: float = 0.05
+    ctrl_dt: float = _spec(0.05, positive)
     """Policy period [s] (20 Hz); eq. (1) integrates over this."""
-    substeps: int = 6
+    substeps: int = _spec(6, positive)
     """Physics steps per policy step (6 -> 120 Hz physics, as the paper)."""
-    episode_length: int = 100
+    episode_length: int = _spec(100, positive)
     """Steps before truncation (100 x 50 ms = 5 s)."""
-    action_scale: float = 40.0
+    action_scale: float = _spec(40.0, positive)
     """Joint acceleration [rad/s^2] of a unit action."""
-    max_jerk_step: float = 10.0
+    max_jerk_step: float = _spec(10.0, positive)
     """Largest change of joint acceleration per policy step [rad/s^2] (paper: 10)."""
-    hold_kp: float = 0.0
+    hold_kp: float = _spec(0.0, non_negative)
     """Feedback toward home added to the requested acceleration [1/s^2], on the planner's
     own q estimate (0: the paper; ``dnpr.control.command``)."""
-    hold_kd: float = 0.0
+    hold_kd: float = _spec(0.0, non_negative)
     """Damping of the planned joint velocity in the same feedback [1/s] (0: the paper)."""
-    action_delta: float = 0.0
+    action_delta: float = _spec(0.0, within(0.0, 1.0))
     """0: the action is the normalized acceleration (the paper). > 0: the action changes the
     normalized acceleration by this gain per step (the authors' draft: 0.2)."""
-    solver_iterations: int = 6
+    solver_iterations: int = _spec(6, positive)
     """MJX Newton iterations (capped: a batched while-loop waits for its slowest env; 4 lets
     a box on a tilted tray slide where friction should hold it, 6 matches 20)."""
-    ls_iterations: int = 6
+    ls_iterations: int = _spec(6, positive)
     """MJX line-search iterations."""
     cone: Cone = "pyramidal"
     """Friction cone: 'pyramidal' or 'elliptic'."""
@@ -162,23 +297,23 @@ class EnvConfig:
     backend) or 'default' (the backend's own: TensorFloat-32, 10 mantissa bits, on NVIDIA
     Ampere and later GPUs, which the GPU runs before this option used; a CPU computes
     float32 either way). Policy networks keep the backend's default."""
-    contact_timeconst: float = 0.02
+    contact_timeconst: float = _spec(0.02, positive)
     """Box/tray contact time constant [s]; sets stiffness 1/tc^2 (solref is negative)."""
-    plastic_speed: float = 0.2
+    plastic_speed: float = _spec(0.2, non_negative)
     """Box/tray relative speed [m/s] (+ 0.05 m x angular) under which a shallow contact is
     critically damped: restitution acts on impacts, not on a resting box (which an
     underdamped contact keeps rocking; BUILD_NOTES.md)."""
-    plastic_penetration: float = 0.002
+    plastic_penetration: float = _spec(0.002, non_negative)
     """Penetration [m] under which a slow contact counts as resting (an impact's is cm)."""
-    kp: tuple[float, ...] = (6000.0, 6000.0, 6000.0, 6000.0, 6000.0, 6000.0)
+    kp: tuple[float, ...] = _spec((6000.0,) * 6, per_joint(positive))
     """Joint PD stiffness [Nm/rad] (the authors' IsaacLab draft: 6000)."""
-    kd: tuple[float, ...] = (250.0, 250.0, 250.0, 250.0, 250.0, 250.0)
+    kd: tuple[float, ...] = _spec((250.0,) * 6, per_joint(non_negative))
     """Joint PD damping [Nm s/rad] (the authors' IsaacLab draft: 250)."""
     gravity_compensation: bool = True
     """Compensate arm gravity in the actuators, as the UR controller does."""
-    drop_height: float = 1.0
+    drop_height: float = _spec(1.0, positive)
     """Early termination when |z_EE - z_O| exceeds this [m]."""
-    drop_below: float | None = None
+    drop_below: float | None = _spec(None, optional(positive))
     """Early termination also when the box centre is more than this [m] below the tray top
     (the authors': 0.1; None: the paper, only ``drop_height``)."""
     randomization: RandomizationConfig = RandomizationConfig()
@@ -190,54 +325,54 @@ class EnvConfig:
 
 
 @dataclasses.dataclass(frozen=True)
-class PPOConfig:
+class PPOConfig(_Section):
     """Clipped PPO (RL-Games style) hyper-parameters."""
 
-    actor_hidden: tuple[int, ...] = (512, 256, 128)
+    actor_hidden: tuple[int, ...] = _spec((512, 256, 128), widths)
     """Actor MLP hidden layer sizes."""
-    critic_hidden: tuple[int, ...] = (512, 256, 128)
+    critic_hidden: tuple[int, ...] = _spec((512, 256, 128), widths)
     """Critic MLP hidden layer sizes."""
     activation: Activation = "elu"
     """Hidden activation: 'elu', 'gelu', 'relu', 'tanh' or 'silu'."""
-    init_log_std: float = 0.0
+    init_log_std: float = _spec(0.0, finite)
     """Initial state-independent log standard deviation of the actions."""
-    min_log_std: float | None = dataclasses.field(default=None, metadata=RESUMABLE)
+    min_log_std: float | None = _spec(None, optional(finite), resumable=True)
     """Floor of that log standard deviation (None: none, the paper). Resumable: a run
     whose std collapsed can be continued with its exploration held at exp(min_log_std)."""
-    noise_rho: float = dataclasses.field(default=0.0, metadata=RESUMABLE)
+    noise_rho: float = _spec(0.0, within(0.0, 1.0, open_hi=True), resumable=True)
     """Step-to-step correlation of the exploration noise, in [0, 1): AR(1) noise
     eps_t = rho eps_{t-1} + sqrt(1 - rho^2) xi_t (0: i.i.d., plain PPO; 0.9: ~10 steps)."""
-    learning_rate: float = 1e-3
+    learning_rate: float = _spec(1e-3, positive)
     """Initial Adam learning rate."""
     lr_schedule: LrSchedule = "adaptive"
     """'adaptive' (KL-driven, RL-Games) or 'fixed' (constant) or 'linear' (decay to 0)."""
-    kl_threshold: float = 0.008
+    kl_threshold: float = _spec(0.008, positive)
     """Adaptive schedule: KL target; lr /1.5 above 2x, x1.5 below 0.5x."""
-    min_lr: float = 1e-6
+    min_lr: float = _spec(1e-6, positive)
     """Adaptive schedule lower bound."""
-    max_lr: float = 1e-2
+    max_lr: float = _spec(1e-2, positive)
     """Adaptive schedule upper bound."""
-    gamma: float = 0.99
+    gamma: float = _spec(0.99, within(0.0, 1.0))
     """Discount."""
-    gae_lambda: float = 0.95
+    gae_lambda: float = _spec(0.95, within(0.0, 1.0))
     """GAE lambda."""
-    clip_eps: float = 0.2
+    clip_eps: float = _spec(0.2, positive)
     """Surrogate and value clipping range."""
-    value_coef: float = 2.0
+    value_coef: float = _spec(2.0, non_negative)
     """Value-loss coefficient (RL-Games critic_coef)."""
-    entropy_coef: float = dataclasses.field(default=0.0, metadata=RESUMABLE)
+    entropy_coef: float = _spec(0.0, non_negative, resumable=True)
     """Entropy bonus coefficient."""
-    bounds_coef: float = 1e-3
+    bounds_coef: float = _spec(1e-3, non_negative)
     """Bounds loss on the action mean beyond +-bound."""
-    bounds: float = 1.1
+    bounds: float = _spec(1.1, positive)
     """Soft bound of the action mean for the bounds loss."""
-    max_grad_norm: float = 1.0
+    max_grad_norm: float = _spec(1.0, positive)
     """Global-norm gradient clipping."""
-    horizon: int = 32
+    horizon: int = _spec(32, positive)
     """Rollout steps per env per update."""
-    num_epochs: int = 5
+    num_epochs: int = _spec(5, positive)
     """Passes over the batch per update."""
-    num_minibatches: int = 4
+    num_minibatches: int = _spec(4, positive)
     """Minibatches per epoch."""
     normalize_advantages: bool = True
     """Normalize advantages per minibatch."""
@@ -246,28 +381,28 @@ class PPOConfig:
 
 
 @dataclasses.dataclass(frozen=True)
-class TrainConfig:
+class TrainConfig(_Section):
     """A training run: env, PPO and driver settings."""
 
-    name: str = dataclasses.field(default="run", metadata=RESUMABLE)
+    name: str = _spec("run", resumable=True)
     """Run name (directory under runs/ by default)."""
     seed: int = 0
     """Root PRNG seed."""
-    num_envs: int = 4096
+    num_envs: int = _spec(4096, positive)
     """Parallel environments (divisible by the device count)."""
-    num_updates: int = dataclasses.field(default=1000, metadata=RESUMABLE)
+    num_updates: int = _spec(1000, positive, resumable=True)
     """PPO updates in total."""
-    updates_per_chunk: int = dataclasses.field(default=10, metadata=RESUMABLE)
+    updates_per_chunk: int = _spec(10, positive, resumable=True)
     """Updates per jitted chunk between logs/checkpoints."""
-    checkpoint_every: int = dataclasses.field(default=50, metadata=RESUMABLE)
+    checkpoint_every: int = _spec(50, positive, resumable=True)
     """Updates between checkpoints."""
-    keep_checkpoints: int = 3
+    keep_checkpoints: int = _spec(3, positive)
     """Checkpoints kept by the orbax manager."""
     checkpoint_env_state: bool = True
     """Save env states in checkpoints (exact resume); off for big GPU runs (~12 KB per env)."""
     reg_success_scale: bool = True
     """Scale regularization penalties by the running mean success reward (paper III-A-4)."""
-    reg_scale_min: float = dataclasses.field(default=0.0, metadata=RESUMABLE)
+    reg_scale_min: float = _spec(0.0, within(0.0, 1.0), resumable=True)
     """Floor of that scale (0: the paper). A departure for runs where the unregularized arm
     flails until it flings the box away (BUILD_NOTES.md, the first GPU runs)."""
     env: EnvConfig = EnvConfig()
@@ -280,10 +415,6 @@ class TrainConfig:
     @property
     def minibatch_size(self) -> int:
         return self.batch_size // self.ppo.num_minibatches
-
-
-class ConfigError(ValueError):
-    """A config file or override names an unknown field or holds an inconsistent value."""
 
 
 def _convert(value: Any, target: Any, path: str) -> Any:
@@ -334,7 +465,10 @@ def _from_dict(cls, data: Mapping[str, Any], prefix: str = ""):
                 f"unknown config key '{prefix}{key}' (valid: {', '.join(sorted(fields))})"
             )
         kwargs[key] = _convert(value, getattr(default, key), prefix + key)
-    return cls(**kwargs)
+    try:
+        return cls(**kwargs)
+    except FieldError as e:  # the section's own check: name the field by its dotted path
+        raise ConfigError(f"{prefix}{e}") from None
 
 
 def _parse_override(text: str) -> tuple[list[str], Any]:
@@ -363,31 +497,10 @@ def _nested_set(data: dict, keys: Sequence[str], value: Any) -> None:
     data[keys[-1]] = value
 
 
-def _sections(cfg, prefix: str = ""):
-    """(dotted path prefix, section) for ``cfg`` and every config section inside it."""
-    yield prefix, cfg
-    for f in dataclasses.fields(cfg):
-        v = getattr(cfg, f.name)
-        if dataclasses.is_dataclass(v):
-            yield from _sections(v, f"{prefix}{f.name}.")
-
-
-def _check_choices(cfg) -> None:
-    """Every field annotated with a ``Literal`` holds one of its values (ConfigError naming
-    the field): the one check of every choice field."""
-    for prefix, section in _sections(cfg):
-        hints = get_type_hints(type(section))
-        for f in dataclasses.fields(section):
-            if get_origin(hints[f.name]) is Literal:
-                choices, value = get_args(hints[f.name]), getattr(section, f.name)
-                if value not in choices:
-                    raise ConfigError(f"{prefix}{f.name}: '{value}' is not "
-                                      + " or ".join(f"'{c}'" for c in choices))
-
-
 def resumable_fields(cls=None, prefix: str = "") -> tuple[str, ...]:
-    """The dotted paths of the fields marked ``RESUMABLE`` (field metadata): what a resumed
-    run may change."""
+    """The dotted paths of the fields declared ``resumable`` (``_spec``'s field metadata):
+    what a resumed run may change (no array of the saved state depends on them: loss,
+    exploration, curriculum and logging settings, the object and q5 ranges)."""
     cls = cls or TrainConfig
     out = []
     for f in dataclasses.fields(cls):
@@ -398,74 +511,9 @@ def resumable_fields(cls=None, prefix: str = "") -> tuple[str, ...]:
     return tuple(out)
 
 
-POSITIVE_FIELDS = ("num_envs", "num_updates", "updates_per_chunk", "checkpoint_every",
-                   "keep_checkpoints", "env.substeps", "env.episode_length", "env.ctrl_dt",
-                   "env.action_scale", "ppo.horizon", "ppo.num_epochs", "ppo.num_minibatches",
-                   "ppo.learning_rate", "ppo.min_lr", "ppo.max_lr", "ppo.kl_threshold",
-                   "ppo.clip_eps", "ppo.max_grad_norm", "env.reward.dist_threshold")
-"""Counts, durations, rates and sizes that must be > 0: checked first, before any work."""
-
-
-def _field(cfg, path: str):
-    for key in path.split("."):
-        cfg = getattr(cfg, key)
-    return cfg
-
-
 def validate(cfg: TrainConfig, num_devices: int = 1) -> TrainConfig:
-    """Check each field's range, then cross-field consistency; raise ConfigError naming
-    the field."""
-    for path in POSITIVE_FIELDS:
-        v = _field(cfg, path)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                or not v > 0:
-            raise ConfigError(f"{path}: {v!r} must be a positive number")
-    for path in ("ppo.actor_hidden", "ppo.critic_hidden"):
-        v = _field(cfg, path)
-        if not v or not all(isinstance(x, int) and x > 0 for x in v):
-            raise ConfigError(f"{path}: {v!r} must be one or more positive layer widths")
-    r = cfg.env.randomization
-    for name in ("size", "mass", "friction", "restitution", "q5"):
-        lo, hi = getattr(r, name)
-        if not lo <= hi:
-            raise ConfigError(f"env.randomization.{name}: range ({lo}, {hi}) is inverted")
-    w = r.target_weights
-    if (len(w) != targets.NUM_TARGETS or not all(math.isfinite(x) and x >= 0 for x in w)
-            or sum(w) <= 0):
-        raise ConfigError(f"env.randomization.target_weights: {tuple(w)} must be "
-                          f"{targets.NUM_TARGETS} finite weights >= 0, not all 0, one per "
-                          f"target in the order {', '.join(targets.TARGETS)}")
-    if r.size[0] <= 0 or r.mass[0] <= 0:
-        raise ConfigError("env.randomization.size/mass must be positive")
-    if not r.friction[0] > 0:
-        raise ConfigError(f"env.randomization.friction: {tuple(r.friction)} must be > 0")
-    if not 0.0 <= r.restitution[0] <= r.restitution[1] <= 1.0:
-        raise ConfigError(f"env.randomization.restitution: {tuple(r.restitution)} must lie "
-                          "within [0, 1]")
-    if cfg.env.substeps < 1 or cfg.env.episode_length < 1:
-        raise ConfigError("env.substeps and env.episode_length must be >= 1")
-    if not (cfg.env.hold_kp >= 0 and cfg.env.hold_kd >= 0):
-        raise ConfigError(f"env.hold_kp/hold_kd must be >= 0, got {cfg.env.hold_kp}, "
-                          f"{cfg.env.hold_kd}")
-    if not 0.0 <= cfg.env.action_delta <= 1.0:
-        raise ConfigError(f"env.action_delta must be within [0, 1], got {cfg.env.action_delta}")
-    if len(cfg.env.kp) != 6 or len(cfg.env.kd) != 6:
-        raise ConfigError("env.kp and env.kd need 6 values, one per joint")
-    _check_choices(cfg)
-    home = cfg.env.home
-    if len(home) != 6 or not all(math.isfinite(x) for x in home):
-        raise ConfigError(f"env.home: {tuple(home)} must be 6 finite joint angles [rad]")
-    if abs(home[1] + home[2] + home[3]) > 1e-6:
-        raise ConfigError(f"env.home: joints 2+3+4 sum to {home[1] + home[2] + home[3]:.6g}, "
-                          "not 0: the tray would not be horizontal")
-    if not math.isfinite(cfg.env.base_yaw):
-        raise ConfigError(f"env.base_yaw: {cfg.env.base_yaw} is not finite")
-    d = cfg.env.drop_below
-    if d is not None and (isinstance(d, bool) or not isinstance(d, (int, float)) or not d > 0):
-        raise ConfigError(f"env.drop_below: {d!r} is not a positive distance or null")
-    if not 0.0 < cfg.env.reward.axis_cos_threshold < 1.0:
-        raise ConfigError(f"env.reward.axis_cos_threshold: {cfg.env.reward.axis_cos_threshold}"
-                          " is not within (0, 1)")
+    """The checks across fields and sections (each field's own range is checked by its
+    section when it is made); ConfigError naming the field."""
     if cfg.num_envs % num_devices:
         raise ConfigError(
             f"num_envs: {cfg.num_envs} is not divisible by the {num_devices} devices"
@@ -475,14 +523,8 @@ def validate(cfg: TrainConfig, num_devices: int = 1) -> TrainConfig:
             f"ppo.num_minibatches: {cfg.ppo.num_minibatches} does not divide the batch "
             f"num_envs*horizon = {cfg.batch_size}"
         )
-    m = cfg.ppo.min_log_std
-    if m is not None and (isinstance(m, bool) or not isinstance(m, (int, float))
-                          or not math.isfinite(m)):
-        raise ConfigError(f"ppo.min_log_std: {m!r} is not a finite number or null")
-    if not 0.0 <= cfg.ppo.noise_rho < 1.0:
-        raise ConfigError(f"ppo.noise_rho: {cfg.ppo.noise_rho} is not within [0, 1)")
-    if not 0.0 <= cfg.reg_scale_min <= 1.0:
-        raise ConfigError(f"reg_scale_min: {cfg.reg_scale_min} is not within [0, 1]")
+    if cfg.ppo.min_lr > cfg.ppo.max_lr:
+        raise ConfigError(f"ppo.min_lr: {cfg.ppo.min_lr} is above ppo.max_lr {cfg.ppo.max_lr}")
     if cfg.num_updates % cfg.updates_per_chunk:
         raise ConfigError(
             f"updates_per_chunk: {cfg.updates_per_chunk} does not divide "

@@ -276,15 +276,44 @@ def test_bad_sizes_raise():
         validate(tiny_cfg(num_updates=2), num_devices=3)
     with pytest.raises(ConfigError, match="num_minibatches"):
         tiny_cfg(num_updates=2, ppo={**TINY["ppo"], "num_minibatches": 7})
-    with pytest.raises(ConfigError, match="env.hold_kp/hold_kd must be >= 0"):
+    with pytest.raises(ConfigError, match="env.hold_kd: -1.0 must be a number >= 0"):
         tiny_cfg(num_updates=2, env={"hold_kd": -1.0})
-    with pytest.raises(ConfigError, match="env.action_delta must be within"):
+    with pytest.raises(ConfigError, match=r"env.action_delta: 2.0 is not within \[0, 1\]"):
         tiny_cfg(num_updates=2, env={"action_delta": 2.0})
     with pytest.raises(ConfigError, match=r"ppo.noise_rho: 1.0 is not within \[0, 1\)"):
         tiny_cfg(num_updates=2, ppo={**TINY["ppo"], "noise_rho": 1.0})
     for bad in ("abc", float("inf"), True):
         with pytest.raises(ConfigError, match="ppo.min_log_std"):
             tiny_cfg(num_updates=2, ppo={**TINY["ppo"], "min_log_std": bad})
+
+
+def test_every_number_of_the_config_has_its_range_beside_it():
+    """Each numeric field of each section declares its check next to it (``_spec``), and a
+    section checks itself however it is made: from YAML (the dotted path named), in code
+    and by dataclasses.replace (the field named)."""
+    import dataclasses
+
+    from dnpr import config as c
+
+    unchecked = []
+    for cls in (c.TrainConfig, c.EnvConfig, c.RandomizationConfig, c.RewardConfig,
+                c.PPOConfig):
+        hints = c._hints(cls)
+        for f in dataclasses.fields(cls):
+            kind = hints[f.name]
+            numeric = kind in (int, float, c.Range, float | None) or kind in (
+                tuple[float, ...], tuple[int, ...])
+            if numeric and "check" not in f.metadata and f.name != "seed":
+                unchecked.append(f"{cls.__name__}.{f.name}")
+    assert not unchecked, unchecked
+    with pytest.raises(ConfigError, match=r"^friction: range \(0.0, 1.0\) must be > 0$"):
+        c.RandomizationConfig(friction=(0.0, 1.0))
+    with pytest.raises(ConfigError, match="^substeps: 0 must be a positive number$"):
+        dataclasses.replace(c.EnvConfig(), substeps=0)
+    with pytest.raises(ConfigError, match="^env.reward.kernel_a: -1.0 must be a positive"):
+        from_dict({"env": {"reward": {"kernel_a": -1}}})
+    with pytest.raises(ConfigError, match=r"^ppo.min_lr: 0.1 is above ppo.max_lr 0.01$"):
+        from_dict({"ppo": {"min_lr": 0.1, "max_lr": 0.01}})
 
 
 def test_config_file_errors_are_named(tmp_path):

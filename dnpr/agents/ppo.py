@@ -139,7 +139,7 @@ def make_train(cfg: TrainConfig, env, mesh: Mesh | None = None) -> TrainFns:
     validate(cfg, num_devices=mesh.size)  # ConfigError naming num_envs if not divisible
     key_cfg = dataclasses.replace(
         cfg, name="", checkpoint_every=1, keep_checkpoints=1,
-        num_updates=cfg.num_updates if cfg.ppo.lr_schedule == "linear" else 0,
+        num_updates=cfg.num_updates if cfg.ppo.lr_schedule == "linear" else 1,
     )
     key = (key_cfg, env, mesh)
     try:
