@@ -192,6 +192,12 @@ class RandomizationConfig(_Section):
     """Relative probability of each rotation direction, in ``dnpr.targets.TARGET_LIST``
     order (pitch-90, pitch-180, roll-90, roll-180, yaw-90, yaw+90). The paper: uniform. A
     training curriculum may favour unsolved directions; evaluation always draws uniformly."""
+    follow_success: float = _spec(0.0, within(0.0, 1.0), resumable=True)
+    """Target weights that follow per-direction success: each new episode's direction is
+    drawn with weight ``target_weights[t] * (1 - follow_success * rho[t])``, rho[t] the
+    authors' batch success signal of direction t's envs (``reward.signals: per_target``).
+    0: fixed weights; 0.9: a direction every env of which succeeds keeps a tenth of its
+    weight. Training only, as the weights."""
 
 
 REWARD_VARIANTS = get_args(RewardVariant)
@@ -523,6 +529,12 @@ def validate(cfg: TrainConfig, num_devices: int = 1) -> TrainConfig:
             f"ppo.num_minibatches: {cfg.ppo.num_minibatches} does not divide the batch "
             f"num_envs*horizon = {cfg.batch_size}"
         )
+    r = cfg.env.randomization
+    if r.follow_success > 0 and (cfg.env.reward.variant, cfg.env.reward.signals) != (
+            "authors", "per_target"):
+        raise ConfigError(f"env.randomization.follow_success: {r.follow_success} needs the "
+                          "per-direction success of env.reward.variant authors with "
+                          "env.reward.signals per_target")
     if cfg.ppo.min_lr > cfg.ppo.max_lr:
         raise ConfigError(f"ppo.min_lr: {cfg.ppo.min_lr} is above ppo.max_lr {cfg.ppo.max_lr}")
     if cfg.num_updates % cfg.updates_per_chunk:
@@ -535,16 +547,17 @@ def validate(cfg: TrainConfig, num_devices: int = 1) -> TrainConfig:
 
 def uniform_targets(env_cfg: EnvConfig | None) -> EnvConfig | None:
     """The env as plans are made, simulated and evaluated in: every rotation direction
-    equally likely (a training curriculum's ``randomization.target_weights`` left out).
-    None (the default env, as ``envs.make`` takes it) is returned as it is."""
+    equally likely (a training curriculum's ``randomization.target_weights`` and
+    ``follow_success`` left out). None (the default env, as ``envs.make`` takes it) is
+    returned as it is."""
     if env_cfg is None:
         return None
     r = env_cfg.randomization
     uniform = RandomizationConfig().target_weights
-    if tuple(r.target_weights) == uniform:
+    if tuple(r.target_weights) == uniform and r.follow_success == 0:
         return env_cfg
-    return dataclasses.replace(
-        env_cfg, randomization=dataclasses.replace(r, target_weights=uniform))
+    return dataclasses.replace(env_cfg, randomization=dataclasses.replace(
+        r, target_weights=uniform, follow_success=0.0))
 
 
 def from_dict(data: Mapping[str, Any], overrides: Sequence[str] = ()) -> TrainConfig:

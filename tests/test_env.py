@@ -354,3 +354,26 @@ def test_per_target_signals_average_over_each_targets_own_envs():
     np.testing.assert_allclose(batch.batch_signals(metrics), whole, rtol=1e-6)
     with pytest.raises(ConfigError, match="env.reward.signals"):
         load_config("configs/authors.yaml", ["env.reward.signals=each"])
+
+
+def test_target_weights_follow_per_direction_success():
+    """randomization.follow_success: each new episode's direction is drawn with weight
+    target_weights * (1 - follow * rho), rho the per-direction success row of the
+    per-target signals; the planner's env drops it; it needs per-target signals."""
+    from dnpr.config import uniform_targets
+    from dnpr.envs import physics
+
+    w = physics.following_weights((1.0, 1.0, 2.0, 1.0, 1.0, 0.0), 0.9,
+                                  jnp.array([0.0, 0.5, 0.0, 0.0, 1.0, 1.0]))
+    np.testing.assert_allclose(w, [1.0, 0.55, 2.0, 1.0, 0.1, 0.0], rtol=1e-6)
+    cfg = load_config("configs/authors.yaml", ["env.reward.signals=per_target",
+                                               "env.randomization.follow_success=1.0"]).env
+    env = make(cfg)
+    signals = jnp.stack([jnp.array([1.0, 1.0, 1.0, 1.0, 0.25, 1.0]), jnp.full(6, 40.0)])
+    draw = jax.jit(jax.vmap(lambda k: env.reset_for(k, signals).info["params"].target))
+    assert set(np.asarray(draw(jax.random.split(jax.random.PRNGKey(0), 64))).tolist()) == {4}
+    fixed = jax.jit(jax.vmap(lambda k: env.reset_for(k, 1.0).info["params"].target))
+    assert len(set(np.asarray(fixed(jax.random.split(jax.random.PRNGKey(0), 64))).tolist())) > 3
+    assert uniform_targets(cfg).randomization.follow_success == 0.0
+    with pytest.raises(ConfigError, match="follow_success: 0.5 needs the per-direction"):
+        load_config("configs/authors.yaml", ["env.randomization.follow_success=0.5"])

@@ -369,6 +369,7 @@ def _build(cfg: TrainConfig, env, mesh: Mesh) -> TrainFns:
                 per = lambda x: jnp.where(n > 0, jnp.sum(x * m) / jnp.maximum(n, 1.0), jnp.nan)
                 metrics[f"success/{name}"] = per(ok.astype(jnp.float32))
                 metrics[f"length/{name}"] = per(traj.episode_length.astype(jnp.float32))
+                metrics[f"share/{name}"] = mean_or_nan(n)
         metrics.update(
             lr=opt.lr,
             reward=jnp.mean(traj.reward),

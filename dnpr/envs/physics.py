@@ -67,6 +67,13 @@ def sample_target(key, weights):
     return jax.random.categorical(key, jnp.asarray(logits)).astype(jnp.int32)
 
 
+def following_weights(weights, follow: float, rho):
+    """Target weights [NUM_TARGETS] that follow per-direction success rho [NUM_TARGETS] in
+    [0, 1]: ``weights * (1 - follow * rho)`` (``randomization.follow_success``)."""
+    rho = jnp.clip(jnp.asarray(rho, jnp.float32), 0.0, 1.0)
+    return jnp.asarray(weights, jnp.float32) * (1.0 - follow * rho)
+
+
 def sample_params(key, cfg: EnvConfig) -> ObjectParams:
     """Draw one object and episode set-up from the ranges of ``cfg`` (Table I's by default)."""
     r = cfg.randomization

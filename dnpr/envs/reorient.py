@@ -98,6 +98,21 @@ class ReorientEnv:
         k_params, k_state = jax.random.split(key)
         return self.reset_with(physics.sample_params(k_params, self.cfg), k_state)
 
+    def reset_for(self, key, signals) -> State:
+        """``reset`` as the auto-reset of ``step`` does it: with ``randomization.
+        follow_success`` > 0 and per-direction signals [2, NUM_TARGETS] the direction is
+        drawn with ``physics.following_weights`` of their success row; else as ``reset``."""
+        follow = self.cfg.randomization.follow_success
+        if follow == 0 or jnp.ndim(signals) != 2:
+            return self.reset(key)
+        k_params, k_state, k_target = jax.random.split(key, 3)
+        params = physics.sample_params(k_params, self.cfg)
+        w = physics.following_weights(self.cfg.randomization.target_weights, follow,
+                                      jnp.asarray(signals, jnp.float32)[0])
+        logits = jnp.where(w > 0, jnp.log(jnp.maximum(w, 1e-30)), -jnp.inf)
+        target = jax.random.categorical(k_target, logits).astype(jnp.int32)
+        return self.reset_with(params.replace(target=target), k_state)
+
     # ------------------------------------------------------------------ action
     def command(self, params: ObjectParams, q, qd, qdd_prev, action):
         """The action -> (qdd, q, qd) of eq. (1) under this env's settings: one function for
@@ -236,7 +251,7 @@ class ReorientEnv:
         obs = jax.tree.map(sanitize, self._obs(data, step, a, params, q, qd))
 
         key, k_reset = jax.random.split(info["key"])
-        fresh = self.reset(k_reset)
+        fresh = self.reset_for(k_reset, reg_scale)
         cont = State(
             data=data,
             obs=obs,
