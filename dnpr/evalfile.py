@@ -15,8 +15,9 @@ import os
 
 from dnpr.files import atomic_write
 
-_CHECKPOINTS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                            "checkpoints")
+_CHECKPOINTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "checkpoints")
+"""The shipped policies: package data (pyproject's package-data lists what loading them
+reads; their train states stay in the checkout); ``checkpoints/`` at the top links here."""
 SHIPPED_POLICY = os.path.join(_CHECKPOINTS, "bank")
 """What ``dnpr.plan`` uses by default: the bank of policies, one route per target
 (``dnpr.planning.policies``), with its evaluation (``dnpr ship --route`` writes it)."""

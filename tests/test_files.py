@@ -51,3 +51,45 @@ def test_packaged_configs_ship_inside_the_package_and_read_from_anywhere(tmp_pat
     path, rest = out.stdout.split(" ", 1)
     assert path.endswith(os.path.join("dnpr", "configs", "authors.yaml"))
     assert rest.strip() == "(0.3, 1.0) log_uniform"
+
+
+def test_shipped_policies_are_package_data_and_every_file_read_is_listed():
+    """The shipped bank and the legacy policy live inside the package (dnpr/checkpoints;
+    checkpoints/ links there) and every file loading them reads matches pyproject's
+    package-data (found by an audit hook on open; the train states are left out)."""
+    import fnmatch
+    import sys
+    import tomllib
+
+    from dnpr.evalfile import LEGACY_POLICY, SHIPPED_POLICY
+    from dnpr.planning import policies
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    package = os.path.join(root, "dnpr")
+    with open(os.path.join(root, "pyproject.toml"), "rb") as f:
+        globs = tomllib.load(f)["tool"]["setuptools"]["package-data"]["dnpr"]
+    assert os.path.realpath(os.path.join(root, "checkpoints")) == os.path.join(package,
+                                                                            "checkpoints")
+    for path in (SHIPPED_POLICY, LEGACY_POLICY):
+        assert os.path.realpath(path).startswith(package + os.sep), path
+    opened, recording = [], [True]
+
+    def hook(event, args):  # an audit hook cannot be removed: it stops recording instead
+        if recording[0] and event == "open" and isinstance(args[0], (str, os.PathLike)):
+            opened.append(os.path.realpath(args[0]))
+
+    sys.addaudithook(hook)
+    policies.clear_caches()
+    try:
+        policies.load_bank(SHIPPED_POLICY)
+        policies.load_bank(LEGACY_POLICY)
+    finally:
+        recording[0] = False
+    read = sorted({os.path.relpath(p, package) for p in opened
+                   if p.startswith(os.path.join(package, "checkpoints") + os.sep)})
+    assert any(r.endswith("bank.json") for r in read) and any(r.endswith("arrays.npz")
+                                                             for r in read), read
+    unlisted = [r for r in read if not any(fnmatch.fnmatchcase(r, g) and r.count("/") ==
+                                           g.count("/") for g in globs)]
+    assert not unlisted, unlisted
+    assert not [g for g in globs if "train_state" in g]
