@@ -74,6 +74,7 @@ env:
     - 0.0
     - 0.0
     - 0.0
+    follow_success: 0.0
   reward:
     variant: authors
     signals: batch

@@ -74,6 +74,7 @@ env:
     - 2.0
     - 1.0
     - 1.0
+    follow_success: 0.0
   reward:
     variant: paper
     signals: batch
