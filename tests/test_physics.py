@@ -218,3 +218,20 @@ def test_tf32_rounding_keeps_10_mantissa_bits():
     np.testing.assert_array_equal(to_tf32(x),
                                   [1.0, 1.0, 1 + 2**-9, 1 + 2**-10, 3.140625, -3.140625])
     assert to_tf32(jnp.arange(3)).dtype == jnp.int32
+
+
+def test_batched_is_vmap_on_any_backend():
+    """physics.batched: a sequential map on the CPU, vmap elsewhere, the same values and
+    shapes either way, with shared (None) arguments and under jacfwd."""
+    import jax
+
+    from dnpr.envs import physics
+
+    f = lambda x, y, z: jnp.sin(x) * y + z
+    x, z = jnp.linspace(0.0, 1.0, 5), jnp.arange(5.0)
+    got = physics.batched(f, in_axes=(0, None, 0))(x, 2.0, z)
+    np.testing.assert_allclose(got, jax.vmap(f, in_axes=(0, None, 0))(x, 2.0, z), rtol=1e-6)
+    jac = jax.jacfwd(lambda y: physics.batched(f, in_axes=(0, None, 0))(x, y, z))(2.0)
+    np.testing.assert_allclose(jac, jnp.sin(x), rtol=1e-6)
+    with pytest.raises(ValueError, match="in_axes must be 0 or None"):
+        physics.batched(f, in_axes=(1, None, 0))(x, 2.0, z)

@@ -272,7 +272,7 @@ class ReorientEnv:
 
     # ------------------------------------------------------------------ batched
     def reset_batch(self, key, num_envs: int) -> State:
-        return jax.vmap(self.reset)(jax.random.split(key, num_envs))
+        return physics.batched(self.reset)(jax.random.split(key, num_envs))
 
     def step_batch(self, state: State, action, reg_scale=1.0) -> State:
-        return jax.vmap(self.step, in_axes=(0, 0, None))(state, action, reg_scale)
+        return physics.batched(self.step, in_axes=(0, 0, None))(state, action, reg_scale)

@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dnpr import targets
+from dnpr.envs.physics import batched
 from dnpr.evalfile import SHIPPED_POLICY
 from dnpr.planning import chain
 from dnpr.planning.planner import compiled_planner
@@ -110,7 +111,7 @@ def compiled_chain_planner(env, steps: int):
 
 @functools.lru_cache(maxsize=8)
 def _compiled_simulate(env):
-    return jax.jit(jax.vmap(lambda p, a, b, c: simulate_params(env, p, a, b, c)))
+    return jax.jit(batched(lambda p, a, b, c: simulate_params(env, p, a, b, c)))
 
 
 def simulate(plans, true_object: ObjectModel | None = None, placement_offset=(0.0, 0.0),

@@ -26,7 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dnpr import console, targets
-from dnpr.envs.physics import ObjectParams
+from dnpr.envs.physics import ObjectParams, batched
 from dnpr.robot.objects import ObjectModel, check_inputs
 from dnpr.planning.chain import plan_chained
 from dnpr.planning.planner import plan_params
@@ -86,7 +86,7 @@ def _smoothed_scores(env, steps, chained=False):
         qdd, q, qd = (jnp.concatenate([x, jnp.repeat(x[:1], k2, 0)]) for x in plans)
         th_true = jnp.concatenate([jnp.broadcast_to(theta, th_plan.shape),
                                    theta + u_phy, theta - u_phy])
-        return jax.vmap(lambda th, a, b, c: physics_score(env, params, a, b, c, th))(
+        return batched(lambda th, a, b, c: physics_score(env, params, a, b, c, th))(
             th_true, qdd, q, qd)
 
     return jax.jit(f)

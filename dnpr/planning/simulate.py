@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from dnpr.envs.physics import ObjectParams, physics_precision
+from dnpr.envs.physics import ObjectParams, batched, physics_precision
 from dnpr.envs.reorient import ReorientEnv
 
 REST_SPEED = 0.25  # m/s: box speed relative to the tray below which it counts as resting
@@ -146,7 +146,7 @@ def plan_and_simulate(policy, env: ReorientEnv, model: ObjectParams, true: Objec
         qdd, q, qd = jax.vmap(lambda p: one(policy, env, p))(model)
     else:
         qdd, q, qd = jax.vmap(lambda p, k: one(policy, env, p, key=k))(model, keys)
-    return jax.vmap(lambda p, a, b, c: simulate_params(env, p, a, b, c))(true, qdd, q, qd)
+    return batched(lambda p, a, b, c: simulate_params(env, p, a, b, c))(true, qdd, q, qd)
 
 
 @functools.lru_cache(maxsize=8)

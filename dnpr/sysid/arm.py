@@ -24,7 +24,7 @@ from mujoco import mjx
 
 from dnpr.config import EnvConfig
 from dnpr.envs import ur5e
-from dnpr.envs.physics import at_physics_precision, pd_ctrl  # pd_ctrl: the scene's, traced gains
+from dnpr.envs.physics import at_physics_precision, batched, pd_ctrl  # pd_ctrl: the scene's
 from dnpr.sysid.motions import Excitation
 from dnpr.sysid.logs import TrackingLog
 
@@ -91,7 +91,7 @@ def get_arm(cfg: EnvConfig) -> ArmModel:
 @functools.lru_cache(maxsize=4)
 def _batched_simulate(cfg: EnvConfig):
     arm = get_arm(cfg)
-    return jax.jit(jax.vmap(arm.simulate, in_axes=(0, 0, None, None, None, None)))
+    return jax.jit(batched(arm.simulate, in_axes=(0, 0, None, None, None, None)))
 
 
 def batched_simulate(cfg: EnvConfig, kp, kd, q0, qd0, q_ref, qd_ref, pad_to: int = 0):

@@ -24,7 +24,7 @@ from flax import struct
 
 from dnpr import control
 from dnpr.config import EnvConfig
-from dnpr.envs.physics import BOX_QPOS, ObjectParams, get_scene
+from dnpr.envs.physics import BOX_QPOS, ObjectParams, batched, get_scene
 from dnpr.robot.objects import ObjectModel
 from dnpr.sysid.observe import (BoxObservation, ObservationError, interpolate, interpolation,
                                 quat_to_mat)
@@ -107,7 +107,7 @@ def _compiled(cfg: EnvConfig):
         return r, r
 
     return {
-        "batch": jax.jit(jax.vmap(traj, in_axes=(None, 0, None, None, None))),
+        "batch": jax.jit(batched(traj, in_axes=(None, 0, None, None, None))),
         "jac": jax.jit(jax.jacfwd(res, has_aux=True)),
     }
 
