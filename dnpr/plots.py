@@ -21,7 +21,7 @@ PER_TARGET = "success/"
 SMOOTH = 10
 
 
-def _running_mean(v: np.ndarray, n: int) -> np.ndarray:
+def running_mean(v: np.ndarray, n: int) -> np.ndarray:
     """Trailing mean over the last n finite values (an update where no episode of a target
     ended logs NaN)."""
     ok = np.isfinite(v)
@@ -57,7 +57,7 @@ def plot_curves(run_dir_or_csv: str, out: str | None = None) -> str:
     panels = list(CURVES)
     per_target = sorted(k for k in m if k.startswith(PER_TARGET))
     if per_target:  # newer runs log episode success per target
-        m.update({k: _running_mean(m[k], SMOOTH) for k in per_target})
+        m.update({k: running_mean(m[k], SMOOTH) for k in per_target})
         panels.append((tuple(per_target), tuple(k[len(PER_TARGET):] for k in per_target),
                        f"episode success per target ({SMOOTH}-update mean)"))
     fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.2))

@@ -17,7 +17,7 @@ import os
 
 import numpy as np
 
-from dnpr.plots import PER_TARGET, SMOOTH, _running_mean, read_metrics
+from dnpr.plots import PER_TARGET, SMOOTH, running_mean, read_metrics
 
 BAR = 0.8
 
@@ -50,7 +50,7 @@ def main():
                                                  if k.startswith(PER_TARGET)]
         x = m["env_steps"] / 1e6
         for name in names:
-            v = _running_mean(m[PER_TARGET + name], SMOOTH)
+            v = running_mean(m[PER_TARGET + name], SMOOTH)
             ax.plot(x, v, lw=1.3, label=f"{name} ({os.path.basename(os.path.normpath(run))})")
             steps = first_reach(x, v)
             secs = first_reach(m["wall_time"], v)

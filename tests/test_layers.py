@@ -99,3 +99,17 @@ def test_every_command_line_lives_in_the_cli_package():
     found = [str(p.relative_to(ROOT)) for p in (ROOT / "dnpr").rglob("*.py")
              if "def main(" in p.read_text() and "cli" not in p.relative_to(ROOT).parts]
     assert found == []
+
+
+def test_no_private_name_is_imported_from_another_module():
+    """What one module of dnpr (or a script, a benchmark) takes from another is public: no
+    ``from dnpr.x import _name`` outside x itself (a package's ``__init__`` handing a name
+    on counts too). Tests may reach into privates."""
+    found = []
+    for folder in ("dnpr", "scripts", "benchmarks"):
+        for p in (ROOT / folder).rglob("*.py"):
+            for node in ast.walk(ast.parse(p.read_text())):
+                if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("dnpr"):
+                    found += [f"{p.relative_to(ROOT)}: {node.module}.{a.name}" for a in node.names
+                              if a.name.startswith("_") and not a.name.startswith("__")]
+    assert not found, found

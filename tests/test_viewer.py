@@ -76,7 +76,7 @@ def test_replay_starts_its_own_server_without_blocking(plan, outcome):
     for k in (0, n // 2, n):
         np.testing.assert_allclose(_quat_xyzw_to_mat(tracks["box"]["quaternion"][3 * k]),
                                    outcome.box_rot[k], atol=1e-4)
-    m = viewer._model()
+    m = viewer.scene_model()
     site = m.site("tray_top")
     for k, tol in ((0, 1e-5), (n // 3, 1e-5), (n, 1e-5)):
         R = _quat_xyzw_to_mat(tracks["tray"]["quaternion"][3 * k])
@@ -108,7 +108,7 @@ def test_replay_of_a_bare_plan_moves_the_arm_and_rests_the_box(plan, outcome):
     # link6 at the last knot: mujoco kinematics of plan.q[-1]
     import mujoco
 
-    m = viewer._model()
+    m = viewer.scene_model()
     d = mujoco.MjData(m)
     d.qpos[:6] = plan.q[-1]
     mujoco.mj_kinematics(m, d)
@@ -129,7 +129,7 @@ def test_save_html_is_one_self_contained_file_with_the_animation(plan, outcome, 
     assert (dims["width"], dims["height"], dims["depth"]) == pytest.approx(BOX.size)
     # the object simulated, where dnpr.simulate got true_object=, sets the size drawn
     other = dnpr.ObjectModel((0.12, 0.1, 0.04), 0.3, 0.5, 0.0)
-    cmds = viewer._commands(viewer.html(outcome, plan=plan, true_object=other))
+    cmds = viewer.page_commands(viewer.html(outcome, plan=plan, true_object=other))
     box = [c for c in cmds if c["type"] == "set_object" and c["path"].endswith("box/box")]
     dims = box[0]["object"]["geometries"][0]
     assert (dims["width"], dims["height"], dims["depth"]) == pytest.approx(other.size)
@@ -192,8 +192,8 @@ def test_plots_write_pngs(plan, outcome, tmp_path):
     assert viewer.plot_curves is plots.plot_curves  # learning curves: re-exported, not copied
     # per-target curves are smoothed over the last n updates, skipping updates with no episode
     v = np.array([1.0, np.nan, 3.0, 5.0, np.nan, 7.0])
-    np.testing.assert_allclose(plots._running_mean(v, 2), [1, 1, 3, 4, 5, 7])
-    assert np.isnan(plots._running_mean(np.array([np.nan, 2.0]), 1)[0])
+    np.testing.assert_allclose(plots.running_mean(v, 2), [1, 1, 3, 4, 5, 7])
+    assert np.isnan(plots.running_mean(np.array([np.nan, 2.0]), 1)[0])
 
 
 def test_replay_command_writes_the_replay_of_a_saved_plan(plan, outcome, tmp_path, capsys):

@@ -198,7 +198,7 @@ def replay(argv):
 
     try:
         p = Plan.load(args.plan)
-        viewer._frames(p, None, args.fps, viewer._model())  # a bad --fps, before the work
+        viewer.animation_frames(p, None, args.fps, viewer.scene_model())  # a bad --fps, before the work
     except (FileNotFoundError, ValueError) as e:
         refuse("dnpr replay", str(e))
     print(p.summary())

@@ -36,7 +36,7 @@ import numpy as np
 
 from dnpr.config import EnvConfig
 from dnpr.robot.objects import ObjectModel
-from dnpr.sysid.objects import (FRICTION_RANGE, _compiled, _motion_arrays, check_motion,
+from dnpr.sysid.objects import (FRICTION_RANGE, compiled_programs, motion_arrays, check_motion,
                                 make_problem, population_losses, residuals, simulate_boxes)
 
 
@@ -47,8 +47,8 @@ def levenberg_marquardt(cfg, prob, base, motion, theta0, fit_mass, iterations=6,
     Without ``fit_mass`` only the friction moves (theta0's mass stays); J [M, 2] always
     holds both columns.
     """
-    jac = _compiled(cfg)["jac"]
-    arrays = _motion_arrays(motion)
+    jac = compiled_programs(cfg)["jac"]
+    arrays = motion_arrays(motion)
 
     def evaluate(th):
         J, r = jac(jnp.asarray(th, jnp.float32), base, prob, *arrays)

@@ -48,7 +48,7 @@ class BoxProblem:
     noise: jax.Array
 
 
-def _motion_arrays(motion):
+def motion_arrays(motion):
     f = lambda x: jnp.asarray(np.asarray(x), jnp.float32)
     return f(motion.q), f(motion.qd), f(motion.qdd)
 
@@ -97,7 +97,7 @@ def with_theta(base: ObjectParams, theta) -> ObjectParams:
 
 
 @functools.lru_cache(maxsize=8)
-def _compiled(cfg: EnvConfig):
+def compiled_programs(cfg: EnvConfig):
     """One batched simulation and one forward-mode Jacobian program per config, both over
     theta = (log friction, log mass) (one program whether or not the mass is fit)."""
     traj = lambda base, theta, q, qd, qdd: box_trajectory(cfg, with_theta(base, theta), q, qd, qdd)
@@ -122,7 +122,7 @@ def simulate_boxes(cfg: EnvConfig, base: ObjectParams, motion, friction, mass=No
     b = len(theta)
     if pad_to > b:
         theta = np.concatenate([theta, np.repeat(theta[-1:], pad_to - b, 0)])
-    y = _compiled(cfg)["batch"](base, jnp.asarray(theta, jnp.float32), *_motion_arrays(motion))
+    y = compiled_programs(cfg)["batch"](base, jnp.asarray(theta, jnp.float32), *motion_arrays(motion))
     return np.asarray(y)[:b]
 
 

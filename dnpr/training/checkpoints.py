@@ -112,7 +112,7 @@ def _reading(where: str):
                               f"{reason}); resume from an earlier one or start afresh") from e
 
 
-def _manager(directory: str, cfg: TrainConfig | None = None) -> ocp.CheckpointManager:
+def checkpoint_manager(directory: str, cfg: TrainConfig | None = None) -> ocp.CheckpointManager:
     keep = cfg.keep_checkpoints if cfg is not None else None
     options = ocp.CheckpointManagerOptions(max_to_keep=keep, create=cfg is not None)
     return ocp.CheckpointManager(os.path.abspath(directory), options=options)
@@ -139,7 +139,7 @@ def _open_latest(run_dir: str) -> tuple[ocp.CheckpointManager, int, str]:
     directory = os.path.join(run_dir, "checkpoints")
     if not os.path.isdir(directory):
         raise FileNotFoundError(f"no checkpoints to resume: {directory} does not exist")
-    mngr = _manager(directory)
+    mngr = checkpoint_manager(directory)
     step = mngr.latest_step()
     if step is None:
         mngr.close()
@@ -204,7 +204,7 @@ def _checkpointed(ts, cfg: TrainConfig):
     return ts.replace(env_state=None, episode_length=None, episode_return=None)
 
 
-def _save(mngr: ocp.CheckpointManager, ts: TrainState, cfg: TrainConfig) -> None:
+def save_checkpoint(mngr: ocp.CheckpointManager, ts: TrainState, cfg: TrainConfig) -> None:
     step = int(ts.update)
     args = ocp.args.Composite(
         state=ocp.args.StandardSave(_to_saveable(_checkpointed(ts, cfg))),

@@ -35,7 +35,7 @@ import yaml
 from dnpr.agents.policy import save_policy
 from dnpr.agents.ppo import make_train
 from dnpr.config import ConfigError, TrainConfig, to_dict
-from dnpr.training.checkpoints import _manager, _save, restore_checkpoint
+from dnpr.training.checkpoints import checkpoint_manager, save_checkpoint, restore_checkpoint
 
 
 class _CsvLog:
@@ -114,7 +114,7 @@ def run(
     log = None
     if is_main:
         log = _CsvLog(os.path.join(run_dir, "metrics.csv"), append=resume is not None)
-    mngr = _manager(os.path.join(run_dir, "checkpoints"), cfg)
+    mngr = checkpoint_manager(os.path.join(run_dir, "checkpoints"), cfg)
     steps_per_update = cfg.num_envs * cfg.ppo.horizon
     bar = tqdm(total=cfg.num_updates, initial=update, disable=not (progress and is_main),
                unit="upd", dynamic_ncols=True)
@@ -139,7 +139,7 @@ def run(
                 last_row = rows[-1]
                 prev, update = update, update + n
                 if update // cfg.checkpoint_every > prev // cfg.checkpoint_every:
-                    _save(mngr, ts, cfg)
+                    save_checkpoint(mngr, ts, cfg)
                     saved = update
                 bar.update(n)
                 bar.set_postfix(_postfix(last_row, n * steps_per_update / max(toc - tic, 1e-9)))
@@ -150,7 +150,7 @@ def run(
         # a collective, could hang: they keep the last periodic checkpoint instead.
         if (saved != update and update not in mngr.all_steps()
                 and not (interrupted and jax.process_count() > 1)):
-            _save(mngr, ts, cfg)
+            save_checkpoint(mngr, ts, cfg)
         mngr.wait_until_finished()
     finally:
         bar.close()

@@ -9,26 +9,26 @@ import os
 import re
 
 from dnpr.files import atomic_write
-from dnpr.viewer.frames import _frames
-from dnpr.viewer.scene import _draw, close, start_visualizer
-from dnpr.viewer.sources import _box_size, _check_until, _model, _resolve, _warn_no_plan
+from dnpr.viewer.frames import animation_frames
+from dnpr.viewer.scene import draw_scene, close, start_visualizer
+from dnpr.viewer.sources import drawn_box_size, check_until, scene_model, resolve_source, warn_no_plan
 
 
 def html(source, plan=None, fps: int = 60, until: float | None = None, true_object=None) -> str:
     """The replay of ``source`` (as ``replay`` takes it) as one self-contained HTML page."""
-    plan, outcome = _resolve(source, plan)  # validate before starting a server
-    _warn_no_plan(plan, true_object)
-    return _html(plan, outcome, fps, until, _box_size(plan, true_object))
+    plan, outcome = resolve_source(source, plan)  # validate before starting a server
+    warn_no_plan(plan, true_object)
+    return _html(plan, outcome, fps, until, drawn_box_size(plan, true_object))
 
 
 def _html(plan, outcome, fps, until=None, box_size=None):
-    model = _model(plan)
-    _frames(plan, outcome, fps, model)  # bad fps or until: raise before starting a server
-    _check_until(until)
+    model = scene_model(plan)
+    animation_frames(plan, outcome, fps, model)  # bad fps or until: raise before starting a server
+    check_until(until)
     with contextlib.redirect_stdout(io.StringIO()):  # a private server: no URL to print
         vis = start_visualizer()
     try:
-        _draw(vis, plan, outcome, fps, True, True, until, box_size)
+        draw_scene(vis, plan, outcome, fps, True, True, until, box_size)
         page = vis.static_html()
     finally:
         close(vis)
@@ -47,12 +47,12 @@ def save_html(source, path: str, plan=None, fps: int = 60, until: float | None =
     file beside ``path``, then a rename): on any error nothing is written, and an existing
     file is only ever replaced by a complete one. Returns the absolute path.
     """
-    plan, outcome = _resolve(source, plan)
-    _warn_no_plan(plan, true_object)
+    plan, outcome = resolve_source(source, plan)
+    warn_no_plan(plan, true_object)
     folder = os.path.dirname(os.path.abspath(os.fspath(path)))
     if not os.path.isdir(folder):
         raise FileNotFoundError(f"no directory {folder} to write {os.path.basename(path)} into")
-    page = _html(plan, outcome, fps, until, _box_size(plan, true_object))
+    page = _html(plan, outcome, fps, until, drawn_box_size(plan, true_object))
 
     def write(tmp):
         with open(tmp, "w", encoding="utf-8") as f:
@@ -64,7 +64,7 @@ def save_html(source, path: str, plan=None, fps: int = 60, until: float | None =
 _BLOB = re.compile(r'fetch\("data:application/octet-binary;base64,([A-Za-z0-9+/=]+)"\)')
 
 
-def _commands(page: str) -> list[dict]:
+def page_commands(page: str) -> list[dict]:
     """The meshcat commands (base64 msgpack blobs) embedded in a static page, decoded."""
     import umsgpack
 
@@ -72,10 +72,10 @@ def _commands(page: str) -> list[dict]:
 
 
 def _decoded_types(page: str) -> set[str]:
-    return {c.get("type", "") for c in _commands(page)}
+    return {c.get("type", "") for c in page_commands(page)}
 
 
 def embedded_commands(path: str) -> list[dict]:
     """The meshcat commands (decoded dicts) embedded in a saved replay HTML file."""
     with open(path, encoding="utf-8") as f:
-        return _commands(f.read())
+        return page_commands(f.read())

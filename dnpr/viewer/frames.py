@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from dnpr.envs.ur5e import matrix_from_quat as _mat_from_quat
-from dnpr.envs.ur5e import quat_from_matrix as _quat_from_mat
+from dnpr.envs.ur5e import matrix_from_quat as mat_from_quat
+from dnpr.envs.ur5e import quat_from_matrix as quat_from_mat
 
 
 def _slerp(q0, q1, u):
@@ -28,12 +28,12 @@ def _interp_knots(t_knot, t, pos, rot):
     idx = np.clip(np.searchsorted(t_knot, t, side="right") - 1, 0, len(t_knot) - 2)
     u = np.clip((t - t_knot[idx]) / (t_knot[idx + 1] - t_knot[idx]), 0.0, 1.0)
     p = pos[idx] + u[:, None] * (pos[idx + 1] - pos[idx])
-    quats = [_quat_from_mat(R) for R in rot]
-    R = np.stack([_mat_from_quat(_slerp(quats[i], quats[i + 1], ui)) for i, ui in zip(idx, u)])
+    quats = [quat_from_mat(R) for R in rot]
+    R = np.stack([mat_from_quat(_slerp(quats[i], quats[i + 1], ui)) for i, ui in zip(idx, u)])
     return p, R
 
 
-def _frames(plan, outcome, fps, model):
+def animation_frames(plan, outcome, fps, model):
     """Frame times [F], joints [F, 6], box pose ([F, 3], [F, 3, 3]) and the final tray pose."""
     import mujoco
 
@@ -63,11 +63,11 @@ def _frames(plan, outcome, fps, model):
 
     # the box at its start pose, centred on the tray (physics.Scene.initial_box_pose)
     from dnpr.envs.physics import make_params
-    from dnpr.viewer.sources import _scene
+    from dnpr.viewer.sources import scene_for
 
-    start, quat = (np.asarray(x, float) for x in _scene(plan).initial_box_pose(
+    start, quat = (np.asarray(x, float) for x in scene_for(plan).initial_box_pose(
         make_params(plan.object.size, plan.object.mass, plan.object.friction,
                     plan.object.restitution, plan.q5)))
     box_p = np.repeat(start[None], len(t), 0)
-    box_R = np.repeat(_mat_from_quat(quat)[None], len(t), 0)
+    box_R = np.repeat(mat_from_quat(quat)[None], len(t), 0)
     return np.asarray(t), q, (box_p, box_R), tray(q[-1]), False

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from dnpr.files import atomic_write
-from dnpr.viewer.sources import _resolve
+from dnpr.viewer.sources import resolve_source
 
 
 def _figure(**kw):
@@ -28,7 +28,7 @@ def plot_joints(plan, path: str, hz: float = 120) -> str:
     from dnpr import control
     from dnpr.envs.ur5e import JOINT_NAMES
 
-    plan, _ = _resolve(plan)
+    plan, _ = resolve_source(plan)
     if plan is None:
         raise ValueError("plot_joints takes a Plan (an Outcome does not carry accelerations)")
     t, q, qd, qdd = plan.resample(hz)
@@ -74,7 +74,7 @@ def plot_orientation_error(outcome, target, path: str, dt: float = 0.05) -> str:
     plan = target if isinstance(target, Plan) else None
     if plan is not None:
         target, dt = plan.target, plan.dt
-    _, outcome = _resolve(outcome)
+    _, outcome = resolve_source(outcome)
     if outcome is None:
         raise ValueError("plot_orientation_error takes an Outcome (a Plan has no box motion)")
     err = np.degrees(orientation_error(outcome, target, plan))

@@ -6,9 +6,9 @@ import warnings
 
 import numpy as np
 
-from dnpr.viewer.frames import _frames, _mat_from_quat, _quat_from_mat
-from dnpr.viewer.sources import (_box_size, _check_until, _model, _resolve, _scene,
-                                 _warn_no_plan, goal_rotations)
+from dnpr.viewer.frames import animation_frames, mat_from_quat, quat_from_mat
+from dnpr.viewer.sources import (drawn_box_size, check_until, scene_model, resolve_source, scene_for,
+                                 warn_no_plan, goal_rotations)
 
 ROOT = "dnpr"
 FLOOR_PATCH = 1.5  # side of the drawn floor square [m]
@@ -51,7 +51,7 @@ def _draw_geom(node, model, g, size_override=None, opacity=None):
     typ, size, rgba = int(model.geom_type[g]), np.array(model.geom_size[g], float), model.geom_rgba[g]
     if size_override is not None:
         size = np.asarray(size_override, float)
-    node.set_transform(_tf(model.geom_pos[g], _mat_from_quat(model.geom_quat[g])))
+    node.set_transform(_tf(model.geom_pos[g], mat_from_quat(model.geom_quat[g])))
     mat = _material(rgba, opacity)
     if typ == _GEOM_BOX:
         node.set_object(mg.Box(2 * size), mat)
@@ -88,7 +88,7 @@ def _camera_pose(plan=None):
     """(point the camera orbits [3], its frame's rotation [3, 3]): CAMERA_FROM_TRAY and
     CAMERA_OFFSET turned from an arm reaching along -Y to the scene's reach direction
     (base yaw + shoulder pan), from the tray's home position at q5 = 0."""
-    scene = _scene(plan)
+    scene = scene_for(plan)
     yaw = scene.cfg.base_yaw + scene.cfg.home[0] - np.pi / 2
     c, s = np.cos(yaw), np.sin(yaw)
     R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -135,13 +135,13 @@ def replay(source, vis=None, plan=None, fps: int = 60, play: bool = True, camera
     Raises ValueError for anything but a plan/outcome, or NaN/inf in a trajectory, and
     FileNotFoundError for a missing plan file.
     """
-    plan, outcome = _resolve(source, plan)
-    _warn_no_plan(plan, true_object)
+    plan, outcome = resolve_source(source, plan)
+    warn_no_plan(plan, true_object)
     own = vis is None
     if own:
         vis = start_visualizer()
     try:
-        _draw(vis, plan, outcome, fps, play, camera, until, _box_size(plan, true_object))
+        draw_scene(vis, plan, outcome, fps, play, camera, until, drawn_box_size(plan, true_object))
     except BaseException:
         if own:
             close(vis)
@@ -149,16 +149,16 @@ def replay(source, vis=None, plan=None, fps: int = 60, play: bool = True, camera
     return vis
 
 
-def _draw(vis, plan, outcome, fps, play, camera, until=None, box_size=None):
+def draw_scene(vis, plan, outcome, fps, play, camera, until=None, box_size=None):
     import meshcat.animation as ma
     import meshcat.geometry as mg
 
-    model = _model(plan)
-    t, q, (box_p, box_R), (tray_p, tray_R), simulated = _frames(plan, outcome, fps, model)
+    model = scene_model(plan)
+    t, q, (box_p, box_R), (tray_p, tray_R), simulated = animation_frames(plan, outcome, fps, model)
     if box_size is None:
         box_size = 2 * np.array(model.geom_size[model.geom("box").id], float)
     if until is not None:
-        _check_until(until)
+        check_until(until)
         keep = t <= until + 1e-9
         t, q, box_p, box_R = t[keep], q[keep], box_p[keep], box_R[keep]
 
@@ -197,7 +197,7 @@ def _draw(vis, plan, outcome, fps, play, camera, until=None, box_size=None):
     poses = np.zeros((len(t), model.nbody, 4, 4))
     for f in range(len(t)):
         data.qpos[:ARM_DOF] = q[f]
-        data.qpos[BOX_QPOS] = np.concatenate([box_p[f], _quat_from_mat(box_R[f])])
+        data.qpos[BOX_QPOS] = np.concatenate([box_p[f], quat_from_mat(box_R[f])])
         mujoco.mj_kinematics(model, data)
         poses[f, :, :3, :3] = np.asarray(data.xmat).reshape(-1, 3, 3)
         poses[f, :, :3, 3] = data.xpos

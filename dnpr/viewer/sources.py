@@ -12,7 +12,7 @@ import warnings
 import numpy as np
 
 
-def _scene(plan=None):
+def scene_for(plan=None):
     """The scene of ``plan``'s env (``Plan.env``: its base, home and target frame), else
     the shipped policy's, as ``simulate``'s."""
     from dnpr.envs.physics import get_scene
@@ -22,8 +22,8 @@ def _scene(plan=None):
     return get_scene(env if env is not None else shipped_env_config())
 
 
-def _model(plan=None):
-    return _scene(plan).mj_model
+def scene_model(plan=None):
+    return scene_for(plan).mj_model
 
 
 def goal_rotations(target, tray_rot, plan=None) -> np.ndarray:
@@ -32,7 +32,7 @@ def goal_rotations(target, tray_rot, plan=None) -> np.ndarray:
     from dnpr import targets
 
     R_tray = np.asarray(tray_rot, np.float32)
-    R_goal = _scene(plan).goal_rotation(R_tray, targets.target_index(target))
+    R_goal = scene_for(plan).goal_rotation(R_tray, targets.target_index(target))
     return np.asarray(R_goal, float)
 
 
@@ -66,7 +66,7 @@ def _check_outcome(outcome):
         _finite(f"outcome.{k}", getattr(outcome, k))
 
 
-def _resolve(source, plan=None):
+def resolve_source(source, plan=None):
     """(plan or None, outcome or None) from any accepted source; raises on bad input."""
     from dnpr.planning.plans import Plan
     from dnpr.planning.simulate import Outcome
@@ -107,19 +107,19 @@ def _resolve(source, plan=None):
     return plan, outcome
 
 
-def _warn_no_plan(plan, true_object=None):
+def warn_no_plan(plan, true_object=None):
     if plan is None:
         size = "the model's default size" if true_object is None else "true_object's size"
         warnings.warn(f"an Outcome without plan=: the box is drawn at {size} and the target "
                       "ghost is left out (pass plan= the Plan it came from)", stacklevel=3)
 
 
-def _check_until(until):
+def check_until(until):
     if until is not None and not (np.isfinite(until) and until >= 0):
         raise ValueError(f"until must be a plan time >= 0 [s], got {until}")
 
 
-def _box_size(plan, true_object):
+def drawn_box_size(plan, true_object):
     """Full edges [3] of the box to draw, or None for the model's default."""
     from dnpr.robot.objects import ObjectModel
 
