@@ -59,7 +59,11 @@ def make_params(size, mass, friction, restitution, q5=0.0, target=0, placement=(
 
 def sample_target(key, weights):
     """A rotation direction (index into TARGET_LIST) with relative probabilities
-    ``weights`` (static); equal weights draw exactly as ``randint`` (the paper's uniform)."""
+    ``weights``: static (a config's; equal weights draw exactly as ``randint``, the paper's
+    uniform) or an array (``following_weights``, traced); a weight of 0 is never drawn."""
+    if isinstance(weights, jax.Array):
+        logits = jnp.where(weights > 0, jnp.log(jnp.maximum(weights, 1e-30)), -jnp.inf)
+        return jax.random.categorical(key, logits).astype(jnp.int32)
     if len(set(weights)) == 1:
         return jax.random.randint(key, (), 0, len(weights))
     w = np.asarray(weights, np.float64)

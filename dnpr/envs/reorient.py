@@ -109,8 +109,7 @@ class ReorientEnv:
         params = physics.sample_params(k_params, self.cfg)
         w = physics.following_weights(self.cfg.randomization.target_weights, follow,
                                       jnp.asarray(signals, jnp.float32)[0])
-        logits = jnp.where(w > 0, jnp.log(jnp.maximum(w, 1e-30)), -jnp.inf)
-        target = jax.random.categorical(k_target, logits).astype(jnp.int32)
+        target = physics.sample_target(k_target, w)
         return self.reset_with(params.replace(target=target), k_state)
 
     # ------------------------------------------------------------------ action
