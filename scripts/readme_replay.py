@@ -7,7 +7,6 @@ simulated outcome at their end, drawn by the one-file HTML export in headless Ch
 
 import argparse
 import os
-import subprocess
 import tempfile
 
 import dnpr
@@ -25,13 +24,10 @@ def main():
     print(outcome.summary())
     with tempfile.TemporaryDirectory() as tmp:
         page = viewer.save_html((plan, outcome), os.path.join(tmp, "replay.html"))
-        cmd = [args.chromium, "--headless", "--no-sandbox", "--disable-gpu",
-               "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--disable-quic",
-               "--no-first-run", "--proxy-server=127.0.0.1:9",
-               "--host-resolver-rules=MAP * ~NOTFOUND", f"--user-data-dir={tmp}/profile",
-               f"--screenshot={os.path.abspath(args.png)}", "--window-size=800,600",
-               f"--virtual-time-budget={int(1000 * plan.duration) + 3000}", "file://" + page]
-        subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=True)
+        r = viewer.screenshot(page, args.png, args.chromium,
+                              budget_ms=int(1000 * plan.duration) + 3000)
+    if not os.path.exists(args.png):
+        raise SystemExit(f"chromium wrote no screenshot: {r.stderr[-2000:]}")
     print(f"wrote {args.png}")
 
 

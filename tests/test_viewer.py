@@ -8,7 +8,6 @@ installed (Debian package ``chromium``).
 import dataclasses
 import os
 import shutil
-import subprocess
 import tempfile
 import time
 
@@ -210,20 +209,8 @@ def test_replay_command_writes_the_replay_of_a_saved_plan(plan, outcome, tmp_pat
 
 
 def _screenshot(html_path, png, budget_ms=None, timeout_ms=None):
-    """Headless Chromium, software WebGL (SwiftShader), every network request refused.
-
-    ``budget_ms``: screenshot after that much virtual time (an animated page); ``timeout_ms``:
-    after that much real time (a still: a page without a running animation lets headless
-    virtual time hang (measured), while it renders in real time)."""
-    wait = f"--virtual-time-budget={budget_ms}" if timeout_ms is None else f"--timeout={timeout_ms}"
-    with tempfile.TemporaryDirectory() as profile:
-        cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
-               "--enable-unsafe-swiftshader", "--disable-quic", "--no-first-run",
-               "--disable-background-networking", "--disable-component-update", "--disable-sync",
-               "--proxy-server=127.0.0.1:9", "--host-resolver-rules=MAP * ~NOTFOUND",
-               f"--user-data-dir={profile}", f"--screenshot={png}", "--window-size=800,600",
-               wait, "file://" + os.path.abspath(html_path)]
-        r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    """``viewer.screenshot`` (headless Chromium), read back as an RGB array."""
+    r = viewer.screenshot(html_path, png, CHROMIUM, budget_ms, timeout_ms)
     assert os.path.exists(png), f"chromium wrote no screenshot:\n{r.stderr[-2000:]}"
     from PIL import Image
 

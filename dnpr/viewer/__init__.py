@@ -43,7 +43,8 @@ controls (top right, "Animations") replay or scrub it.
 """
 
 from dnpr.plots import plot_curves, plot_sweep  # noqa: F401  (re-exported)
-from dnpr.viewer.export import page_commands, embedded_commands, html, save_html  # noqa: F401
+from dnpr.viewer.export import (page_commands, embedded_commands, html, save_html,  # noqa: F401
+                                screenshot)
 from dnpr.viewer.plots import orientation_error, plot_joints, plot_orientation_error  # noqa: F401
 from dnpr.viewer.scene import BACKGROUND, close, replay, start_visualizer  # noqa: F401
 from dnpr.viewer.frames import animation_frames  # noqa: F401
@@ -51,4 +52,4 @@ from dnpr.viewer.sources import scene_model, goal_rotations  # noqa: F401
 
 __all__ = ["replay", "save_html", "html", "start_visualizer", "close", "plot_joints",
            "plot_orientation_error", "orientation_error", "plot_curves", "plot_sweep",
-           "embedded_commands"]
+           "embedded_commands", "screenshot"]

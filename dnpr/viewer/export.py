@@ -7,6 +7,8 @@ import contextlib
 import io
 import os
 import re
+import subprocess
+import tempfile
 
 from dnpr.files import atomic_write
 from dnpr.viewer.frames import animation_frames
@@ -79,3 +81,22 @@ def embedded_commands(path: str) -> list[dict]:
     """The meshcat commands (decoded dicts) embedded in a saved replay HTML file."""
     with open(path, encoding="utf-8") as f:
         return page_commands(f.read())
+
+
+def screenshot(html_path: str, png: str, chromium: str = "chromium", budget_ms: int | None = None,
+               timeout_ms: int | None = None) -> subprocess.CompletedProcess:
+    """A PNG of a saved replay page, by headless Chromium: software WebGL (SwiftShader),
+    every network request refused. ``budget_ms``: after that much virtual time (an animated
+    page, played that far); ``timeout_ms``: after that much real time (a still: a page
+    without a running animation lets headless virtual time hang, measured, while it
+    renders in real time). Returns Chromium's completed process (its stderr says why when
+    no PNG was written)."""
+    wait = f"--virtual-time-budget={budget_ms}" if timeout_ms is None else f"--timeout={timeout_ms}"
+    with tempfile.TemporaryDirectory() as profile:
+        cmd = [chromium, "--headless", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
+               "--enable-unsafe-swiftshader", "--disable-quic", "--no-first-run",
+               "--disable-background-networking", "--disable-component-update", "--disable-sync",
+               "--proxy-server=127.0.0.1:9", "--host-resolver-rules=MAP * ~NOTFOUND",
+               f"--user-data-dir={profile}", f"--screenshot={os.path.abspath(png)}",
+               "--window-size=800,600", wait, "file://" + os.path.abspath(html_path)]
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=120)
