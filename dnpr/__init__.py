@@ -19,12 +19,14 @@ for _line in _out.getvalue().splitlines():
         print(_line)
 
 from dnpr.planning import (  # noqa: F401
+    Bank,
     ExtrapolationWarning,
     LimitError,
     ObjectModel,
     Outcome,
     Plan,
     UnsolvedTargetWarning,
+    load_bank,
     load_policy,
     plan,
     simulate,

@@ -305,12 +305,17 @@ class EnvConfig(_Section):
     float32 either way). Policy networks keep the backend's default."""
     contact_timeconst: float = _spec(0.02, positive)
     """Box/tray contact time constant [s]; sets stiffness 1/tc^2 (solref is negative)."""
-    plastic_speed: float = _spec(0.2, non_negative)
-    """Box/tray relative speed [m/s] (+ 0.05 m x angular) under which a shallow contact is
-    critically damped: restitution acts on impacts, not on a resting box (which an
-    underdamped contact keeps rocking; BUILD_NOTES.md)."""
-    plastic_penetration: float = _spec(0.002, non_negative)
-    """Penetration [m] under which a slow contact counts as resting (an impact's is cm)."""
+    plastic_speed: float = _spec(0.5, non_negative, resumable=True)
+    """Bounce threshold [m/s]: a box/tray contact that begins with an approach slower than
+    this (normal relative speed + 0.05 m x angular) is critically damped until it ends, as
+    is a shallow, slow one (a box resting on the tray, which an underdamped contact keeps
+    rocking; BUILD_NOTES.md); restitution acts on the faster impacts only. 0.5 is PhysX's
+    (IsaacLab's ``bounce_threshold_velocity``, which the authors' simulator ran): an approach
+    at 0.4 m/s does not bounce, one at 0.8 does. Resumable: a physics setting a specialist
+    may be continued on (runs before it: 0.2, with the resting test alone)."""
+    plastic_penetration: float = _spec(0.002, non_negative, resumable=True)
+    """Penetration [m] under which a contact slower than ``plastic_speed`` counts as resting
+    (an impact's is cm)."""
     kp: tuple[float, ...] = _spec((6000.0,) * 6, per_joint(positive))
     """Joint PD stiffness [Nm/rad] (the authors' IsaacLab draft: 6000)."""
     kd: tuple[float, ...] = _spec((250.0,) * 6, per_joint(non_negative))

@@ -90,8 +90,9 @@ def test_bank_routes_each_target_to_its_policy(bank_dir):
     assert bank.single is None
     with pytest.raises(ValueError, match="name the target"):
         policies.resolve_policy(bank_dir)
-    with pytest.raises(PolicyLoadError, match="bank of several"):
-        dnpr.load_policy(bank_dir)
+    # a bank directory loads as the bank (what ships, with no argument)
+    assert dnpr.load_policy(bank_dir).fingerprint == bank.fingerprint
+    assert isinstance(dnpr.load_policy(), dnpr.Bank) and dnpr.load_bank is policies.load_bank
 
 
 def test_bank_file_refuses_what_it_cannot_plan(tmp_path, bank_dir):
@@ -175,11 +176,18 @@ def test_chained_plan_file_and_servoj_round_trip(bank_dir, tmp_path):
     np.testing.assert_allclose(rows[::25, 1:7], p.q, atol=1e-4)
 
 
-def test_plans_of_other_envs_or_lengths_are_not_simulated_together(bank_dir):
+def test_plans_of_other_envs_or_lengths_are_simulated_in_groups(bank_dir):
+    # the first six-direction call a user writes: plans of three envs and two lengths
     a = dnpr.plan(BOX, "pitch-180", policy=bank_dir, steps=STEPS)
     b = dnpr.plan(BOX, "pitch-90", policy=bank_dir, steps=STEPS)
-    with pytest.raises(ValueError, match="different lengths"):
-        dnpr.simulate([a, b])
+    c = dnpr.plan(BOX, "pitch-90", policy=bank_dir, steps=STEPS, q5=1.0)
+    outs = dnpr.simulate([a, b, c])
+    assert isinstance(outs, list) and len(outs) == 3
+    alone = dnpr.simulate([b, c])  # one env, one length: one batched Outcome, as before
+    for o, want in ((outs[0], dnpr.simulate(a)), (outs[1], alone), (outs[2], alone)):
+        assert o.box_pos.shape[0] == want.box_pos.shape[-2]
+    np.testing.assert_allclose(outs[0].box_pos, dnpr.simulate(a).box_pos, atol=1e-5)
+    np.testing.assert_allclose(outs[2].box_pos, alone.box_pos[1], atol=1e-5)
 
 
 def test_the_return_home_leaves_a_resting_box_where_it_lies():

@@ -19,6 +19,13 @@ TILT = 0.35  # rad, tan = 0.365
 G = 9.81
 TUMBLE_SIZE, TUMBLE_MASS = (0.055, 0.086, 0.078), 0.16
 TUMBLE_SPINS = (20, 100)  # rad/s; a 180-degree flip in 0.3 s is ~10
+# no tunnelling: Table I's thinnest boxes at e = 1, dropped flat or on an edge
+TUNNEL_CASES = (("flat", (0.05, 0.05, 0.05), 0.3), ("flat", (0.05, 0.05, 0.05), 0.5),
+                ("flat", (0.06, 0.06, 0.06), 0.3), ("flat", (0.15, 0.15, 0.05), 0.5),
+                ("edge", (0.05, 0.05, 0.05), 0.5), ("edge", (0.15, 0.05, 0.05), 0.5))
+REBOUND_E, REBOUND_H = (0.25, 0.5, 0.75, 1.0), (0.1, 0.3)
+REBOUND_SIZE = (0.1, 0.08, 0.06)
+APPROACH_SPEEDS = (0.4, 0.8)  # m/s: either side of the 0.5 m/s bounce threshold
 
 
 def _quat_of(R):
@@ -45,9 +52,14 @@ def _scenarios(scene):
     q_home = np.array(ur5e.Q_HOME)
     hold = np.tile(q_home, (T, 1)), np.zeros((T, 6))
 
-    def box_on(q, height, mass, mu, e, size=SIZE):
+    def box_on(q, height, mass, mu, e, size=SIZE, edge=False):
         p, R = _tray_frame(scene, q)
-        pos = p + R[:, 2] * (size[2] / 2 + height)
+        half = size[2] / 2
+        if edge:  # turned 45 degrees about the tray's x: it lands on an edge
+            c = np.cos(np.pi / 4)
+            R = R @ np.array([[1, 0, 0], [0, c, -c], [0, c, c]])
+            half = (size[1] + size[2]) / 2 * c
+        pos = p + _tray_frame(scene, q)[1][:, 2] * (half + height)
         qpos = np.concatenate([q, pos, _quat_of(R)])
         return make_params(size, mass, mu, e), qpos
 
@@ -59,6 +71,19 @@ def _scenarios(scene):
     for e in (0.0, 0.5, 0.9):
         prm, qpos = box_on(q_home, 0.20, 0.2, 0.5, e)
         out.append((f"bounce_e{e}", prm, qpos, *hold, rest))
+    for kind, size, h in TUNNEL_CASES:
+        prm, qpos = box_on(q_home, h, 0.2, 0.5, 1.0, size=size, edge=kind == "edge")
+        out.append((f"tunnel_{kind}_{size}_{h}", prm, qpos, *hold, rest))
+    for e in REBOUND_E:
+        for h in REBOUND_H:
+            prm, qpos = box_on(q_home, h, 0.2, 0.5, e, size=REBOUND_SIZE)
+            out.append((f"rebound_e{e}_h{h}", prm, qpos, *hold, rest))
+    normal = _tray_frame(scene, q_home)[1][:, 2]
+    for v in APPROACH_SPEEDS:  # 1 mm above the tray, moving onto it at v
+        prm, qpos = box_on(q_home, 0.001, 0.2, 0.5, 1.0, size=REBOUND_SIZE)
+        qvel = np.zeros(12)
+        qvel[6:9] = -v * normal
+        out.append((f"approach_v{v}", prm, qpos, *hold, qvel))
     # tray tilted by TILT about its pointing axis (wrist 3), box at rest on it
     q_tilt = q_home.copy()
     q_tilt[5] = TILT
@@ -130,6 +155,54 @@ def test_bounce_height_rises_with_restitution(results):
     assert peaks[0] < 0.01, peaks  # e = 0: no bounce
     assert peaks[0] < peaks[1] < peaks[2], peaks
     assert peaks[2] > 0.05, peaks
+
+
+def _normal(r, size=SIZE):
+    """Height of the box centre above the tray top [T] and its normal velocity [T]."""
+    n = r["R_t"][:, :, 2]
+    return (np.einsum("ti,ti->t", r["p_o"] - r["p_t"], n),
+            np.einsum("ti,ti->t", r["vel"][:, :3], n))
+
+
+@pytest.mark.parametrize("case", TUNNEL_CASES, ids=lambda c: f"{c[0]}-{c[1]}-{c[2]}m")
+def test_bouncy_drop_stays_above_the_tray(results, case):
+    # a box-box contact pushes the box out along the axis of least penetration, so a box
+    # sunk deeper than half its height plus half the slab leaves through the slab's bottom:
+    # with the 3 cm plate as the slab every one of these fell through to the floor
+    kind, size, h = case
+    z, _ = _normal(results[f"tunnel_{kind}_{size}_{h}"])
+    print(f"{kind} drop of {size} from {h} m at e = 1: lowest centre {z.min():.4f} m")
+    assert z.min() > -ur5e.TRAY_COLLISION_DEPTH / 2, z.min()  # never past mid-slab
+    assert z[-1] > min(size) / 2 - 0.005, z[-1]  # back on top of the tray, not under it
+
+
+def _rebound(r, half):
+    """Normal speed in and out of the first contact [m/s] (out: nan if it never leaves)."""
+    z, vn = _normal(r)
+    touching = z < half
+    first = int(np.argmax(touching))
+    leave = first + int(np.argmax(~touching[first:])) if (~touching[first:]).any() else None
+    return -vn[max(first - 1, 0)], (np.nan if leave is None else vn[leave])
+
+
+@pytest.mark.parametrize("e", REBOUND_E)
+def test_flat_drop_rebounds_at_its_restitution(results, e):
+    for h in REBOUND_H:
+        v_in, v_out = _rebound(results[f"rebound_e{e}_h{h}"], REBOUND_SIZE[2] / 2)
+        print(f"e {e}, drop {h} m: in {v_in:.3f} m/s, out {v_out:.3f}, ratio {v_out / v_in:.3f}")
+        assert abs(v_out / v_in - e) < 0.1, (h, v_out / v_in)
+
+
+def test_approach_under_the_bounce_threshold_does_not_bounce(results):
+    # PhysX (the authors' IsaacLab) applies no restitution below bounce_threshold_velocity
+    # 0.5 m/s: EnvConfig.plastic_speed; an approach at 0.8 m/s at e = 1 rebounds as e says
+    slow, fast = (_rebound(results[f"approach_v{v}"], REBOUND_SIZE[2] / 2)
+                  for v in APPROACH_SPEEDS)
+    print(f"approach {APPROACH_SPEEDS} m/s at e = 1: out {slow[1]:.3f}, {fast[1]:.3f} m/s")
+    assert EnvConfig().plastic_speed == 0.5
+    z, _ = _normal(results[f"approach_v{APPROACH_SPEEDS[0]}"])
+    assert np.isnan(slow[1]) and z.max() < REBOUND_SIZE[2] / 2 + 0.002  # stays put
+    assert abs(fast[1] / fast[0] - 1.0) < 0.1, fast
 
 
 def _slip(r):

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import dnpr
-from dnpr import control
+from dnpr import control, targets
 from dnpr.config import uniform_targets
 from dnpr.evalfile import LEGACY_POLICY as SHIPPED_POLICY
 
@@ -450,6 +450,33 @@ def test_evaluation_summary_splits_targets_and_q5_bins():
     # the upper edge of the range falls in the last bin, not past it
     edge = summarize(tgt[:1], success[:1], success[:1], np.zeros(1), np.zeros(1), np.array([np.pi / 2]))
     assert edge["per_target"][names[tgt[0]]]["success_by_q5"][-1] == float(success[0])
+
+
+def test_evaluation_splits_by_restitution_and_friction_and_draws_the_real_boxes():
+    from dnpr.config import TrainConfig
+    from dnpr.planning.evaluate import (FRICTION_BIN_EDGES, RESTITUTION_BIN_EDGES, summarize,
+                                        with_object_ranges)
+
+    # yaw-90 runs on boxes of e 0, 0.3, 0.6, 1.0 and mu 0.1, 0.5, 0.8, 1.0: the bouncy ones fail
+    e = np.array([0.0, 0.3, 0.6, 1.0])
+    mu = np.array([0.1, 0.5, 0.8, 1.0])
+    ok = e < 0.5
+    tgt = np.full(4, targets.TARGETS["yaw-90"])
+    res = summarize(tgt, ok, ~ok, np.zeros(4), np.zeros(4), np.zeros(4), restitution=e,
+                    friction=mu)
+    v = res["per_target"]["yaw-90"]
+    assert res["restitution_bin_edges"] == list(RESTITUTION_BIN_EDGES)
+    assert v["success_by_restitution"] == [1.0, 1.0, 0.0, 0.0]  # e = 1 in the last bin
+    assert v["n_by_restitution"] == [1, 1, 1, 1]
+    assert res["friction_bin_edges"] == list(FRICTION_BIN_EDGES)
+    assert v["success_by_friction"] == [1.0, 1.0, 0.0] and v["n_by_friction"] == [1, 1, 2]
+    assert "success_by_restitution" not in summarize(
+        tgt, ok, ~ok, np.zeros(4), np.zeros(4), np.zeros(4))["per_target"]["yaw-90"]
+    real = with_object_ranges(TrainConfig(), "real").env.randomization
+    assert real.friction == real.restitution == (0.25, 0.25)
+    assert real.size == (0.05, 0.15) and real.mass == (0.05, 0.5)
+    with pytest.raises(ValueError, match="table1, authors, real"):
+        with_object_ranges(TrainConfig(), "mine")
 
 
 @pytest.mark.parametrize("argv, message", [

@@ -12,9 +12,9 @@ import numpy as np
 
 from dnpr import console, evalfile, targets
 from dnpr.agents.policy import PolicyLoadError
-from dnpr.config import MATMUL_PRECISIONS
+from dnpr.config import MATMUL_PRECISIONS, ConfigError, from_dict, to_dict
 from dnpr.planning import policies
-from dnpr.planning.evaluate import evaluate, with_object_ranges
+from dnpr.planning.evaluate import REAL_CONTACT, RANGES, evaluate, with_object_ranges
 from dnpr.evalfile import SHIPPED_POLICY
 
 
@@ -43,9 +43,15 @@ def main(argv=None):
                     help="initial wrist-2 angle of each plan: drawn from the trained range "
                          "(Table I), or the one dnpr.plan picks for its target (read from "
                          "the evaluation beside the checkpoint)")
-    ap.add_argument("--ranges", choices=("policy", "table1", "authors"), default="policy",
+    ap.add_argument("--ranges", choices=("policy",) + RANGES, default="policy",
                     help="where the objects are drawn from: the policy's training ranges, "
-                         "the paper's Table I, or the authors' code's (configs/authors.yaml)")
+                         "the paper's Table I, the authors' code's (configs/authors.yaml), "
+                         f"or 'real': Table I's sizes and masses with mu = e = {REAL_CONTACT} "
+                         "(the paper's real boxes)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a dotted config override applied to every route's config before "
+                         "the ranges (repeatable), e.g. env.plastic_speed=0.5: the same plans' "
+                         "policies executed on other physics")
     console.add_quiet(ap)
     args = ap.parse_args(argv)
     console.set_quiet(args.quiet)
@@ -67,13 +73,18 @@ def main(argv=None):
                  "its arrays to choose q5 from (evaluate it with --q5 drawn first)")
 
     def edit(cfg):
+        if args.set:
+            cfg = from_dict(to_dict(cfg), args.set)
         if args.matmul_precision:
             cfg = dataclasses.replace(cfg, env=dataclasses.replace(
                 cfg.env, matmul_precision=args.matmul_precision))
         return cfg if args.ranges == "policy" else with_object_ranges(cfg, args.ranges)
 
     fp = bank.fingerprint
-    bank = bank.with_cfgs(edit)
+    try:
+        bank = bank.with_cfgs(edit)
+    except ConfigError as e:
+        ap.error(f"--set: {e}")
     cfg = next(iter(bank.routes.values())).cfg
     t0 = time.perf_counter()
     batch = min(args.batch, args.n)
@@ -98,6 +109,12 @@ def main(argv=None):
     print(f"mean-action success by q5 bin, edges {np.round(edges, 2).tolist()} rad:")
     for name in targets.TARGETS:
         print(f"{name:>10} " + " ".join(f"{x:6.3f}" for x in mean["per_target"][name]["success_by_q5"]))
+    for split in ("restitution", "friction"):
+        edges = mean[f"{split}_bin_edges"]
+        print(f"mean-action success by {split} bin, edges {list(edges)}:")
+        for name in targets.TARGETS:
+            print(f"{name:>10} " + " ".join(f"{x:6.3f}" for x in
+                                            mean["per_target"][name][f"success_by_{split}"]))
     print(f"diverged simulations (counted as failures): {mean['diverged']} mean, "
           f"{smp['diverged'] if smp is not None else '-'} sampled")
     res = [mean] if smp is None else [mean, smp]
@@ -107,7 +124,8 @@ def main(argv=None):
         about = {"checkpoint": args.checkpoint or "shipped", "fingerprint": fp,
                  "device": jax.devices()[0].device_kind,
                  "physics_matmul_precision": cfg.env.matmul_precision,
-                 "object_ranges": args.ranges, "targets": args.targets or "all"}
+                 "object_ranges": args.ranges, "targets": args.targets or "all",
+                 "overrides": args.set}
         out = {"policy": about, "mean": mean, **({"sampled": smp} if smp is not None else {})}
         evalfile.write_eval(args.json, out)  # strict JSON: a rate of no runs is null, not NaN
     return res

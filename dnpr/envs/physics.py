@@ -27,6 +27,10 @@ BOX_QPOS = slice(6, 13)  # box free joint: position (3), quaternion (4)
 BOX_QVEL = slice(6, 12)
 BOX_LINEAR = slice(6, 9)  # its centre's linear velocity, in the world frame
 BOX_ANGULAR = slice(9, 12)  # its angular velocity, in the box's own frame
+IMPACT = 0
+"""The slot of ``mjx.Data.userdata`` (the MJCF's nuserdata) that ``Scene.contact_regime``
+carries from one physics step to the next: whether the box/tray contact began as an
+impact (faster than the bounce threshold)."""
 
 
 @struct.dataclass
@@ -314,20 +318,24 @@ class Scene:
 
     @at_physics_precision
     def substep(self, model: mjx.Model, data: mjx.Data, q_ref, qd_ref) -> mjx.Data:
-        """One physics step tracking (q_ref, qd_ref), with the resting-contact damping and
-        the box's gyroscopic term made implicit."""
+        """One physics step tracking (q_ref, qd_ref), with the bounce threshold and the
+        box's gyroscopic term made implicit."""
         data = data.replace(ctrl=self.pd_ctrl(q_ref, qd_ref),
                             qfrc_applied=data.qfrc_applied.at[BOX_ANGULAR].set(
                                 gyroscopic_correction(model, data, self.box_body)))
-        return mjx.step(self.contact_regime(model, data), data)
+        model, data = self.contact_regime(model, data)
+        return mjx.step(model, data)
 
-    def contact_regime(self, model: mjx.Model, data: mjx.Data) -> mjx.Model:
-        """Critically damp the box/tray contact while the box rests on the tray.
+    def contact_regime(self, model: mjx.Model, data: mjx.Data):
+        """The box/tray contact's damping for this step: e's for an impact, critical else.
 
-        Restitution is a property of impacts: a real box dropped 2 mm does not bounce. An
-        underdamped spring-damper contact keeps a resting box rocking forever, so while the
-        contact is shallow (< plastic_penetration) and slow (< plastic_speed) its damping
-        is the critical one of e = 0; impacts (cm of penetration, m/s) keep e's damping.
+        Restitution is a property of impacts (PhysX's bounce threshold): a box/tray contact
+        that began with an approach slower than ``plastic_speed`` is critically damped (e =
+        0) until it ends, and so is one that is shallow (< ``plastic_penetration``) and slow,
+        a box resting on the tray (an underdamped contact keeps a resting box rocking). A
+        contact that began faster keeps e's damping through its compression and rebound.
+        Whether the current contact began as an impact is carried in ``data.userdata``.
+        Returns the model with the pair's damping set and the data with the flags updated.
         """
         cfg, k = self.cfg, self.pair_box_tray
         contact = data._impl.contact
@@ -335,10 +343,18 @@ class Scene:
         penetration = jnp.max(jnp.where(on_tray, -contact.dist, -1.0))
         rel = self.box_velocity(data) - self.tray_velocity(data)
         speed = jnp.linalg.norm(rel[:3]) + 0.05 * jnp.linalg.norm(rel[3:])
+        normal = data.site_xmat[self.tray_site].reshape(3, 3)[:, 2]
+        approach = jnp.maximum(-rel[:3] @ normal, 0.0) + 0.05 * jnp.linalg.norm(rel[3:])
+        # out of contact the flag follows the approach speed, so the step in which a contact
+        # first acts already has its damping; in contact it keeps the value it began with
+        impact = jnp.where(penetration > 0.0, data.userdata[IMPACT] > 0.5,
+                           approach >= cfg.plastic_speed)
         resting = (speed < cfg.plastic_speed) & (penetration < cfg.plastic_penetration)
         critical = restitution_to_solref(jnp.zeros(()), cfg.contact_timeconst)[1]
-        damping = jnp.where(resting, critical, model.pair_solref[k, 1])
-        return model.tree_replace({"pair_solref": model.pair_solref.at[k, 1].set(damping)})
+        damping = jnp.where(impact & ~resting, model.pair_solref[k, 1], critical)
+        flags = data.userdata.at[IMPACT].set(impact.astype(data.userdata.dtype))
+        return (model.tree_replace({"pair_solref": model.pair_solref.at[k, 1].set(damping)}),
+                data.replace(userdata=flags))
 
     # --- readings ---
     def tray_pose(self, data):

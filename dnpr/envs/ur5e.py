@@ -71,7 +71,16 @@ Q_HOME = np.array(EnvConfig.home)
 randomized q5 at reset."""
 TRAY_LENGTH = 0.30  # along the flange axis [m]
 TRAY_WIDTH = 0.30
-TRAY_THICKNESS = 0.03  # collision slab below the top surface (thick against tunnelling)
+TRAY_THICKNESS = 0.03  # the plate (its inertia and what the viewer draws)
+TRAY_COLLISION_DEPTH = 0.10
+"""Depth of the tray's collision slab below its top surface [m]. A box-box contact pushes
+the box out along the axis of least penetration, so a box of height h that sinks deeper
+than (h + depth) / 2 into the slab is pushed out through its bottom: with the 3 cm plate a
+5-6 cm box at e = 1 fell through from a 30 cm drop (BUILD_NOTES "Physics settings"). At
+0.10 m no Table I box dropped from 0.5 m does (the deepest sinks 62 mm, under (0.05 +
+0.10) / 2); only the box/tray pair collides, and the tray's mass and inertia stay the
+plate's. 0.15 also holds, but changed how a low-friction box slides off the edge enough
+that the friction fit of tests/test_sysid_object.py missed mu 0.15 by 21%."""
 TRAY_GAP = 0.01  # flange face to the tray's near edge
 TRAY_MASS = 0.5  # kg
 FLOOR_Z = -3.0
@@ -198,6 +207,8 @@ def scene_mjcf(cfg) -> str:
     site_pos, site_R = tray_site_in_flange()
     plate_pos = site_pos + np.array([0.0, -TRAY_THICKNESS / 2, 0.0])
     plate_size = np.array([TRAY_WIDTH / 2, TRAY_THICKNESS / 2, TRAY_LENGTH / 2])
+    slab_pos = site_pos + np.array([0.0, -TRAY_COLLISION_DEPTH / 2, 0.0])
+    slab_size = np.array([TRAY_WIDTH / 2, TRAY_COLLISION_DEPTH / 2, TRAY_LENGTH / 2])
     plate_inertia = TRAY_MASS / 12 * np.array(
         [
             (2 * plate_size[1]) ** 2 + (2 * plate_size[2]) ** 2,
@@ -208,8 +219,10 @@ def scene_mjcf(cfg) -> str:
     tray = (
         f'<body name="tray" pos="0 0 {DH_D[5]}" gravcomp="{1 if cfg.gravity_compensation else 0}">'
         f'<inertial pos="{_fmt(plate_pos)}" mass="{TRAY_MASS}" diaginertia="{_fmt(plate_inertia)}"/>'
-        f'<geom name="tray" type="box" pos="{_fmt(plate_pos)}" size="{_fmt(plate_size)}" '
-        f'rgba="0.75 0.75 0.8 1"/>'
+        f'<geom name="tray" type="box" pos="{_fmt(slab_pos)}" size="{_fmt(slab_size)}" '
+        f'rgba="0 0 0 0"/>'  # collision only: alpha 0, the viewer skips it
+        f'<geom name="tray_plate" type="box" pos="{_fmt(plate_pos)}" size="{_fmt(plate_size)}" '
+        f'class="visual" rgba="0.75 0.75 0.8 1"/>'
         f'<site name="flange" pos="0 0 0" size="0.01"/>'
         f'<site name="tray_top" pos="{_fmt(site_pos)}" '
         f'quat="{_fmt(quat_from_matrix(site_R))}" size="0.01"/>'
@@ -223,6 +236,7 @@ def scene_mjcf(cfg) -> str:
     return f"""
 <mujoco model="dnpr_ur5e_tray">
   <compiler angle="radian" autolimits="true"/>
+  <size nuserdata="1"/>
   <option timestep="{cfg.physics_dt:.9g}" iterations="{cfg.solver_iterations}"
           ls_iterations="{cfg.ls_iterations}" integrator="implicitfast" cone="{cfg.cone}"/>
   <default>

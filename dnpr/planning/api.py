@@ -118,24 +118,40 @@ def simulate(plans, true_object: ObjectModel | None = None, placement_offset=(0.
              com_offset=(0.0, 0.0, 0.0), env_cfg=None):
     """Execute plan(s) open loop in MJX on the true object (default: the planned one).
 
-    Returns an Outcome (batched with a leading axis when given a list of plans, which must
-    then have one length and one env). ``env_cfg``: the env to execute in; None: each plan's
-    own (``Plan.env``), else the shipped policy's (``shipped_env_config``). A plan that does
-    not start at that env's home is refused.
+    Returns an Outcome for one plan; for a list, an Outcome batched with a leading axis when
+    the plans share one env and one length, else a list of Outcomes in the plans' order
+    (a bank's six directions: each group of one env and length runs in one batch).
+    ``env_cfg``: the env to execute in; None: each plan's own (``Plan.env``), else the
+    shipped policy's (``shipped_env_config``). A plan that does not start at that env's
+    home is refused.
     """
     single = isinstance(plans, Plan)
+    if plans is None or not (single or isinstance(plans, (list, tuple))):
+        raise TypeError(f"simulate() takes a Plan or a non-empty list of Plan, got {plans!r:.80}")
     plans = [plans] if single else list(plans)
     if not plans or not all(isinstance(p, Plan) for p in plans):
         raise TypeError("simulate() takes a Plan or a non-empty list of Plan")
+    if true_object is not None and not isinstance(true_object, ObjectModel):
+        raise TypeError(f"true_object must be an ObjectModel or None, got {true_object!r}")
     cfgs = [env_cfg or p.env or shipped_env_config() for p in plans]
-    if any(c != cfgs[0] for c in cfgs[1:]):
-        raise ValueError("these plans were made for different envs (Plan.env): simulate each "
-                         "policy's plans in a call of their own")
-    if len({p.qdd.shape[0] for p in plans}) > 1:
-        raise ValueError("these plans have different lengths (a 180-degree plan made as two "
-                         "half turns is longer): simulate them in calls of their own")
-    env = planning_env(cfgs[0])
-    for i, p in enumerate(plans):
+    groups: dict = {}  # (env config, length) -> the plans' indices, in order
+    for i, (c, p) in enumerate(zip(cfgs, plans)):
+        groups.setdefault((c, p.qdd.shape[0]), []).append(i)
+    outs = {}
+    for (cfg, _), idx in groups.items():
+        out = _simulate_group([plans[i] for i in idx], idx, cfg, true_object,
+                              placement_offset, com_offset)
+        outs.update({i: jax.tree.map(lambda x, j=j: x[j], out) for j, i in enumerate(idx)})
+        if len(groups) == 1:
+            return jax.tree.map(lambda x: x[0], out) if single else out
+    return [outs[i] for i in range(len(plans))]
+
+
+def _simulate_group(plans, idx, cfg, true_object, placement_offset, com_offset):
+    """simulate() of plans of one env config and one length -> a batched Outcome
+    (``idx``: the plans' positions in the caller's list, for the messages)."""
+    env = planning_env(cfg)
+    for i, p in zip(idx, plans):
         if abs(p.dt - env.cfg.ctrl_dt) > 1e-6 * env.cfg.ctrl_dt:
             raise ValueError(f"plan {i} ({p.target}) holds {p.dt * 1000:g} ms steps, the simulator "
                              f"executes {env.cfg.ctrl_dt * 1000:g} ms ones")
@@ -144,9 +160,6 @@ def simulate(plans, true_object: ObjectModel | None = None, placement_offset=(0.
             raise ValueError(f"plan {i} ({p.target}) starts at q {np.round(p.q[0], 4).tolist()}, "
                              f"not at this env's home {np.round(home, 4).tolist()}: simulate it "
                              "in the env of the policy that made it (env_cfg=)")
-    if true_object is not None and not isinstance(true_object, ObjectModel):
-        raise TypeError(f"true_object must be an ObjectModel or None, got {true_object!r}")
-    for i, p in enumerate(plans):
         if p.nonfinite_field():
             raise ValueError(f"plan {i} ({p.target}) holds a NaN or infinite joint value: "
                              "nothing to execute")
@@ -156,8 +169,7 @@ def simulate(plans, true_object: ObjectModel | None = None, placement_offset=(0.
     place, com = offsets_array(objs, placement_offset, com_offset)
     params = params.replace(placement=place, com_offset=com)
     stack = lambda k: jnp.asarray(np.stack([getattr(p, k) for p in plans]), jnp.float32)
-    out = jax.device_get(_compiled_simulate(env)(params, stack("qdd"), stack("q"), stack("qd")))
-    return jax.tree.map(lambda x: x[0], out) if single else out
+    return jax.device_get(_compiled_simulate(env)(params, stack("qdd"), stack("q"), stack("qd")))
 
 
 __all__ = ["Plan", "Outcome", "plan", "simulate", "load_policy", "shipped_env_config",

@@ -82,7 +82,9 @@ def evaluate(policy, train_cfg=None, n: int = 4096, seed: int = 12345, batch: in
                 c[idx] = np.asarray(v)[:len(idx)]
             bar.update(1)
     res = summarize(np.asarray(params.target), *cols, np.asarray(params.q5),
-                    q5_range=env0.cfg.randomization.q5)
+                    q5_range=env0.cfg.randomization.q5,
+                    restitution=np.asarray(params.restitution),
+                    friction=np.asarray(params.friction))
     return {"n": int(n), "seed": int(seed), "mode": "sampled" if sampled else "mean",
             "q5": q5, "chained": [n_ for n_, r in bank.routes.items() if r.chain], **res}
 
@@ -99,17 +101,28 @@ OBJECT_RANGES = ("size", "mass", "mass_distribution", "friction", "restitution",
 initial wrist-2 angle's (Table I draws q5 too; a specialist may have trained on less)."""
 
 
+REAL_CONTACT = 0.25
+"""The friction and restitution the paper fixed for its real boxes (mu_s = mu_k = e = 0.25,
+IV-C), below the authors' training floor of friction 0.3."""
+
+RANGES = ("table1", "authors", "real")
+"""Object ranges an evaluation can draw from: Table I's, the authors' code's
+(configs/authors.yaml), or 'real': Table I's sizes, masses and q5 with the contact the
+paper used on its real boxes (``REAL_CONTACT``)."""
+
+
 def with_object_ranges(train_cfg, ranges: str):
-    """``train_cfg`` with its object ranges replaced by Table I's ('table1', the
-    RandomizationConfig defaults) or the authors' code's ('authors', configs/authors.yaml)."""
+    """``train_cfg`` with its object ranges replaced by those ``ranges`` names (``RANGES``)."""
     from dnpr.config import RandomizationConfig, load_config, packaged_config
 
     if ranges == "table1":
         src = RandomizationConfig()
     elif ranges == "authors":
         src = load_config(packaged_config("authors")).env.randomization
+    elif ranges == "real":
+        src = RandomizationConfig(friction=(REAL_CONTACT,) * 2, restitution=(REAL_CONTACT,) * 2)
     else:
-        raise ValueError(f"ranges: '{ranges}' is not 'table1' or 'authors'")
+        raise ValueError(f"ranges: '{ranges}' is not one of {', '.join(RANGES)}")
     r = dataclasses.replace(train_cfg.env.randomization,
                             **{f: getattr(src, f) for f in OBJECT_RANGES})
     return dataclasses.replace(train_cfg, env=dataclasses.replace(train_cfg.env, randomization=r))
@@ -121,25 +134,48 @@ bins of the trained range: joints 2-4 turn the tray about world Y at every q5, w
 the tray frame's Y (pitch) at q5 = pi/2 and its X (roll) at q5 = 0 (dnpr.targets)."""
 
 
-def summarize(target, success, terminated, ori_error, distance, q5, q5_range=(0.0, math.pi / 2)):
-    """Per-run outcomes (numpy [n] each) -> the evaluation dict (per target, per q5 bin).
+RESTITUTION_BIN_EDGES = (0.0, 0.25, 0.5, 0.75, 1.0)
+"""Per-target success is also split by the box's restitution (what loses the flips)..."""
+FRICTION_BIN_EDGES = (0.1, 0.4, 0.7, 1.0)
+"""... and by its friction (Table I's range in three; the authors' floor is 0.3)."""
+
+
+def value_bin(x, edges):
+    """The bin of each value [n] among ``edges`` (left-closed, the last bin closed; values
+    outside go to the nearest end bin)."""
+    return np.clip(np.searchsorted(np.asarray(edges), x, side="right") - 1, 0, len(edges) - 2)
+
+
+def summarize(target, success, terminated, ori_error, distance, q5, q5_range=(0.0, math.pi / 2),
+              restitution=None, friction=None):
+    """Per-run outcomes (numpy [n] each) -> the evaluation dict (per target, per q5 bin and,
+    given the boxes' ``restitution`` and ``friction`` [n], per bin of each).
 
     A run whose physics diverged (non-finite box state) counts as a failure and is counted.
     """
     chex.assert_equal_shape([target, success, terminated, ori_error, distance, q5])
     edges = np.linspace(q5_range[0], q5_range[1], Q5_BINS + 1)
-    bins = q5_bin(q5, edges)
+    split = {"q5": (q5_bin(q5, edges), Q5_BINS)}
+    for name, x, e in (("restitution", restitution, RESTITUTION_BIN_EDGES),
+                       ("friction", friction, FRICTION_BIN_EDGES)):
+        if x is not None:
+            chex.assert_equal_shape([target, x])
+            split[name] = (value_bin(np.asarray(x), e), len(e) - 1)
     rate = lambda x, sel: float(x[sel].mean()) if sel.any() else float("nan")
     per = {}
     for i, t in enumerate(targets.TARGET_LIST):
         sel = target == i
         per[t.name] = {"n": int(sel.sum()), "success": rate(success, sel),
-                       "drops": rate(terminated, sel),
-                       "success_by_q5": [rate(success, sel & (bins == b)) for b in range(Q5_BINS)],
-                       "n_by_q5": [int(np.sum(sel & (bins == b))) for b in range(Q5_BINS)]}
+                       "drops": rate(terminated, sel)}
+        for name, (bins, nb) in split.items():
+            per[t.name][f"success_by_{name}"] = [rate(success, sel & (bins == b))
+                                                 for b in range(nb)]
+            per[t.name][f"n_by_{name}"] = [int(np.sum(sel & (bins == b))) for b in range(nb)]
+    bin_edges = {"restitution": RESTITUTION_BIN_EDGES, "friction": FRICTION_BIN_EDGES}
     return {
         "per_target": per,
         "q5_bin_edges": [float(e) for e in edges],
+        **{f"{k}_bin_edges": list(v) for k, v in bin_edges.items() if k in split},
         "success_mean_over_targets": float(np.nanmean([v["success"] for v in per.values()])),
         "drop_rate": float(terminated.mean()),
         "diverged": int(np.sum(~np.isfinite(ori_error) | ~np.isfinite(distance))),

@@ -296,15 +296,12 @@ _EVALUATED: dict[int, tuple] = {}
 
 
 def load_policy(path: str | None = None):
-    """(policy, train config) from a policy export; no argument: the shipped one (a bank
-    of several policies has no one policy: name an export inside it)."""
-    path = os.path.abspath(path or SHIPPED_POLICY)
-    bank = load_bank(path)
+    """What ``path`` holds, loaded: (policy, train config) for one policy export, the
+    ``Bank`` for a bank directory; no argument: what ships (``SHIPPED_POLICY``, a bank).
+    Either is what ``dnpr.plan`` and ``dnpr.simulate`` take as ``policy=``."""
+    bank = load_bank(os.path.abspath(path or SHIPPED_POLICY))
     if bank.single is None:
-        from dnpr.agents.policy import PolicyLoadError
-
-        raise PolicyLoadError(f"{path} is a bank of several policies ({BANK_FILE}); load one "
-                              "of its exports, or pass the directory itself as policy=")
+        return bank
     r = next(iter(bank.routes.values()))
     return r.policy, r.cfg
 

@@ -170,6 +170,8 @@ def draw_scene(vis, plan, outcome, fps, play, camera, until=None, box_size=None)
     box_body = model.body("box").id
     bodies = {}
     for g in range(model.ngeom):
+        if model.geom_rgba[g][3] == 0:  # MuJoCo's invisible geoms (the tray's collision slab)
+            continue
         b = int(model.geom_bodyid[g])
         name = model.body(b).name or f"body{b}"
         bodies.setdefault(b, name)
