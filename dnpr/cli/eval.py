@@ -105,13 +105,9 @@ def main(argv=None):
               f"{a['drops']:>7.3f}")
     print(f"{'average':>10} {args.n:>6} {mean['success_mean_over_targets']:>14.3f} "
           f"{col(smp and smp['success_mean_over_targets'])} {mean['drop_rate']:>7.3f}")
-    edges = mean["q5_bin_edges"]
-    print(f"mean-action success by q5 bin, edges {np.round(edges, 2).tolist()} rad:")
-    for name in targets.TARGETS:
-        print(f"{name:>10} " + " ".join(f"{x:6.3f}" for x in mean["per_target"][name]["success_by_q5"]))
-    for split in ("restitution", "friction"):
-        edges = mean[f"{split}_bin_edges"]
-        print(f"mean-action success by {split} bin, edges {list(edges)}:")
+    for split, unit in (("q5", " rad"), ("restitution", ""), ("friction", "")):
+        edges = np.round(mean[f"{split}_bin_edges"], 2).tolist()
+        print(f"mean-action success by {split} bin, edges {edges}{unit}:")
         for name in targets.TARGETS:
             print(f"{name:>10} " + " ".join(f"{x:6.3f}" for x in
                                             mean["per_target"][name][f"success_by_{split}"]))

@@ -126,9 +126,10 @@ def simulate(plans, true_object: ObjectModel | None = None, placement_offset=(0.
     home is refused.
     """
     single = isinstance(plans, Plan)
-    if plans is None or not (single or isinstance(plans, (list, tuple))):
-        raise TypeError(f"simulate() takes a Plan or a non-empty list of Plan, got {plans!r:.80}")
-    plans = [plans] if single else list(plans)
+    try:
+        plans = [plans] if single else list(plans)
+    except TypeError:  # None, a number, an ObjectModel: not plans at all
+        plans = None
     if not plans or not all(isinstance(p, Plan) for p in plans):
         raise TypeError("simulate() takes a Plan or a non-empty list of Plan")
     if true_object is not None and not isinstance(true_object, ObjectModel):
@@ -137,14 +138,15 @@ def simulate(plans, true_object: ObjectModel | None = None, placement_offset=(0.
     groups: dict = {}  # (env config, length) -> the plans' indices, in order
     for i, (c, p) in enumerate(zip(cfgs, plans)):
         groups.setdefault((c, p.qdd.shape[0]), []).append(i)
-    outs = {}
-    for (cfg, _), idx in groups.items():
-        out = _simulate_group([plans[i] for i in idx], idx, cfg, true_object,
-                              placement_offset, com_offset)
-        outs.update({i: jax.tree.map(lambda x, j=j: x[j], out) for j, i in enumerate(idx)})
-        if len(groups) == 1:
-            return jax.tree.map(lambda x: x[0], out) if single else out
-    return [outs[i] for i in range(len(plans))]
+    outs = [(idx, _simulate_group([plans[i] for i in idx], idx, cfg, true_object,
+                                  placement_offset, com_offset))
+            for (cfg, _), idx in groups.items()]
+    if len(outs) == 1:
+        out = outs[0][1]
+        return jax.tree.map(lambda x: x[0], out) if single else out
+    each = {i: jax.tree.map(lambda x, j=j: x[j], out)
+            for idx, out in outs for j, i in enumerate(idx)}
+    return [each[i] for i in range(len(plans))]
 
 
 def _simulate_group(plans, idx, cfg, true_object, placement_offset, com_offset):

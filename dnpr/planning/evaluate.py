@@ -140,12 +140,6 @@ FRICTION_BIN_EDGES = (0.1, 0.4, 0.7, 1.0)
 """... and by its friction (Table I's range in three; the authors' floor is 0.3)."""
 
 
-def value_bin(x, edges):
-    """The bin of each value [n] among ``edges`` (left-closed, the last bin closed; values
-    outside go to the nearest end bin)."""
-    return np.clip(np.searchsorted(np.asarray(edges), x, side="right") - 1, 0, len(edges) - 2)
-
-
 def summarize(target, success, terminated, ori_error, distance, q5, q5_range=(0.0, math.pi / 2),
               restitution=None, friction=None):
     """Per-run outcomes (numpy [n] each) -> the evaluation dict (per target, per q5 bin and,
@@ -155,27 +149,26 @@ def summarize(target, success, terminated, ori_error, distance, q5, q5_range=(0.
     """
     chex.assert_equal_shape([target, success, terminated, ori_error, distance, q5])
     edges = np.linspace(q5_range[0], q5_range[1], Q5_BINS + 1)
-    split = {"q5": (q5_bin(q5, edges), Q5_BINS)}
+    split = {"q5": (q5, edges)}  # name -> (per-run values, bin edges)
     for name, x, e in (("restitution", restitution, RESTITUTION_BIN_EDGES),
                        ("friction", friction, FRICTION_BIN_EDGES)):
         if x is not None:
             chex.assert_equal_shape([target, x])
-            split[name] = (value_bin(np.asarray(x), e), len(e) - 1)
+            split[name] = (np.asarray(x), e)
+    split = {name: (q5_bin(x, e), e) for name, (x, e) in split.items()}
     rate = lambda x, sel: float(x[sel].mean()) if sel.any() else float("nan")
     per = {}
     for i, t in enumerate(targets.TARGET_LIST):
         sel = target == i
         per[t.name] = {"n": int(sel.sum()), "success": rate(success, sel),
                        "drops": rate(terminated, sel)}
-        for name, (bins, nb) in split.items():
-            per[t.name][f"success_by_{name}"] = [rate(success, sel & (bins == b))
-                                                 for b in range(nb)]
-            per[t.name][f"n_by_{name}"] = [int(np.sum(sel & (bins == b))) for b in range(nb)]
-    bin_edges = {"restitution": RESTITUTION_BIN_EDGES, "friction": FRICTION_BIN_EDGES}
+        for name, (bins, e) in split.items():
+            nb = range(len(e) - 1)
+            per[t.name][f"success_by_{name}"] = [rate(success, sel & (bins == b)) for b in nb]
+            per[t.name][f"n_by_{name}"] = [int(np.sum(sel & (bins == b))) for b in nb]
     return {
         "per_target": per,
-        "q5_bin_edges": [float(e) for e in edges],
-        **{f"{k}_bin_edges": list(v) for k, v in bin_edges.items() if k in split},
+        **{f"{name}_bin_edges": [float(x) for x in e] for name, (_, e) in split.items()},
         "success_mean_over_targets": float(np.nanmean([v["success"] for v in per.values()])),
         "drop_rate": float(terminated.mean()),
         "diverged": int(np.sum(~np.isfinite(ori_error) | ~np.isfinite(distance))),

@@ -165,8 +165,8 @@ def offsets_array(objects: Sequence[ObjectModel], placement, com_offset):
 
 
 def q5_bin(q5, edges) -> np.ndarray:
-    """Index of the bin of ``edges`` (ascending) that holds each q5; the end bins take any
-    value beyond them."""
+    """Index of the bin of ``edges`` (ascending) that holds each q5 (or any value binned so:
+    an evaluation's restitution and friction); the end bins take any value beyond them."""
     return np.clip(np.searchsorted(edges, q5, side="right") - 1, 0, len(edges) - 2)
 
 
