@@ -26,6 +26,7 @@ TUNNEL_CASES = (("flat", (0.05, 0.05, 0.05), 0.3), ("flat", (0.05, 0.05, 0.05), 
 REBOUND_E, REBOUND_H = (0.25, 0.5, 0.75, 1.0), (0.1, 0.3)
 REBOUND_SIZE = (0.1, 0.08, 0.06)
 APPROACH_SPEEDS = (0.4, 0.8)  # m/s: either side of the 0.5 m/s bounce threshold
+DT = EnvConfig().physics_dt
 
 
 def _quat_of(R):
@@ -177,26 +178,30 @@ def test_bouncy_drop_stays_above_the_tray(results, case):
 
 
 def _rebound(r, half):
-    """Normal speed in and out of the first contact [m/s] (out: nan if it never leaves)."""
+    """Normal speed in and out of the first contact [m/s] (out: nan if it never leaves),
+    its deepest penetration [m] and its duration [physics steps]."""
     z, vn = _normal(r)
     touching = z < half
     first = int(np.argmax(touching))
     leave = first + int(np.argmax(~touching[first:])) if (~touching[first:]).any() else None
-    return -vn[max(first - 1, 0)], (np.nan if leave is None else vn[leave])
+    end = len(z) if leave is None else leave
+    return (-vn[max(first - 1, 0)], (np.nan if leave is None else vn[leave]),
+            half - z[first:end].min(), end - first)
 
 
 @pytest.mark.parametrize("e", REBOUND_E)
 def test_flat_drop_rebounds_at_its_restitution(results, e):
     for h in REBOUND_H:
-        v_in, v_out = _rebound(results[f"rebound_e{e}_h{h}"], REBOUND_SIZE[2] / 2)
-        print(f"e {e}, drop {h} m: in {v_in:.3f} m/s, out {v_out:.3f}, ratio {v_out / v_in:.3f}")
+        v_in, v_out, depth, steps = _rebound(results[f"rebound_e{e}_h{h}"], REBOUND_SIZE[2] / 2)
+        print(f"e {e}, drop {h} m: in {v_in:.3f} m/s, out {v_out:.3f}, ratio {v_out / v_in:.3f}; "
+              f"deepest {1000 * depth:.1f} mm, contact {1000 * steps * DT:.0f} ms")
         assert abs(v_out / v_in - e) < 0.1, (h, v_out / v_in)
 
 
 def test_approach_under_the_bounce_threshold_does_not_bounce(results):
     # PhysX (the authors' IsaacLab) applies no restitution below bounce_threshold_velocity
     # 0.5 m/s: EnvConfig.plastic_speed; an approach at 0.8 m/s at e = 1 rebounds as e says
-    slow, fast = (_rebound(results[f"approach_v{v}"], REBOUND_SIZE[2] / 2)
+    slow, fast = (_rebound(results[f"approach_v{v}"], REBOUND_SIZE[2] / 2)[:2]
                   for v in APPROACH_SPEEDS)
     print(f"approach {APPROACH_SPEEDS} m/s at e = 1: out {slow[1]:.3f}, {fast[1]:.3f} m/s")
     assert EnvConfig().plastic_speed == 0.5

@@ -76,7 +76,7 @@ TRAY_COLLISION_DEPTH = 0.10
 """Depth of the tray's collision slab below its top surface [m]. A box-box contact pushes
 the box out along the axis of least penetration, so a box of height h that sinks deeper
 than (h + depth) / 2 into the slab is pushed out through its bottom: with the 3 cm plate a
-5-6 cm box at e = 1 fell through from a 30 cm drop (BUILD_NOTES "Physics settings"). At
+5-6 cm box at e = 1 fell through from a 30 cm drop (BUILD_NOTES "Randomization"). At
 0.10 m no Table I box dropped from 0.5 m does (the deepest sinks 62 mm, under (0.05 +
 0.10) / 2); only the box/tray pair collides, and the tray's mass and inertia stay the
 plate's. 0.15 also holds, but changed how a low-friction box slides off the edge enough
