@@ -23,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
+import tempfile
 
 import yaml
 
@@ -36,6 +37,7 @@ def ship(run_dir: str, eval_json: str, dest: str) -> dict:
     from dnpr.plots import plot_curves, read_metrics
     from dnpr.training import latest_checkpoint, saved_config
 
+    _check_dest(dest)
     policy, cfg = load_policy(os.path.join(run_dir, "policy"))
     result = read_eval(eval_json)
     about = result["policy"]
@@ -72,24 +74,60 @@ def ship(run_dir: str, eval_json: str, dest: str) -> dict:
     return result
 
 
+def dest_problem(dest: str) -> str | None:
+    """Why ``dest`` may not be replaced by a shipped policy or bank, or None. Only a
+    directory that is a dnpr policy export (``policy.json``) or bank (``bank.json``), an
+    empty directory, or a path that does not exist yet (in an existing directory) may be:
+    anything else is a user's and is never touched."""
+    if not dest or not dest.strip():
+        return "--dest is empty: name the directory to write (a new one, or a policy or bank)"
+    full = os.path.abspath(dest)
+    if os.path.islink(full) or (os.path.exists(full) and not os.path.isdir(full)):
+        return (f"--dest {dest} is a file, not a policy or bank directory: it is left as it "
+                "is; name a new directory")
+    if os.path.isdir(full):
+        held = sorted(os.listdir(full))
+        if held and not any(os.path.isfile(os.path.join(full, f))
+                            for f in ("policy.json", "bank.json")):
+            return (f"--dest {dest} holds {', '.join(held[:3])}{', ...' if len(held) > 3 else ''}"
+                    ", not a dnpr policy (policy.json) or bank (bank.json): it is left as it "
+                    "is; name a new directory")
+        return None
+    if not os.path.isdir(os.path.dirname(full)):
+        return f"--dest {dest}: its directory {os.path.dirname(full)} does not exist"
+    return None
+
+
+def _check_dest(dest: str):
+    problem = dest_problem(dest)
+    if problem is not None:
+        raise ValueError(problem)
+
+
 @contextlib.contextmanager
 def _replaced_whole(dest: str):
     """A fresh staging directory to fill; on leaving, it replaces ``dest`` as a whole (a
-    half-shipped directory is never left behind; on an error, ``dest`` stays as it was)."""
+    half-shipped directory is never left behind; on an error, ``dest`` stays as it was).
+    The staging and the replaced copies are new hidden directories beside ``dest``, so no
+    other path is touched; the replaced one goes only once the new one is in place."""
     dest = os.path.abspath(dest)
-    stage, old = dest + ".shipping", dest + ".replaced"
-    for d in (stage, old):
-        shutil.rmtree(d, ignore_errors=True)
-    os.makedirs(stage)
+    parent, name = os.path.split(dest)
+    stage = tempfile.mkdtemp(prefix=f".{name}.shipping-", dir=parent)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(stage, 0o777 & ~umask)  # as a directory made by hand (mkdtemp's is private)
     try:
         yield stage
     except BaseException:
         shutil.rmtree(stage, ignore_errors=True)
         raise
+    old = None
     if os.path.exists(dest):
-        os.replace(dest, old)
+        old = tempfile.mkdtemp(prefix=f".{name}.replaced-", dir=parent)
+        os.replace(dest, os.path.join(old, name))
     os.replace(stage, dest)
-    shutil.rmtree(old, ignore_errors=True)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
 
 
 def _export_of(run: str) -> str:
@@ -104,7 +142,9 @@ def ship_bank(routes: dict, dest: str, eval_json: str | None = None) -> dict | N
     maps each of the six targets to a training run directory (or a policy export: a
     shipped policy, another bank's member), or to ``"chain"`` for a
     180-degree target made as two of its half turn's plans. Each run's export, config,
-    metrics and curves go in a subdirectory named after the first target it plans. With
+    metrics and curves (and the train state an export carries, which training continues)
+    go in a subdirectory named after the first target it plans. ``dest`` is a new or empty
+    directory, or a policy or bank (``dest_problem``); nothing else is replaced. With
     ``eval_json`` (``dnpr eval --checkpoint`` of the bank as written, ``--json``), the
     evaluation is checked to be of these routes and shipped beside ``bank.json``; returns
     it (None without one)."""
@@ -116,6 +156,7 @@ def ship_bank(routes: dict, dest: str, eval_json: str | None = None) -> dict | N
     from dnpr.planning.policies import BANK_FILE, BANK_FORMAT, fingerprint_routes
     from dnpr.plots import plot_curves
 
+    _check_dest(dest)
     if set(routes) != set(targets.TARGETS):
         raise ValueError(f"a bank names a route for each of the six targets {list(targets.TARGETS)}"
                          f"; got {sorted(routes)}")
@@ -152,6 +193,8 @@ def ship_bank(routes: dict, dest: str, eval_json: str | None = None) -> dict | N
             if os.path.exists(os.path.join(run, "metrics.csv")):
                 shutil.copy2(os.path.join(run, "metrics.csv"), out)
                 plot_curves(out, os.path.join(out, "curves.png"))
+            if os.path.isdir(os.path.join(run, "train_state")):  # an export that carries it
+                shutil.copytree(os.path.join(run, "train_state"), os.path.join(out, "train_state"))
         with open(os.path.join(stage, BANK_FILE), "w") as f:
             json.dump({"format": BANK_FORMAT, "targets": files}, f, indent=1)
         if result is not None:

@@ -255,3 +255,70 @@ def test_ship_bank_writes_routes_and_ships_only_an_evaluation_of_them(bank_dir, 
     shipped = policies.load_bank(str(dest))
     assert shipped.evaluation["path"].endswith("eval_cpu_n240_seed1.json")
     assert shipped.route("yaw-90").q5 == pytest.approx(0.5 * (edges[3] + edges[4]))
+
+
+def _routes(bank_dir):
+    return {"pitch-90": f"{bank_dir}/pitch", "pitch-180": "chain", "roll-90": f"{bank_dir}/roll",
+            "roll-180": "chain", "yaw-90": f"{bank_dir}/yaw", "yaw+90": f"{bank_dir}/yaw"}
+
+
+def _tree(root):
+    return sorted(str(p.relative_to(root)) for p in root.rglob("*"))
+
+
+@pytest.mark.parametrize("dest", [".", "", "notes.txt", "mine", "mine/"])
+def test_ship_never_replaces_what_is_not_a_policy_or_bank(dest, bank_dir, tmp_path, monkeypatch,
+                                                           capsys):
+    """`dnpr ship --route ... --dest DEST` where DEST is a user's directory (here the working
+    directory holding their notes, or a folder of theirs), a file, or empty: exit 2, one line,
+    nothing touched: no file gone, changed or added (no stray DEST.replaced)."""
+    from dnpr import cli
+
+    work = tmp_path / "work"
+    (work / "mine").mkdir(parents=True)
+    (work / "notes.txt").write_text("my notes")
+    (work / "mine" / "data.csv").write_text("1,2,3")
+    monkeypatch.chdir(work)
+    before = _tree(tmp_path)
+    argv = ["ship", *[f"--route={k}={v}" for k, v in _routes(bank_dir).items()], "--dest", dest]
+    try:
+        status = cli.main(argv)
+    except SystemExit as e:
+        status = e.code
+    err = [x for x in capsys.readouterr().err.splitlines() if x.strip()]
+    assert status == 2 and len(err) == 1 and "--dest" in err[0], err
+    assert _tree(tmp_path) == before
+    assert (work / "notes.txt").read_text() == "my notes"
+    assert (work / "mine" / "data.csv").read_text() == "1,2,3"
+
+
+def test_ship_replaces_a_bank_a_policy_or_an_empty_directory_whole(bank_dir, tmp_path,
+                                                                    monkeypatch):
+    """What ship may replace (a bank, a policy export, an empty or new directory) it
+    replaces whole, leaving nothing beside it; a bank may be rewritten from its own members
+    (they are copied before it is replaced); a failed ship leaves the old one as it was."""
+    from dnpr.ship import ship_bank
+
+    routes = _routes(bank_dir)
+    (tmp_path / "empty").mkdir()
+    for dest in ("new", "empty"):
+        ship_bank(routes, str(tmp_path / dest))
+    bank = tmp_path / "new"
+    (bank / "stale.txt").write_text("left by an older bank")
+    own = {**routes, "pitch-90": str(bank / "pitch-90"), "roll-90": str(bank / "roll-90")}
+    ship_bank(own, str(bank))
+    assert not (bank / "stale.txt").exists()
+    assert policies.load_bank(str(bank)).route("roll-180").chain
+    save_policy(str(tmp_path / "export"), *_policy(3))
+    ship_bank(routes, str(tmp_path / "export"))  # a policy export: replaced by the bank
+    assert (tmp_path / "export" / "bank.json").exists()
+    kept = _tree(bank)
+
+    def disk_full(*_, **__):
+        raise OSError("No space left on device")
+
+    monkeypatch.setattr("dnpr.ship.yaml.safe_dump", disk_full)  # fails half-way through
+    with pytest.raises(OSError, match="No space"):
+        ship_bank(routes, str(bank))
+    assert _tree(bank) == kept
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["empty", "export", "new"]

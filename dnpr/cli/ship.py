@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 
 from dnpr.evalfile import SHIPPED_POLICY
-from dnpr.ship import report, ship, ship_bank
+from dnpr.ship import dest_problem, report, ship, ship_bank
 
 
 def main(argv=None):
@@ -24,9 +24,15 @@ def main(argv=None):
                     help="write a bank instead: one per target, the run that plans it, or "
                          "'chain' for a 180-degree target made as two of its half turn's plans")
     ap.add_argument("--dest", default=SHIPPED_POLICY,
-                    help="the directory to replace with the shipped policy or bank")
+                    help="the directory to write: a new one, or a dnpr policy or bank to "
+                         "replace (anything else is refused). Default: the package's own "
+                         "shipped bank, which dnpr.plan uses; the copy it replaces is kept "
+                         "until the new one is complete")
     args = ap.parse_args(argv)
     from dnpr import console as con
+
+    if (problem := dest_problem(args.dest)) is not None:
+        con.refuse("dnpr ship", problem)
     from dnpr.agents.policy import PolicyLoadError
     from dnpr.training import CheckpointError
 
