@@ -58,13 +58,32 @@ def output_problem(path: str) -> str | None:
     return None
 
 
-def check_outputs(prog: str, paths: dict) -> None:
+def figure_formats() -> list[str]:
+    """The file suffixes matplotlib writes a figure as (png, pdf, svg, ...)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    return sorted(FigureCanvasAgg.get_supported_filetypes())
+
+
+def check_outputs(prog: str, paths: dict, figures=()) -> None:
     """Refuse (status 2) the first of ``{flag: path}`` (None: not asked for) that cannot be
-    written, naming the flag and the path."""
+    written, naming the flag and the path; two flags naming one file (the second would
+    overwrite the first); and a flag of ``figures`` whose suffix matplotlib does not write."""
+    seen = {}
     for flag, path in paths.items():
-        why = path is not None and output_problem(path)
+        if path is None:
+            continue
+        why = output_problem(path)
         if why:
             refuse(prog, f"{flag} {path}: {why}")
+        same = seen.setdefault(os.path.realpath(path), flag)
+        if same != flag:
+            refuse(prog, f"{flag} {path}: the file {same} also names; give each output its own")
+        if flag in figures:
+            ext = os.path.splitext(path)[1].lstrip(".").lower()
+            if ext not in (kinds := figure_formats()):
+                refuse(prog, f"{flag} {path}: a figure is written as one of "
+                             f".{', .'.join(kinds)} (by its suffix), not {'.' + ext if ext else 'no suffix'}")
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):

@@ -33,13 +33,27 @@ def running_mean(v: np.ndarray, n: int) -> np.ndarray:
 
 
 def read_metrics(path: str) -> dict[str, np.ndarray]:
-    """metrics.csv of a training run -> column name -> float array."""
-    with open(path) as f:
-        rows = list(csv.DictReader(f))
+    """metrics.csv of a training run -> column name -> float array. A ValueError names
+    what is wrong: no rows, not a training run's columns (``update``, ``env_steps``), a
+    value that is not a number."""
+    try:
+        with open(path, newline="") as f:
+            rows = list(csv.DictReader(f))
+    except UnicodeDecodeError:
+        raise ValueError(f"{path} is not a text CSV (a training run's metrics.csv)") from None
     if not rows:
-        raise ValueError(f"{path} has no rows")
-    return {k: np.array([float(r[k]) if r[k] not in ("", None) else np.nan for r in rows])
-            for k in rows[0]}
+        raise ValueError(f"{path} has no rows: the run finished no update")
+    missing = [k for k in ("update", "env_steps") if k not in rows[0]]
+    if missing:
+        raise ValueError(f"{path} is not a training run's metrics.csv (no {', '.join(missing)} "
+                         "column)")
+    out = {}
+    for k in rows[0]:
+        try:
+            out[k] = np.array([float(r[k]) if r[k] not in ("", None) else np.nan for r in rows])
+        except (TypeError, ValueError):
+            raise ValueError(f"{path}: column {k} holds a value that is not a number") from None
+    return out
 
 
 def plot_curves(run_dir_or_csv: str, out: str | None = None) -> str:

@@ -15,6 +15,7 @@ import pytest
 import dnpr
 from dnpr.evalfile import LEGACY_POLICY
 from dnpr import cli, console
+from dnpr.planning.policies import shipped_env_config
 from dnpr.planning.simulate import Outcome
 
 BOX = dnpr.ObjectModel((0.1, 0.08, 0.06), 0.2, 0.5, 0.2)
@@ -23,10 +24,12 @@ PLAN_ARGS = ["plan", "--size", "0.1", "0.08", "0.06", "--mass", "0.2", "--fricti
 T = 4
 
 
-def _plan(qdd=0.1):
+def _plan(qdd=0.1, start=None):
+    """A short plan from the shipped env's home (q5 0), or from ``start``."""
     qdd = np.full((T, 6), qdd)
     qd = np.vstack([np.zeros(6), np.cumsum(qdd * 0.05, 0)])
-    q = np.vstack([np.zeros(6), np.cumsum(qd[:-1] * 0.05, 0)])
+    start = np.asarray(shipped_env_config().home) if start is None else start
+    q = start + np.vstack([np.zeros(6), np.cumsum(qd[:-1] * 0.05, 0)])
     return dnpr.Plan(qdd, q, qd, BOX, "yaw-90")
 
 
@@ -361,6 +364,15 @@ BAD_INPUTS = [  # (argv, the field the one line names); {tmp} is the test's dire
     (PLAN_ARGS + ["--out", "{tmp}/somedir"], "--out"),
     (["ship", "{tmp}/somedir", "--eval", "{tmp}/missing.json"], "--eval"),
     (PLAN_ARGS[:-1] + ["pitch+90"], "--target"),
+    (["sweep", "--png", "{tmp}/s.xyz"], "--png"),  # the sweep ran, then matplotlib refused
+    (["plot-curves", "{tmp}/metrics.csv", "--out", "{tmp}/c.xyz"], "--out"),
+    (["plot-curves", "{tmp}/other.csv"], "not a training run's metrics.csv"),
+    (["plot-curves", "{tmp}/header.csv"], "has no rows"),
+    (["train", "--env", "toy", "--run-dir", "{tmp}/text.npz"], "is a file"),
+    (PLAN_ARGS + ["--out", "{tmp}/same.npz", "--csv", "{tmp}/same.npz"], "--csv"),
+    (PLAN_ARGS + ["--out", "{tmp}/same", "--csv", "{tmp}/same.npz"], "--csv"),
+    (PLAN_ARGS + ["--out", ""], "--out"),
+    (["replay", "{tmp}/p.npz", "--joints", "{tmp}/j.html"], "--joints"),
 ]
 
 
@@ -379,6 +391,10 @@ def test_bad_input_is_one_line_naming_the_field_and_writes_nothing(argv, field, 
     (tmp_path / "neg.yaml").write_text("name: neg\nnum_envs: -4\n")
     (tmp_path / "text.npz").write_text("not an archive")
     (tmp_path / "somedir").mkdir()
+    (tmp_path / "metrics.csv").write_text("update,env_steps\n1,64\n")
+    (tmp_path / "other.csv").write_text("a,b\n1,2\n")
+    (tmp_path / "header.csv").write_text("update,env_steps\n")
+    _plan().save(str(tmp_path / "p.npz"))
     before = sorted(p.name for p in tmp_path.rglob("*") if "configs" not in p.parts)
     status, err = _exit([a.format(tmp=tmp_path) for a in argv], capsys)
     lines = [x for x in err.splitlines() if x.strip()]
@@ -400,3 +416,28 @@ def test_readme_sample_output_has_the_shape_the_cli_prints():
     shown_outcome = next(x for x in lines if x.startswith("simulated open loop:"))
     assert shape(_plan().summary()) == shape(shown_plan)
     assert shape(f"simulated open loop: {_outcome(True).summary()}") == shape(shown_outcome)
+
+
+def test_replay_of_a_plan_file_without_its_env(monkeypatch, tmp_path, capsys):
+    """A plan file written before plans carried their env executes in the env whose home it
+    starts at (the earlier policy's, which made such plans); one edited off every home, or
+    with another step, is refused in one line before any work, with a fix to type."""
+    from dnpr.agents.policy import load_policy
+    from dnpr.planning import policies
+    from dnpr.planning.api import execution_problem
+
+    legacy = load_policy(LEGACY_POLICY)[1].env
+    old = _plan(start=np.asarray(legacy.home))
+    assert old.env is None and policies.env_of(old) == legacy
+    assert execution_problem(old) is None
+    assert policies.env_of(_plan()) == shipped_env_config()
+    monkeypatch.setattr(dnpr, "simulate", _no_work)
+    off = _plan(start=np.full(6, 0.3)).save(str(tmp_path / "off.npz"))
+    coarse = dnpr.Plan(*(getattr(_plan(), k) for k in ("qdd", "q", "qd")), BOX, "yaw-90",
+                       dt=0.1).save(str(tmp_path / "coarse.npz"))
+    for path, said in ((off, "not at the home of its env"), (coarse, "holds 100 ms steps")):
+        status, err = _exit(["replay", path, "--html", str(tmp_path / "r.html")], capsys)
+        lines = [x for x in err.splitlines() if x.strip()]
+        assert status == 2 and len(lines) == 1 and said in lines[0], err
+        assert "dnpr plan" in lines[0] or "--no-simulate" in lines[0]
+    assert not (tmp_path / "r.html").exists()

@@ -164,7 +164,10 @@ def test_cli(resumed_runs, capsys):
     policy_file.unlink()
     assert main(["train", "--env", "toy", "--resume", str(root / "first"), "--no-progress",
                  "num_updates=2", *TINY_ARGS]) == 0
-    assert "done: 2 updates" in capsys.readouterr().out and policy_file.is_file()
+    out, err = capsys.readouterr()
+    assert "done: 2 updates" in out and policy_file.is_file()
+    assert (f"{root / 'first'} was complete (update 2 of num_updates=2): nothing trained"
+            in err and "num_updates=N` (N > 2)" in err), err
     # a refused resume is one line naming the field, not a traceback
     with pytest.raises(SystemExit):
         main(["train", "--env", "toy", "--resume", str(root / "first"), "--no-progress",

@@ -136,9 +136,9 @@ def plan(argv):
     console.add_quiet(ap)
     args = ap.parse_args(argv)
     console.set_quiet(args.quiet)
-    if args.out and os.path.isdir(args.out):  # else numpy would write OUT.npz beside it
+    if args.out is not None and os.path.isdir(args.out):  # else numpy would write OUT.npz beside it
         refuse("dnpr plan", f"--out {args.out}: is a directory")
-    out = npz_path(args.out) if args.out else None
+    out = npz_path(args.out) if args.out else args.out  # '' stays '': refused as empty
     console.check_outputs("dnpr plan", {"--out": out, "--csv": args.csv, "--html": args.html})
     if args.html:
         _need_meshcat("plan", "--html")
@@ -162,6 +162,8 @@ def plan(argv):
             print(f"servoJ trajectory: {p.to_servoj_csv(args.csv, 500, args.override_limits)}")
         except dnpr.LimitError as e:
             refuse("dnpr plan", str(e), EXIT_FAILED)
+        except OSError as e:  # the folder went away or filled up since the check
+            refuse("dnpr plan", f"--csv {args.csv}: could not be written ({e.strerror or e})")
     if not (args.simulate or args.html):
         return EXIT_OK
     o = _simulate(p)
@@ -190,7 +192,7 @@ def replay(argv):
     if args.ori and not args.simulate:
         refuse("dnpr replay", "--ori plots the simulation, which --no-simulate leaves out")
     console.check_outputs("dnpr replay", {"--html": args.html, "--joints": args.joints,
-                                          "--ori": args.ori})
+                                          "--ori": args.ori}, figures=("--joints", "--ori"))
     _need_meshcat("replay", "--html")
 
     from dnpr import viewer
@@ -201,6 +203,11 @@ def replay(argv):
         viewer.animation_frames(p, None, args.fps, viewer.scene_model())  # a bad --fps, before the work
     except (FileNotFoundError, ValueError) as e:
         refuse("dnpr replay", str(e))
+    if args.simulate:
+        from dnpr.planning.api import execution_problem
+
+        if (problem := execution_problem(p)) is not None:
+            refuse("dnpr replay", f"{args.plan} {problem}; or replay it with --no-simulate")
     print(p.summary())
     source, status = p, EXIT_OK
     if args.simulate:
@@ -223,9 +230,14 @@ def plot_curves(argv):
     csv = args.run_dir if os.path.isfile(args.run_dir) else os.path.join(args.run_dir, "metrics.csv")
     if not os.path.isfile(csv):
         ap.error(f"no metrics.csv at {csv} (a training run directory holds one)")
-    console.check_outputs("dnpr plot-curves", {"--out": args.out})
+    console.check_outputs("dnpr plot-curves", {"--out": args.out}, figures=("--out",))
     from dnpr.plots import plot_curves as pc
+    from dnpr.plots import read_metrics
 
+    try:
+        read_metrics(csv)
+    except ValueError as e:
+        refuse("dnpr plot-curves", str(e))
     print(pc(args.run_dir, args.out))
 
 
@@ -248,7 +260,7 @@ def sweep(argv):
     console.set_quiet(args.quiet)
     if args.points < 1:
         ap.error(f"--points must be at least 1, got {args.points}")
-    console.check_outputs("dnpr sweep", {"--png": args.png})
+    console.check_outputs("dnpr sweep", {"--png": args.png}, figures=("--png",))
 
     import dnpr
     from dnpr.agents.policy import PolicyLoadError

@@ -92,6 +92,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ConfigError, FileNotFoundError, CheckpointError) as e:
         parser.error(str(e) if str(e).startswith(source) else f"{source}: {e}")
     run_dir = args.run_dir or args.resume or os.path.join("runs", cfg.name)
+    if os.path.exists(run_dir) and not os.path.isdir(run_dir):
+        parser.error(f"--run-dir {run_dir} is a file: give a directory (new or empty)")
+    complete = False
+    if args.resume:  # before the env is built
+        done = latest_checkpoint(args.resume)[0]
+        if done > cfg.num_updates:
+            parser.error(f"num_updates: {cfg.num_updates} is below the checkpoint's "
+                         f"{done} in {args.resume}")
+        complete = done == cfg.num_updates
     held = None if args.resume and _same_dir(run_dir, args.resume) else _held_run(run_dir)
     if held:  # a second fresh run there would trip over the first one's checkpoints
         parser.error(f"{run_dir} already holds a run ({held}): continue it with --resume "
@@ -122,6 +131,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if jax.process_index() == 0:
         print(f"done: {out['update']} updates, {out['env_steps']} env steps, "
               f"{out['wall_time']:.1f} s -> {run_dir} ({summary})")
+        if complete:
+            print(f"{args.resume} was complete (update {out['update']} of num_updates="
+                  f"{cfg.num_updates}): nothing trained, its policy exported again; to train "
+                  f"on: `dnpr train --resume {args.resume} num_updates=N` (N > "
+                  f"{out['update']})", file=sys.stderr)
     return 0
 
 

@@ -22,7 +22,7 @@ from dnpr.planning.plans import Plan
 from dnpr.robot.objects import (ObjectModel, check_inputs, offsets_array, refuse_or_warn,
                                 stack_params)
 from dnpr.planning.policies import (UnsolvedTargetWarning, load_policy, planning_env, resolve,
-                                    resolve_policy, shipped_env_config)
+                                    resolve_policy, shipped_env_config, env_of)
 from dnpr.planning.simulate import Outcome, simulate_params
 
 
@@ -121,9 +121,10 @@ def simulate(plans, true_object: ObjectModel | None = None, placement_offset=(0.
     Returns an Outcome for one plan; for a list, an Outcome batched with a leading axis when
     the plans share one env and one length, else a list of Outcomes in the plans' order
     (a bank's six directions: each group of one env and length runs in one batch).
-    ``env_cfg``: the env to execute in; None: each plan's own (``Plan.env``), else the
-    shipped policy's (``shipped_env_config``). A plan that does not start at that env's
-    home is refused.
+    ``env_cfg``: the env to execute in; None: each plan's own (``policies.env_of``: its
+    ``Plan.env``, or for a plan file without one the env whose home it starts at). A plan
+    that does not start at that env's home, or whose step is not its control step, is
+    refused.
     """
     single = isinstance(plans, Plan)
     try:
@@ -134,7 +135,7 @@ def simulate(plans, true_object: ObjectModel | None = None, placement_offset=(0.
         raise TypeError("simulate() takes a Plan or a non-empty list of Plan")
     if true_object is not None and not isinstance(true_object, ObjectModel):
         raise TypeError(f"true_object must be an ObjectModel or None, got {true_object!r}")
-    cfgs = [env_cfg or p.env or shipped_env_config() for p in plans]
+    cfgs = [env_cfg or env_of(p) for p in plans]
     groups: dict = {}  # (env config, length) -> the plans' indices, in order
     for i, (c, p) in enumerate(zip(cfgs, plans)):
         groups.setdefault((c, p.qdd.shape[0]), []).append(i)
@@ -149,22 +150,31 @@ def simulate(plans, true_object: ObjectModel | None = None, placement_offset=(0.
     return [each[i] for i in range(len(plans))]
 
 
+def execution_problem(plan: Plan, env_cfg=None) -> str | None:
+    """Why ``plan`` cannot be executed in ``env_cfg`` (None: its own, ``env_of``), or None:
+    a step other than the env's control step, a start off the env's home, a NaN."""
+    env = planning_env(env_cfg or env_of(plan))
+    if abs(plan.dt - env.cfg.ctrl_dt) > 1e-6 * env.cfg.ctrl_dt:
+        return (f"holds {plan.dt * 1000:g} ms steps, the simulator executes "
+                f"{env.cfg.ctrl_dt * 1000:g} ms ones")
+    home = np.asarray(env.scene.home_q(plan.q5))
+    if not np.allclose(np.asarray(plan.q[0], float), home, atol=1e-4):
+        return (f"starts at q {np.round(plan.q[0], 4).tolist()}, not at the home of its env "
+                f"{np.round(home, 4).tolist()} (nor of the earlier policy's): plan it again "
+                "(dnpr plan ... --out), or simulate it in its policy's env (env_cfg=)")
+    if plan.nonfinite_field():
+        return "holds a NaN or infinite joint value: nothing to execute"
+    return None
+
+
 def _simulate_group(plans, idx, cfg, true_object, placement_offset, com_offset):
     """simulate() of plans of one env config and one length -> a batched Outcome
     (``idx``: the plans' positions in the caller's list, for the messages)."""
     env = planning_env(cfg)
     for i, p in zip(idx, plans):
-        if abs(p.dt - env.cfg.ctrl_dt) > 1e-6 * env.cfg.ctrl_dt:
-            raise ValueError(f"plan {i} ({p.target}) holds {p.dt * 1000:g} ms steps, the simulator "
-                             f"executes {env.cfg.ctrl_dt * 1000:g} ms ones")
-        home = np.asarray(env.scene.home_q(p.q5))
-        if not np.allclose(np.asarray(p.q[0], float), home, atol=1e-4):
-            raise ValueError(f"plan {i} ({p.target}) starts at q {np.round(p.q[0], 4).tolist()}, "
-                             f"not at this env's home {np.round(home, 4).tolist()}: simulate it "
-                             "in the env of the policy that made it (env_cfg=)")
-        if p.nonfinite_field():
-            raise ValueError(f"plan {i} ({p.target}) holds a NaN or infinite joint value: "
-                             "nothing to execute")
+        problem = execution_problem(p, cfg)
+        if problem is not None:
+            raise ValueError(f"plan {i} ({p.target}) {problem}")
     objs = [true_object or p.object for p in plans]
     params = stack_params(objs, [targets.TARGETS[p.target] for p in plans],
                           [p.q5 for p in plans])
@@ -174,5 +184,5 @@ def _simulate_group(plans, idx, cfg, true_object, placement_offset, com_offset):
     return jax.device_get(_compiled_simulate(env)(params, stack("qdd"), stack("q"), stack("qd")))
 
 
-__all__ = ["Plan", "Outcome", "plan", "simulate", "load_policy", "shipped_env_config",
+__all__ = ["Plan", "Outcome", "plan", "simulate", "execution_problem", "load_policy", "shipped_env_config",
            "SHIPPED_POLICY", "UnsolvedTargetWarning", "resolve_policy"]

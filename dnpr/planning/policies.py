@@ -31,7 +31,7 @@ import numpy as np
 from dnpr import targets
 from dnpr.config import uniform_targets
 from dnpr.envs import make
-from dnpr.evalfile import BAR_MIN, SHIPPED_POLICY, check_eval, shipped_eval
+from dnpr.evalfile import BAR_MIN, LEGACY_POLICY, SHIPPED_POLICY, check_eval, shipped_eval
 from dnpr.robot.objects import q5_bin
 
 BANK_FILE, BANK_FORMAT = "bank.json", "dnpr-bank-1"
@@ -358,11 +358,27 @@ def shipped_env_config():
     return r.cfg.env
 
 
+def env_of(plan):
+    """The env config ``plan`` executes in: its own (``Plan.env``). A plan without one (a
+    file written before plans carried their env) starts at the home of the env it was made
+    in: the shipped policy's, else the earlier policy's (``LEGACY_POLICY``, the one such
+    plans came from); one at neither home gets the shipped env, which refuses it."""
+    if plan.env is not None:
+        return plan.env
+    shipped = shipped_env_config()
+    legacy = _read_export(os.path.abspath(LEGACY_POLICY))[1].env
+    for cfg in (shipped, legacy):
+        home = np.asarray(planning_env(cfg).scene.home_q(plan.q5))
+        if np.allclose(np.asarray(plan.q[0], float), home, atol=1e-4):
+            return cfg
+    return shipped
+
+
 def q5_choice(policy=None) -> dict:
     """{target: the q5 ``dnpr.plan`` uses for it when none is given} for ``policy``."""
     return {n: r.q5 for n, r in resolve(policy).routes.items()}
 
 
 __all__ = ["Bank", "Route", "BankError", "UnsolvedTargetWarning", "resolve", "resolve_policy",
-           "load_policy", "load_bank", "planning_env", "shipped_env_config", "q5_choice",
+           "load_policy", "load_bank", "planning_env", "shipped_env_config", "env_of", "q5_choice",
            "best_q5", "fallback_q5", "Q5_BIN_MIN_RUNS"]

@@ -13,13 +13,12 @@ import numpy as np
 
 
 def scene_for(plan=None):
-    """The scene of ``plan``'s env (``Plan.env``: its base, home and target frame), else
-    the shipped policy's, as ``simulate``'s."""
+    """The scene of ``plan``'s env (``policies.env_of``: its base, home and target frame;
+    no plan: the shipped policy's), as ``simulate``'s."""
     from dnpr.envs.physics import get_scene
-    from dnpr.planning.policies import shipped_env_config
+    from dnpr.planning.policies import env_of, shipped_env_config
 
-    env = getattr(plan, "env", None)
-    return get_scene(env if env is not None else shipped_env_config())
+    return get_scene(shipped_env_config() if plan is None else env_of(plan))
 
 
 def scene_model(plan=None):
