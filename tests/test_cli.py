@@ -122,7 +122,7 @@ def test_replay_needs_meshcat_said_before_work(monkeypatch, tmp_path, capsys):
                         lambda name, *a: None if name == "meshcat" else real(name, *a))
     monkeypatch.setattr(dnpr, "plan", _no_work)
     status, err = _exit(PLAN_ARGS + ["--html", str(tmp_path / "r.html")], capsys)
-    assert status == 2 and "pip install 'dnpr[viewer]'" in err, err
+    assert status == 2 and 'pip install -e ".[viewer]"' in err, err
 
 
 @pytest.mark.parametrize("success, status", [(True, 0), (False, 1)])
@@ -364,6 +364,8 @@ BAD_INPUTS = [  # (argv, the field the one line names); {tmp} is the test's dire
     (PLAN_ARGS + ["--out", "{tmp}/somedir"], "--out"),
     (["ship", "{tmp}/somedir", "--eval", "{tmp}/missing.json"], "--eval"),
     (PLAN_ARGS[:-1] + ["pitch+90"], "--target"),
+    (["ship", "--route", "yaw-90={tmp}/missing", "--route", "yaw-90={tmp}/somedir"],
+     "--route yaw-90 is given 2 times"),
     (["sweep", "--png", "{tmp}/s.xyz"], "--png"),  # the sweep ran, then matplotlib refused
     (["plot-curves", "{tmp}/metrics.csv", "--out", "{tmp}/c.xyz"], "--out"),
     (["plot-curves", "{tmp}/other.csv"], "not a training run's metrics.csv"),
@@ -383,6 +385,7 @@ def test_bad_input_is_one_line_naming_the_field_and_writes_nothing(argv, field, 
     stderr naming the field, before any work, and no file or directory written."""
     from dnpr.planning import policies
 
+    _plan().save(str(tmp_path / "p.npz"))  # (reads the shipped bank: before it is barred)
     for module, name in ((dnpr, "plan"), (policies, "load_bank")):
         monkeypatch.setattr(module, name, _no_work)
     monkeypatch.chdir(tmp_path)
@@ -394,7 +397,6 @@ def test_bad_input_is_one_line_naming_the_field_and_writes_nothing(argv, field, 
     (tmp_path / "metrics.csv").write_text("update,env_steps\n1,64\n")
     (tmp_path / "other.csv").write_text("a,b\n1,2\n")
     (tmp_path / "header.csv").write_text("update,env_steps\n")
-    _plan().save(str(tmp_path / "p.npz"))
     before = sorted(p.name for p in tmp_path.rglob("*") if "configs" not in p.parts)
     status, err = _exit([a.format(tmp=tmp_path) for a in argv], capsys)
     lines = [x for x in err.splitlines() if x.strip()]
@@ -441,3 +443,27 @@ def test_replay_of_a_plan_file_without_its_env(monkeypatch, tmp_path, capsys):
         assert status == 2 and len(lines) == 1 and said in lines[0], err
         assert "dnpr plan" in lines[0] or "--no-simulate" in lines[0]
     assert not (tmp_path / "r.html").exists()
+
+
+def test_eval_of_a_bank_draws_from_table1_unless_its_routes_share_ranges(monkeypatch, capsys):
+    """The shipped bank's specialists trained on different q5 and object ranges: by default
+    its evaluation draws every target's objects from Table I (and says so); `--ranges policy`
+    (the first route's ranges for all) is refused before any work."""
+    from dnpr.cli import eval as cli_eval
+    from dnpr.config import RandomizationConfig
+    from dnpr.planning.evaluate import OBJECT_RANGES
+
+    seen = {}
+
+    def stop(bank, *a, **k):
+        seen["ranges"] = {n: r.cfg.env.randomization for n, r in bank.routes.items()}
+        raise SystemExit(0)
+
+    monkeypatch.setattr(cli_eval, "evaluate", stop)
+    assert _exit(["eval", "--n", "4", "--mean-only"], capsys)[0] == 0
+    table1 = RandomizationConfig()
+    for name, r in seen["ranges"].items():
+        assert all(getattr(r, f) == getattr(table1, f) for f in OBJECT_RANGES), name
+    monkeypatch.setattr(cli_eval, "evaluate", _no_work)
+    status, err = _exit(["eval", "--n", "4", "--ranges", "policy"], capsys)
+    assert status == 2 and "trained on different object ranges" in err, err

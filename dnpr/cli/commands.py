@@ -17,7 +17,7 @@ from dnpr.targets import TARGETS
 TARGET_HELP = "target rotation: " + ", ".join(TARGETS)
 POLICY_HELP = ("policy export or bank directory (default: the shipped one; a bank plans each "
                "target with its own policy)")
-VIEWER_EXTRA = "pip install 'dnpr[viewer]'"
+VIEWER_EXTRA = 'pip install -e ".[viewer]"'  # the spelling that works from a clone (README)
 
 
 def _refused(command: str, error: Exception):

@@ -14,7 +14,8 @@ from dnpr import console, evalfile, targets
 from dnpr.agents.policy import PolicyLoadError
 from dnpr.config import MATMUL_PRECISIONS, ConfigError, from_dict, to_dict
 from dnpr.planning import policies
-from dnpr.planning.evaluate import REAL_CONTACT, RANGES, evaluate, with_object_ranges
+from dnpr.planning.evaluate import (OBJECT_RANGES, REAL_CONTACT, RANGES, evaluate,
+                                    with_object_ranges)
 from dnpr.evalfile import SHIPPED_POLICY
 
 
@@ -43,11 +44,13 @@ def main(argv=None):
                     help="initial wrist-2 angle of each plan: drawn from the trained range "
                          "(Table I), or the one dnpr.plan picks for its target (read from "
                          "the evaluation beside the checkpoint)")
-    ap.add_argument("--ranges", choices=("policy",) + RANGES, default="policy",
+    ap.add_argument("--ranges", choices=("policy",) + RANGES, default=None,
                     help="where the objects are drawn from: the policy's training ranges, "
                          "the paper's Table I, the authors' code's (configs/authors.yaml), "
                          f"or 'real': Table I's sizes and masses with mu = e = {REAL_CONTACT} "
-                         "(the paper's real boxes)")
+                         "(the paper's real boxes). Default: the policy's where every route "
+                         "trained on the same ranges (one policy), else table1 (a bank of "
+                         "specialists)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a dotted config override applied to every route's config before "
                          "the ranges (repeatable), e.g. env.plastic_speed=0.5: the same plans' "
@@ -71,6 +74,15 @@ def main(argv=None):
     if args.q5 == "chosen" and bank.evaluation is None:
         ap.error(f"--q5 chosen: {args.checkpoint or SHIPPED_POLICY} holds no evaluation of "
                  "its arrays to choose q5 from (evaluate it with --q5 drawn first)")
+
+    own = {tuple(getattr(r.cfg.env.randomization, f) for f in OBJECT_RANGES)
+           for r in bank.routes.values()}
+    if args.ranges is None:
+        args.ranges = "policy" if len(own) == 1 else "table1"
+    elif args.ranges == "policy" and len(own) > 1:
+        ap.error("--ranges policy: this bank's routes trained on different object ranges "
+                 f"(e.g. q5 {sorted({r.cfg.env.randomization.q5 for r in bank.routes.values()})}"
+                 f"): draw every target's objects from one set, --ranges {'|'.join(RANGES)}")
 
     def edit(cfg):
         if args.set:

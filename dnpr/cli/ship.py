@@ -44,7 +44,13 @@ def main(argv=None):
             ap.error(f"--route {bad[0]}: expected TARGET=RUN or TARGET=chain")
         if args.eval is not None and not os.path.exists(args.eval):
             ap.error(f"--eval {args.eval}: no such file")
-        routes = dict(r.split("=", 1) for r in args.route)
+        pairs = [r.split("=", 1) for r in args.route]
+        named = [t for t, _ in pairs]
+        twice = sorted({t for t in named if named.count(t) > 1})
+        if twice:
+            ap.error(f"--route {twice[0]} is given {named.count(twice[0])} times: one run (or "
+                     "chain) per target")
+        routes = dict(pairs)
         try:
             result = ship_bank(routes, args.dest, args.eval)
         except (ValueError, FileNotFoundError, PolicyLoadError) as e:
