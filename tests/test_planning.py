@@ -227,8 +227,9 @@ def test_bad_input_is_named(shipped, tmp_path):
         dnpr.sensitivity([BOX], "yaw-90", policy=shipped)
     with pytest.raises(ValueError, match="size.w=0.3 outside the trained"):
         dnpr.sensitivity(big, "yaw-90", policy=shipped)
-    with pytest.raises(ValueError, match="size.w=0.3 outside the trained"):
-        dnpr.sweep([big], ["yaw-90"], policy=shipped)
+    for truths in ([big], big):  # one box is taken as plan and sensitivity take it
+        with pytest.raises(ValueError, match="size.w=0.3 outside the trained"):
+            dnpr.sweep(truths, ["yaw-90"], policy=shipped)
     p = dnpr.plan(BOX, "yaw-90", policy=shipped)
     with pytest.raises(ValueError, match="placement_offset must be finite"):
         dnpr.simulate(p, placement_offset=(float("nan"), 0.0))
@@ -238,6 +239,25 @@ def test_bad_input_is_named(shipped, tmp_path):
         dnpr.simulate(p, placement_offset=(0.2, 0.0))
     with pytest.raises(ValueError, match="com_offset .* lies outside the box"):
         dnpr.simulate(p, com_offset=(0.0, 0.0, 0.04))
+    # the argument named, in plain numbers; no boolean taken for a number
+    with pytest.raises(ValueError, match=r"com_offset \(0.1, 0.0, 0.0\) lies outside"):
+        dnpr.simulate(p, com_offset=(np.float64(0.1), 0.0, 0.0))
+    for value in (True, "abc"):
+        with pytest.raises(ValueError, match=f"q5 must be one real number, got {value!r}"):
+            dnpr.plan(BOX, "yaw-90", policy=shipped, q5=value)
+    for field, args in (("mass", ((0.1, 0.1, 0.1), True)), ("friction", ((0.1, 0.1, 0.1), 0.2, True)),
+                        ("size\\[0\\]", ((True, 0.1, 0.1), 0.2))):
+        with pytest.raises(ValueError, match=f"{field} must be one real number, got True"):
+            dnpr.ObjectModel(*args)
+    with pytest.raises(TypeError, match="env_cfg must be an EnvConfig .* got 'x'"):
+        dnpr.simulate(p, env_cfg="x")
+    for call in (lambda: dnpr.plan(None, "yaw-90"), lambda: dnpr.simulate(None),
+                 lambda: dnpr.sweep(None, "yaw-90"), lambda: dnpr.simulate([])):
+        with pytest.raises(TypeError, match=r"takes an? \w+ or a non-empty list of them"):
+            call()
+    with pytest.raises(ValueError, match="is a directory"):
+        p.save(str(tmp_path))
+    assert not (tmp_path.parent / f"{tmp_path.name}.npz").exists()
     with pytest.raises(TypeError, match="true_object must be an ObjectModel"):
         dnpr.simulate(p, true_object="box")
     # a valid offset moves the box's start by its length
@@ -423,6 +443,9 @@ def test_sweep_cases_model_the_errors():
     narrow = dnpr.ObjectModel((0.05, 0.1, 0.1), 0.2)
     np.testing.assert_allclose(default_errors([BOX])["com"][[0, -1]], [-0.03, 0.03])
     np.testing.assert_allclose(default_errors([BOX, narrow], 5)["com"], np.linspace(-0.025, 0.025, 5))
+    # the nominal is always swept: one point is the nominal alone, an even count gains it
+    assert all(list(v) == [0.0] for v in default_errors([BOX], 1).values())
+    assert all(0.0 in v and len(v) == 5 for v in default_errors([BOX], 4).values())
 
 
 def test_evaluation_summary_splits_targets_and_q5_bins():

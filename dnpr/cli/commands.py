@@ -250,7 +250,8 @@ def sweep(argv):
     ap.add_argument("--targets", nargs="+", default=None, choices=list(TARGETS), metavar="TARGET",
                     help=f"targets to sweep (default: all six: {', '.join(TARGETS)})")
     ap.add_argument("--points", type=console.positive(int), default=7,
-                    help="error values per kind")
+                    help="error values per kind, evenly spaced; the nominal (no error) is "
+                         "always swept too")
     ap.add_argument("--policy", default=None, help=POLICY_HELP)
     ap.add_argument("--png", default="sweep.png", help="plot of the sweep")
     ap.add_argument("--allow-extrapolation", action="store_true",

@@ -14,13 +14,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from dnpr import targets
+from dnpr.config import EnvConfig
 from dnpr.envs.physics import batched
 from dnpr.evalfile import SHIPPED_POLICY
 from dnpr.planning import chain
 from dnpr.planning.planner import compiled_planner
 from dnpr.planning.plans import Plan
-from dnpr.robot.objects import (ObjectModel, check_inputs, offsets_array, refuse_or_warn,
-                                stack_params)
+from dnpr.robot.objects import (ObjectModel, as_list, check_inputs, offsets_array,
+                                refuse_or_warn, stack_params)
 from dnpr.planning.policies import (UnsolvedTargetWarning, load_policy, planning_env, resolve,
                                     resolve_policy, shipped_env_config, env_of)
 from dnpr.planning.simulate import Outcome, simulate_params
@@ -63,10 +64,7 @@ def plan(object, target, policy=None, q5: float | None = None,
     (``UnsolvedTargetWarning``, naming the rate and the evaluation file; the rate at the
     plan's q5 where the evaluation has enough runs there, and a q5 range that succeeds).
     """
-    single = isinstance(object, ObjectModel)
-    objects = [object] if single else list(object)
-    if not objects or not all(isinstance(o, ObjectModel) for o in objects):
-        raise TypeError("plan() takes an ObjectModel or a non-empty list of them")
+    single, objects = as_list(object, ObjectModel, "plan()")
     many = isinstance(target, (list, tuple, np.ndarray))
     tgts = list(target) if many else [target] * len(objects)  # a bad one: target_index names it
     if len(tgts) != len(objects):
@@ -126,15 +124,12 @@ def simulate(plans, true_object: ObjectModel | None = None, placement_offset=(0.
     that does not start at that env's home, or whose step is not its control step, is
     refused.
     """
-    single = isinstance(plans, Plan)
-    try:
-        plans = [plans] if single else list(plans)
-    except TypeError:  # None, a number, an ObjectModel: not plans at all
-        plans = None
-    if not plans or not all(isinstance(p, Plan) for p in plans):
-        raise TypeError("simulate() takes a Plan or a non-empty list of Plan")
+    single, plans = as_list(plans, Plan, "simulate()")
     if true_object is not None and not isinstance(true_object, ObjectModel):
         raise TypeError(f"true_object must be an ObjectModel or None, got {true_object!r}")
+    if env_cfg is not None and not isinstance(env_cfg, EnvConfig):
+        raise TypeError(f"env_cfg must be an EnvConfig (a plan's .env, a policy config's "
+                        f".env) or None, got {env_cfg!r:.80}")
     cfgs = [env_cfg or env_of(p) for p in plans]
     groups: dict = {}  # (env config, length) -> the plans' indices, in order
     for i, (c, p) in enumerate(zip(cfgs, plans)):

@@ -83,7 +83,10 @@ class Plan(KnotTrajectory):
 
     def save(self, path: str) -> str:
         """Write the plan as .npz (the suffix added if missing, as numpy does); returns the
-        path written."""
+        path written. A directory is refused (numpy would write DIR.npz beside it)."""
+        if os.path.isdir(path):
+            raise ValueError(f"Plan.save({path!r}): is a directory; name the file to write "
+                             "(e.g. a path ending in .npz)")
         path = npz_path(path)
         o = self.object
         extra = {} if self.env is None else {"env": json.dumps(to_dict(self.env))}

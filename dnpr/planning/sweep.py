@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dnpr import console, targets
-from dnpr.robot.objects import TRAY_HALF, ObjectModel, check_inputs
+from dnpr.robot.objects import TRAY_HALF, ObjectModel, as_list, check_inputs
 from dnpr.planning.simulate import compiled_plan_and_simulate
 
 DEFAULT_ERRORS = {
@@ -32,15 +32,18 @@ DEFAULT_ERRORS = {
 
 
 def default_errors(objects, points: int = 7) -> dict:
-    """``DEFAULT_ERRORS`` at ``points`` values per kind, the COM range narrowed to half the
-    narrowest box's w where that is under its 3 cm (a centre of mass stays in its box)."""
+    """``DEFAULT_ERRORS`` at ``points`` values per kind, evenly spaced, with the nominal (no
+    error) always among them (one point: the nominal alone; an even number: the nominal
+    added), the COM range narrowed to half the narrowest box's w where that is under its
+    3 cm (a centre of mass stays in its box)."""
     half = min(o.size[0] for o in objects) / 2
     out = {}
     for kind, v in DEFAULT_ERRORS.items():
         lo, hi = float(v[0]), float(v[-1])
         if kind == "com":
             lo, hi = max(lo, -half), min(hi, half)
-        out[kind] = np.linspace(lo, hi, points)
+        values = np.linspace(lo, hi, points) if points > 1 else np.zeros(1)
+        out[kind] = np.union1d(values, [0.0])
     return out
 
 
@@ -117,9 +120,7 @@ def sweep(objects, target_names, policy=None, errors: dict | None = None, q5=Non
     """
     from dnpr.planning.policies import resolve
 
-    objects = list(objects)
-    if not objects or not all(isinstance(o, ObjectModel) for o in objects):
-        raise TypeError("sweep() takes a non-empty list of ObjectModel (the ground truths)")
+    objects = as_list(objects, ObjectModel, "sweep() (the ground truths)")[1]
     target_names = [target_names] if isinstance(target_names, (str, int)) else list(target_names)
     if not target_names:
         raise ValueError(f"sweep() needs at least one target; valid: {', '.join(targets.TARGETS)}")

@@ -25,11 +25,29 @@ _OBJECT_OUT = "object outside the training ranges: "
 
 
 def as_float(field: str, value) -> float:
-    """``value`` as one Python float, or a ValueError naming ``field``."""
+    """``value`` as one Python float, or a ValueError naming ``field`` (a bool or a string
+    is not taken for a number: ``mass=True`` is not 1 kg)."""
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise ValueError(f"{field} must be one real number, got {value!r}")
     try:
         return float(value)
     except (TypeError, ValueError):
         raise ValueError(f"{field} must be one real number, got {value!r}") from None
+
+
+def as_list(value, kind: type, call: str) -> tuple[bool, list]:
+    """``value``, one ``kind`` or a non-empty sequence of them -> (it was one, the list);
+    anything else (None, a number, an empty list) is a TypeError naming ``call``."""
+    if isinstance(value, kind):
+        return True, [value]
+    try:
+        items = list(value)
+    except TypeError:  # None, a number: not a sequence at all
+        items = []
+    if not items or not all(isinstance(x, kind) for x in items):
+        raise TypeError(f"{call} takes a{'n' if kind.__name__[0] in 'AEIOU' else ''} "
+                        f"{kind.__name__} or a non-empty list of them, got {value!r:.80}")
+    return False, items
 
 
 @dataclasses.dataclass(frozen=True)
@@ -102,7 +120,8 @@ class ObjectModel:
 def q5_array(q5, n: int) -> np.ndarray:
     """The initial wrist-2 angle, one float or one per object -> float32 [n]; rejects a wrong
     shape and a NaN or infinite angle, naming the value."""
-    a = np.asarray(q5, np.float64)
+    raw = np.asarray(q5, dtype=object)
+    a = np.asarray([as_float("q5", x) for x in raw.ravel()], np.float64).reshape(raw.shape)
     if a.ndim > 1 or (a.ndim == 1 and a.shape[0] != n):
         raise ValueError(f"q5 must be one angle [rad] or one per object ({n}), got shape {a.shape}")
     if not np.all(np.isfinite(a)):
@@ -143,7 +162,8 @@ def offsets_array(objects: Sequence[ObjectModel], placement, com_offset):
     out = []
     for name, value, k in (("placement_offset", placement, 2), ("com_offset", com_offset, 3)):
         try:
-            a = np.asarray(value, np.float64)
+            raw = np.asarray(value, dtype=object)
+            a = np.asarray([as_float(name, x) for x in raw.ravel()], np.float64).reshape(raw.shape)
         except (TypeError, ValueError):
             raise ValueError(f"{name} must be {k} lengths [m], got {value!r}") from None
         if a.shape not in ((k,), (n, k)):
@@ -159,7 +179,8 @@ def offsets_array(objects: Sequence[ObjectModel], placement, com_offset):
     for o, c in zip(objects, com):
         half = np.asarray(o.size) / 2
         if np.any(np.abs(c) > half + 1e-9):
-            raise ValueError(f"com_offset {tuple(c)} lies outside the box of size {o.size} "
+            raise ValueError(f"com_offset {tuple(float(x) for x in c)} lies outside the box "
+                             f"of size {o.size} "
                              f"(each |offset| <= half its side)")
     return place.astype(np.float32), com.astype(np.float32)
 
