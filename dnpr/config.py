@@ -586,7 +586,17 @@ def read_yaml(path) -> Any:
         raise ConfigError(f"{os.fspath(path)}: not a text file (YAML expected)") from None
     except IsADirectoryError:
         raise ConfigError(f"{os.fspath(path)}: a directory, not a YAML file") from None
+    except FileNotFoundError:
+        raise ConfigError(f"{os.fspath(path)}: no such file") from None
     return {} if data is None else data
+
+
+def packaged_configs() -> list[str]:
+    """The names of the configs that ship inside the package (``dnpr/configs/*.yaml``)."""
+    from importlib import resources
+
+    return sorted(f.name[:-5] for f in resources.files("dnpr.configs").iterdir()
+                  if f.name.endswith(".yaml"))
 
 
 def packaged_config(name: str) -> str:
@@ -598,8 +608,7 @@ def packaged_config(name: str) -> str:
     folder = resources.files("dnpr") / "configs"
     path = folder / f"{name}.yaml"
     if not path.is_file():
-        have = sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
-        raise ValueError(f"no packaged config '{name}'; there are: {', '.join(have)}")
+        raise ValueError(f"no packaged config '{name}'; there are: {', '.join(packaged_configs())}")
     return str(path)
 
 

@@ -134,6 +134,17 @@ def positive(kind=float, zero: bool = False):
     return convert
 
 
+def metres(text):
+    """An argparse ``type`` for a box edge [m]: > 0, and no longer than a metre (an edge of
+    10 is someone's centimetres: the UR5e's tray is 26 cm wide)."""
+    v = positive()(text)
+    if v > 1.0:
+        raise argparse.ArgumentTypeError(
+            f"{text} m? sizes are in metres (a {v:g} cm edge is {v / 100:g})")
+    return v
+
+
+metres.__name__ = "length"
 OBJECT_FIELDS = ("size", "mass", "friction", "restitution")
 
 
@@ -146,7 +157,9 @@ def add_object_options(ap, defaults: dict | None = None, fields=OBJECT_FIELDS,
     defaults = defaults or {}
     g = ap.add_argument_group("object model")
     spec = {
-        "size": dict(type=positive(), nargs=3, metavar=("W", "L", "H"), help=f"{role} size [m]"),
+        "size": dict(type=metres, nargs=3, metavar=("W", "L", "H"),
+                     help=f"{role} size [m]: W along the tray's x, L along its y, H along its "
+                          "normal"),
         "mass": dict(type=positive(), help=f"{role} mass [kg]"),
         "friction": dict(type=positive(), metavar="MU",
                          help=f"{role}-tray friction coefficient (MuJoCo has one: mu_s = mu_k)"),

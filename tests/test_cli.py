@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import dnpr
-from dnpr.evalfile import LEGACY_POLICY
+from dnpr.evalfile import LEGACY_POLICY, SHIPPED_POLICY as SHIPPED
 from dnpr import cli, console
 from dnpr.planning.policies import shipped_env_config
 from dnpr.planning.simulate import Outcome
@@ -366,7 +366,12 @@ BAD_INPUTS = [  # (argv, the field the one line names); {tmp} is the test's dire
     (PLAN_ARGS[:-1] + ["pitch+90"], "--target"),
     (["ship", "--route", "yaw-90={tmp}/missing", "--route", "yaw-90={tmp}/somedir"],
      "--route yaw-90 is given 2 times"),
-    (["sweep", "--png", "{tmp}/s.xyz"], "--png"),  # the sweep ran, then matplotlib refused
+    (["sweep", "--png", "{tmp}/s.xyz"], "--png"),
+    (["plan", "--size", "10", "8", "6", "--mass", "0.2", "--friction", "0.5", "--target",
+      "yaw-90"], "sizes are in metres"),
+    (["replay", "{tmp}/p.npz", "--fps", "0"], "--fps"),
+    (["replay", "{tmp}/p.npz", "--fps", "-20"], "--fps"),
+    (["train", "--config", "{tmp}/nothere.yaml"], "--config {tmp}/nothere.yaml: no such file"),  # the sweep ran, then matplotlib refused
     (["plot-curves", "{tmp}/metrics.csv", "--out", "{tmp}/c.xyz"], "--out"),
     (["plot-curves", "{tmp}/other.csv"], "not a training run's metrics.csv"),
     (["plot-curves", "{tmp}/header.csv"], "has no rows"),
@@ -401,7 +406,7 @@ def test_bad_input_is_one_line_naming_the_field_and_writes_nothing(argv, field, 
     status, err = _exit([a.format(tmp=tmp_path) for a in argv], capsys)
     lines = [x for x in err.splitlines() if x.strip()]
     assert status == console.EXIT_BAD_INPUT, err
-    assert len(lines) == 1 and field in lines[0], err
+    assert len(lines) == 1 and field.format(tmp=tmp_path) in lines[0], err
     after = sorted(p.name for p in tmp_path.rglob("*") if "configs" not in p.parts)
     assert after == before, (after, before)
 
@@ -467,3 +472,21 @@ def test_eval_of_a_bank_draws_from_table1_unless_its_routes_share_ranges(monkeyp
     monkeypatch.setattr(cli_eval, "evaluate", _no_work)
     status, err = _exit(["eval", "--n", "4", "--ranges", "policy"], capsys)
     assert status == 2 and "trained on different object ranges" in err, err
+
+
+def test_a_policy_path_that_names_the_wrong_thing_says_which_is_meant(tmp_path):
+    """A bank's bank.json, a policy's policy.json or a training run's directory given where
+    a policy or bank directory belongs: the message names the directory meant."""
+    from dnpr.agents.policy import load_policy
+
+    with pytest.raises(FileNotFoundError, match="bank.json is a file: give the policy or bank "
+                                                "directory that holds it"):
+        dnpr.load_policy(os.path.join(SHIPPED, "bank.json"))
+    run = tmp_path / "run"
+    (run / "policy").mkdir(parents=True)
+    for f in ("policy.json", "arrays.npz"):
+        (run / "policy" / f).write_bytes(open(os.path.join(LEGACY_POLICY, f), "rb").read())
+    with pytest.raises(FileNotFoundError, match=f"{run} is a training run directory: its "
+                                                f"policy export is {run / 'policy'}"):
+        load_policy(str(run))
+    assert load_policy(str(run / "policy"))[0] is not None

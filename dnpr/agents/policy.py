@@ -130,10 +130,21 @@ def save_policy(path: str, policy: Policy, cfg: TrainConfig) -> str:
     return path
 
 
+def _not_an_export(path: str) -> str:
+    """What ``path`` is instead of a policy export directory, with the path meant."""
+    if os.path.isfile(path):
+        return (f"{path} is a file: give the policy or bank directory that holds it "
+                f"({os.path.dirname(path) or '.'})")
+    if os.path.isfile(os.path.join(path, "policy", _JSON)):
+        return (f"{path} is a training run directory: its policy export is "
+                f"{os.path.join(path, 'policy')} (`dnpr ship --route` takes the run itself)")
+    return f"policy export not found: {os.path.join(path, _JSON)} is missing"
+
+
 def _read_meta(path: str) -> dict:
     file = os.path.join(path, _JSON)
     if not os.path.isfile(file):
-        raise FileNotFoundError(f"policy export not found: {file} is missing")
+        raise FileNotFoundError(_not_an_export(path))
     try:
         with open(file) as f:
             meta = json.load(f)

@@ -181,7 +181,7 @@ def replay(argv):
     ap.add_argument("--simulate", action=argparse.BooleanOptionalAction, default=True,
                     help="simulate the plan and replay the simulation; --no-simulate "
                          "replays the planned arm motion alone")
-    ap.add_argument("--fps", type=int, default=60,
+    ap.add_argument("--fps", type=console.positive(int), default=60,
                     help="animation frames per second (a multiple of 20)")
     ap.add_argument("--joints", default=None, help="also plot q, qd, qdd to this PNG")
     ap.add_argument("--ori", default=None,

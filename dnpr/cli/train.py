@@ -9,7 +9,7 @@ from typing import Sequence
 
 import jax
 
-from dnpr.config import ConfigError, from_dict, load_config
+from dnpr.config import ConfigError, from_dict, load_config, packaged_configs
 from dnpr.training import CheckpointError, init_distributed, latest_checkpoint, run, saved_config
 
 
@@ -79,6 +79,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as e:
         parser.error(str(e))
 
+    if args.config is not None and not os.path.exists(args.config):
+        parser.error(f"--config {args.config}: no such file (the packaged configs: "
+                     + ", ".join(f"configs/{n}.yaml" for n in packaged_configs()) + ")")
     try:
         if args.resume and args.config is None:  # continue the checkpoint's own config
             source = f"config of the checkpoint in {args.resume}"

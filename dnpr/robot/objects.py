@@ -56,9 +56,11 @@ class ObjectModel:
 
     The trained policy and MJX both model one sliding coefficient, so mu_s and mu_k must be
     equal (the paper's sensitivity study and real runs set them equal too). The box starts
-    world-aligned on the tray: w, l, h lie along the scene's world x, y, z (the arm reaches
-    along world -Y; in the paper's frame of ``dnpr.targets``, w lies along its -Y and l
-    along its X). Table I draws all three from one range.
+    centred on the tray with w along the tray's x, l along its y and h along its normal
+    (the shipped bank's env: tray-relative targets; at q5 = pi/2 the tray's x points
+    straight out from the arm, world +X, and at q5 = 0 along world +Y: the README's
+    glossary). The earlier policy's env (``targets_frame: world``) aligns the box with the
+    robot base's x, y, z instead. Table I draws all three edges from one range.
     """
 
     size: tuple[float, float, float]

@@ -38,6 +38,10 @@ def animation_frames(plan, outcome, fps, model):
     import mujoco
 
     dt = plan.dt if plan is not None else 0.05
+    if isinstance(fps, bool) or not isinstance(fps, (int, float, np.integer)) or fps <= 0:
+        raise ValueError(f"fps={fps!r} must be a positive number of frames per second, a "
+                         f"whole multiple of the {1 / dt:g} Hz control rate ({1 / dt:g}, "
+                         f"{2 / dt:g}, ...)")
     n = round(fps * dt)
     if n < 1 or abs(n - fps * dt) > 1e-6:
         raise ValueError(f"fps={fps} must be a whole multiple of the {1 / dt:g} Hz control rate")
