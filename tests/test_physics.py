@@ -129,6 +129,7 @@ def results():
     probe = jax.jit(jax.vmap(lambda p, a, b, c, v: run_probe(scene, p, a, b, c, v)))
     p_o, R_o, p_t, R_t, dist, vel = jax.device_get(probe(params, *args))
     return {c[0]: dict(p_o=p_o[i], R_o=R_o[i], p_t=p_t[i], R_t=R_t[i], dist=dist[i, :, :4],
+                       deepest=-dist[i].min(-1),
                        vel=vel[i]) for i, c in enumerate(cases)}
 
 
@@ -144,6 +145,9 @@ def test_drop_settles_with_small_penetration(results, mass):
     assert np.all(settled < 2e-3), settled.max()
     assert np.all(settled > -1e-3)  # resting, not hovering
     assert np.linalg.norm(r["p_o"][-1, :2] - r["p_t"][-1, :2]) < 5e-3  # stayed put
+    # the contacts physics.contacts reads (MJX's private field) are this box on this tray:
+    # their deepest penetration is the one the poses give
+    np.testing.assert_allclose(r["deepest"][-30:], settled, atol=2e-4)
 
 
 def test_bounce_height_rises_with_restitution(results):

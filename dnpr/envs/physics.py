@@ -152,6 +152,15 @@ def at_physics_precision(method):
     return traced
 
 
+def contacts(data: mjx.Data):
+    """The contacts MJX's JAX implementation found this step (``geom`` [ncon, 2], ``dist``
+    [ncon], ...). MJX 3.3-4.2 keeps them in the implementation's part of ``mjx.Data`` and
+    has no public accessor: its own deprecation warning for ``data.contact`` says to read
+    ``data._impl.contact``. This is the one place dnpr does (tests/test_physics.py holds it
+    to mujoco's own contact count)."""
+    return data._impl.contact
+
+
 def restitution_to_damping_ratio(e):
     """Coefficient of restitution -> damping ratio of the contact spring-damper.
 
@@ -338,7 +347,7 @@ class Scene:
         Returns the model with the pair's damping set and the data with the flags updated.
         """
         cfg, k = self.cfg, self.pair_box_tray
-        contact = data._impl.contact
+        contact = contacts(data)
         on_tray = jnp.any(contact.geom == self.tray_geom, axis=-1)
         penetration = jnp.max(jnp.where(on_tray, -contact.dist, -1.0))
         rel = self.box_velocity(data) - self.tray_velocity(data)

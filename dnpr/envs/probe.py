@@ -6,7 +6,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from dnpr.envs.physics import BOX_QVEL, ObjectParams, Scene
+from dnpr.envs.physics import BOX_QVEL, ObjectParams, Scene, contacts
 
 
 def run_probe(scene: Scene, params: ObjectParams, qpos0, q_ref, qd_ref, qvel0=None):
@@ -27,7 +27,7 @@ def run_probe(scene: Scene, params: ObjectParams, qpos0, q_ref, qd_ref, qvel0=No
         d = scene.substep(model, d, *ref)
         p_o, R_o = scene.box_pose(d)
         p_t, R_t = scene.tray_pose(d)
-        return d, (p_o, R_o, p_t, R_t, d._impl.contact.dist, d.qvel[BOX_QVEL])
+        return d, (p_o, R_o, p_t, R_t, contacts(d).dist, d.qvel[BOX_QVEL])
 
     _, out = jax.lax.scan(sub, data, (q_ref, qd_ref))
     return out

@@ -9,6 +9,7 @@ import os
 import sys
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import orbax.checkpoint as ocp
 
@@ -69,7 +70,8 @@ def _from_saveable(tree, abstract):
             )
         if not _is_key(a):
             return x
-        return jax.random.wrap_key_data(x, impl=getattr(a.dtype, "_impl", None))
+        impl = jax.random.key_impl(jnp.zeros((), a.dtype))  # the target's PRNG (public API)
+        return jax.random.wrap_key_data(x, impl=impl)
 
     return jax.tree.unflatten(treedef, [conv(x, a) for x, a in zip(flat_t, flat_a)])
 

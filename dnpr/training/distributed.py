@@ -55,14 +55,6 @@ def init_distributed(coordinator: str | None = None, num_processes: int | None =
     set, restricts them)."""
     if not check_distributed_flags(coordinator, num_processes, process_id, auto):
         return False
-    from jax._src import xla_bridge
-
-    if xla_bridge.backends_are_initialized():
-        raise RuntimeError(
-            "jax.distributed.initialize must run before any JAX computation, but this "
-            "process already started a JAX backend (something used JAX before dnpr train "
-            "parsed its flags)"
-        )
     if jax.config.jax_cpu_collectives_implementation is None:
         jax.config.update("jax_cpu_collectives_implementation", "gloo")
     kwargs = {} if auto else {"cluster_detection_method": "deactivate"}
@@ -70,6 +62,11 @@ def init_distributed(coordinator: str | None = None, num_processes: int | None =
         jax.distributed.initialize(coordinator_address=coordinator,
                                    num_processes=num_processes, process_id=process_id,
                                    **kwargs)
+    except RuntimeError as e:  # JAX refuses once a backend exists
+        raise RuntimeError(
+            f"jax.distributed.initialize must run before any JAX computation ({e}): "
+            "something used JAX before dnpr train parsed its flags"
+        ) from e
     except ValueError as e:  # only --distributed leaves JAX something to find
         raise ValueError(
             f"--distributed: JAX could not detect the cluster ({e}); give --coordinator, "
