@@ -458,3 +458,30 @@ def test_other_options_trace(override):
     """Every schedule/option combination traces (lowering only: no compile, fast)."""
     fns = make_train(tiny_cfg(num_updates=2, ppo={**TINY["ppo"], **override}), PointMass())
     fns.train_chunk.lower(fns.abstract_state)
+
+
+PPO_REFERENCE = {  # tests/data/ppo_two_updates.npz: two updates of the PPO before its steps
+    # became top-level functions (iid noise; AR(1) noise with the adaptive lr and value norm)
+    "iid": {},
+    "ar1_adaptive": {"ppo": {**TINY["ppo"], "noise_rho": 0.5, "lr_schedule": "adaptive",
+                             "normalize_values": True}},
+}
+
+
+@pytest.mark.parametrize("variant", sorted(PPO_REFERENCE))
+def test_two_updates_keep_their_numbers(variant):
+    """The PPO step as named functions computes what the closure it replaced computed:
+    parameters and every metric after two updates of the toy env, to float32 rounding."""
+    ref = np.load(os.path.join(os.path.dirname(__file__), "data", "ppo_two_updates.npz"))
+    cfg = from_dict({**TINY, "num_updates": 2, **PPO_REFERENCE[variant]})
+    fns = make_train(cfg, PointMass())
+    ts, metrics = fns.train_chunk(fns.init(jax.random.PRNGKey(0)))
+    leaves = jax.tree.leaves(ts.params)
+    assert len(leaves) == len([k for k in ref if k.startswith(f"{variant}/param")])
+    for i, leaf in enumerate(leaves):
+        np.testing.assert_allclose(leaf, ref[f"{variant}/param{i}"], rtol=1e-4, atol=1e-6)
+    names = {k.split("/metric/", 1)[1] for k in ref if k.startswith(f"{variant}/metric/")}
+    assert names == set(metrics), names ^ set(metrics)
+    for k in names:
+        np.testing.assert_allclose(metrics[k], ref[f"{variant}/metric/{k}"], rtol=1e-4,
+                                   atol=1e-6, err_msg=k)
