@@ -127,28 +127,273 @@ def _set_lr(opt_state, lr):
     return (clip_state, adam_state._replace(hyperparams=hyper))
 
 
-_CACHE: dict = {}
+class Learner(NamedTuple):
+    """What every step of an update reads and nothing changes while training: the config,
+    the env (``dnpr.envs.base.TrainingEnv``), the networks, the optimizer and the device
+    mesh. The steps below are functions of a Learner and explicit arrays."""
+
+    cfg: TrainConfig
+    env: Any
+    networks: Networks
+    tx: Any  # optax.GradientTransformation
+    mesh: Mesh
+
+    @property
+    def n_samples(self) -> int:
+        return self.cfg.num_envs * self.cfg.ppo.horizon
 
 
-def make_train(cfg: TrainConfig, env, mesh: Mesh | None = None) -> TrainFns:
-    """Build the jitted ``init(key)`` and ``train_chunk(state)`` for ``env`` on ``mesh``.
-
-    Results are cached per (env object, mesh, config up to fields that do not change the
-    compiled program), so a resumed run in the same process reuses the compiled chunk."""
-    mesh = default_mesh() if mesh is None else mesh
-    validate(cfg, num_devices=mesh.size)  # ConfigError naming num_envs if not divisible
-    key_cfg = dataclasses.replace(
-        cfg, name="", checkpoint_every=1, keep_checkpoints=1,
-        num_updates=cfg.num_updates if cfg.ppo.lr_schedule == "linear" else 1,
+def learner(cfg: TrainConfig, env, mesh: Mesh) -> Learner:
+    ppo = cfg.ppo
+    tx = optax.chain(
+        optax.clip_by_global_norm(ppo.max_grad_norm),
+        optax.inject_hyperparams(optax.adam)(learning_rate=ppo.learning_rate),
     )
-    key = (key_cfg, env, mesh)
-    try:
-        hash(key)
-    except TypeError:  # an unhashable env: no caching
-        return _build(key_cfg, env, mesh)
-    if key not in _CACHE:
-        _CACHE[key] = _build(key_cfg, env, mesh)
-    return _CACHE[key]
+    return Learner(cfg, env, make_networks(ppo, env.observation_size, env.action_size), tx, mesh)
+
+
+def shard(lrn: Learner, tree, axis: int = 0):
+    """Constrain the env-batch axis of every leaf to the 'data' mesh axis."""
+    spec = P(*([None] * axis + ["data"]))
+    return jax.tree.map(
+        lambda x: jax.lax.with_sharding_constraint(x, NamedSharding(lrn.mesh, spec)), tree
+    )
+
+
+def reg_scale_of(lrn: Learner, metrics) -> jax.Array:
+    """The regularization scale from a batch of env metrics: the env's own
+    ``batch_signals`` where it has them (the authors' reward: [rho, mean episode step]),
+    else the mean ``reg_signal`` (paper III-A-4) floored at ``reg_scale_min``; 1 without
+    the signal or the option."""
+    own = lrn.env.batch_signals(metrics)
+    if own is not None:
+        return jnp.asarray(own, jnp.float32)
+    if not (lrn.cfg.reg_success_scale and "reg_signal" in metrics):
+        return jnp.ones((), jnp.float32)
+    reg = jnp.maximum(jnp.mean(metrics["reg_signal"]), lrn.cfg.reg_scale_min)
+    return jnp.asarray(reg, jnp.float32)
+
+
+def init_state(lrn: Learner, key: jax.Array) -> TrainState:
+    """A fresh run: initial networks, optimizer, statistics and a reset of every env."""
+    ppo, B = lrn.cfg.ppo, lrn.cfg.num_envs
+    if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
+        key = jax.random.key_data(key)
+    k_net, k_env, k_train = jax.random.split(key, 3)
+    params = lrn.networks.init(k_net)
+    env_state = shard(lrn, jax.vmap(lrn.env.reset)(jax.random.split(k_env, B)))
+    # Start reg_scale from the env's own signal at reset (0, or the floor, until it succeeds).
+    return TrainState(
+        params=params,
+        opt_state=_set_lr(lrn.tx.init(params), ppo.learning_rate),
+        actor_stats=norm.init(lrn.networks.obs_size["actor"]),
+        critic_stats=norm.init(lrn.networks.obs_size["critic"]),
+        value_stats=norm.init(()),
+        env_state=env_state,
+        episode_length=shard(lrn, jnp.zeros((B,), jnp.int32)),
+        episode_return=shard(lrn, jnp.zeros((B,), jnp.float32)),
+        key=k_train,
+        update=jnp.zeros((), jnp.int32),
+        reg_scale=reg_scale_of(lrn, env_state.metrics),
+        lr=jnp.asarray(ppo.learning_rate, jnp.float32),
+    )
+
+
+def fresh_noise(lrn: Learner, key) -> Noise:
+    """An AR(1) restart: a stationary draw eps_{-1} ~ N(0, 1), no previous step."""
+    B, A = lrn.cfg.num_envs, lrn.env.action_size
+    return Noise(jax.random.normal(key, (B, A)), jnp.ones((B,), jnp.float32),
+                 jnp.zeros((B, lrn.networks.obs_size["actor"]), jnp.float32),
+                 jnp.zeros((B, A), jnp.float32))
+
+
+def rollout_step(lrn: Learner, ts: TrainState, carry: RolloutCarry, k):
+    """One step of all envs under the current policy -> (next carry, its Transition)."""
+    rho = lrn.cfg.ppo.noise_rho
+    obs = carry.env_state.obs
+    obs_a = norm.normalize(ts.actor_stats, obs["actor"], clip=norm.OBS_CLIP)
+    mean, log_std = lrn.networks.apply_actor(ts.params.actor, obs_a)
+    prev = carry.noise
+    if rho > 0.0:
+        k, k_restart = jax.random.split(k)
+        eps = ar1_step(prev.eps, jax.random.normal(k, mean.shape), rho)
+        mean_b, log_std_b = ar1_conditional(mean, log_std, prev.eps, rho)
+    else:
+        eps, mean_b, log_std_b = jax.random.normal(k, mean.shape), mean, log_std
+    action = mean + jnp.exp(log_std) * eps
+    nxt = shard(lrn, jax.vmap(lrn.env.step, in_axes=(0, 0, None))(carry.env_state, action,
+                                                                 ts.reg_scale))
+    done = nxt.done.astype(jnp.float32)
+    length = carry.episode_length + 1
+    ret = carry.episode_return + nxt.reward
+    trans = Transition(
+        obs_actor=obs["actor"], obs_critic=obs["critic"], action=action,
+        log_prob=gaussian_log_prob(action, mean_b, log_std_b), mean=mean_b, log_std=log_std_b,
+        noise=prev, reward=nxt.reward.astype(jnp.float32), done=done,
+        terminated=nxt.info["terminated"].astype(jnp.float32),
+        final_obs_critic=nxt.info["final_obs"]["critic"],
+        episode_length=jnp.where(done > 0, length, 0),
+        episode_return=jnp.where(done > 0, ret, 0.0),
+        metrics=nxt.metrics,
+    )
+    noise = None
+    if rho > 0.0:  # the next step follows this one, or restarts with its episode
+        cont = Noise(eps, jnp.zeros_like(done), obs["actor"], action)
+        noise = shard(lrn, jax.tree.map(
+            lambda r, c: jnp.where(jnp.reshape(done, (-1,) + (1,) * (r.ndim - 1)) > 0, r, c),
+            fresh_noise(lrn, k_restart), cont))
+    new = RolloutCarry(nxt, jnp.where(done > 0, 0, length), jnp.where(done > 0, 0.0, ret), noise)
+    return new, trans
+
+
+def rollout(lrn: Learner, ts: TrainState, key: jax.Array) -> tuple[RolloutCarry, Transition]:
+    """``ppo.horizon`` steps of all envs. Exploration noise: i.i.d. N(0, 1) (rho 0), or
+    AR(1) with correlation rho, restarted from a fresh stationary draw at each rollout and
+    episode start (so it needs no place in the train state); rho 0 draws exactly as before."""
+    noise = None
+    if lrn.cfg.ppo.noise_rho > 0.0:
+        key, k_noise = jax.random.split(key)
+        noise = shard(lrn, fresh_noise(lrn, k_noise))
+    carry = RolloutCarry(ts.env_state, ts.episode_length, ts.episode_return, noise)
+    step = functools.partial(rollout_step, lrn, ts)
+    return jax.lax.scan(step, carry, jax.random.split(key, lrn.cfg.ppo.horizon))
+
+
+def value(lrn: Learner, ts: TrainState, obs_critic: jax.Array) -> jax.Array:
+    """Critic in real (denormalized) units; [..., O_c] -> [...]."""
+    v = lrn.networks.apply_critic(
+        ts.params.critic, norm.normalize(ts.critic_stats, obs_critic, clip=norm.OBS_CLIP)
+    )
+    return norm.denormalize(ts.value_stats, v) if lrn.cfg.ppo.normalize_values else v
+
+
+def training_batch(lrn: Learner, ts: TrainState, carry: RolloutCarry, traj: Transition):
+    """GAE over the rollout -> (the flat Batch the epochs optimize on, the value stats
+    after this rollout's returns)."""
+    ppo = lrn.cfg.ppo
+    # Values: V(s_t), V(final_obs_t) and V(s_T) for the bootstrap, in real units.
+    values = value(lrn, ts, traj.obs_critic)
+    final_values = value(lrn, ts, traj.final_obs_critic)
+    last_value = value(lrn, ts, carry.env_state.obs["critic"])
+    following = jnp.concatenate([values[1:], last_value[None]], axis=0)
+    next_values = jnp.where(traj.done > 0, final_values, following)
+    adv, returns = gae(traj.reward, values, next_values, traj.terminated, traj.done,
+                       ppo.gamma, ppo.gae_lambda)
+    value_stats, to_n = ts.value_stats, lambda v: v
+    if ppo.normalize_values:
+        value_stats = norm.update(ts.value_stats, returns)
+        to_n = lambda v: norm.normalize(value_stats, v)  # noqa: E731
+    obs_n = lambda stats, x: norm.normalize(stats, x, clip=norm.OBS_CLIP)  # noqa: E731
+    # [T, B, ...] -> [B*T, ...]: env-major, so the sharded env axis stays contiguous.
+    flat = lambda x: jnp.swapaxes(x, 0, 1).reshape((lrn.n_samples,) + x.shape[2:])  # noqa: E731
+    batch = jax.tree.map(flat, Batch(
+        obs_actor=obs_n(ts.actor_stats, traj.obs_actor),
+        obs_critic=obs_n(ts.critic_stats, traj.obs_critic),
+        actions=traj.action, log_probs=traj.log_prob, means=traj.mean,
+        log_stds=traj.log_std, values=to_n(values), returns=to_n(returns), advantages=adv,
+        **({} if traj.noise is None else dict(
+            noise_prev=traj.noise.eps, noise_fresh=traj.noise.fresh,
+            prev_obs_actor=obs_n(ts.actor_stats, traj.noise.prev_obs),
+            prev_actions=traj.noise.prev_action)),
+    ))
+    return batch, value_stats
+
+
+def minibatch_step(lrn: Learner, carry: OptCarry, mb: Batch):
+    """One Adam step on one minibatch (and, with the adaptive schedule, the lr's move)."""
+    ppo = lrn.cfg.ppo
+    grad_fn = jax.value_and_grad(ppo_loss, has_aux=True)
+    (_, metrics), grads = grad_fn(carry.params, mb, lrn.networks, ppo)
+    opt_state = _set_lr(carry.opt_state, carry.lr)
+    updates, opt_state = lrn.tx.update(grads, opt_state, carry.params)
+    params = optax.apply_updates(carry.params, updates)
+    lr = carry.lr
+    if ppo.lr_schedule == "adaptive":  # RL-Games: steer the lr to keep KL near target
+        kl = metrics["approx_kl"]
+        lr = jnp.where(kl > 2.0 * ppo.kl_threshold, jnp.maximum(lr / 1.5, ppo.min_lr), lr)
+        lr = jnp.where(kl < 0.5 * ppo.kl_threshold, jnp.minimum(lr * 1.5, ppo.max_lr), lr)
+    return OptCarry(params, opt_state, lr), metrics
+
+
+def epoch(lrn: Learner, batch: Batch, carry: OptCarry, key: jax.Array):
+    """One pass over the batch in ``ppo.num_minibatches`` shuffled minibatches."""
+    n_mb = lrn.cfg.ppo.num_minibatches
+    mb_size = lrn.n_samples // n_mb
+    perm = jax.random.permutation(key, lrn.n_samples)
+    mbs = jax.tree.map(lambda x: x[perm].reshape((n_mb, mb_size) + x.shape[1:]), batch)
+    if mb_size % lrn.mesh.size == 0:  # keep each minibatch spread over the devices
+        mbs = shard(lrn, mbs, axis=1)
+    return jax.lax.scan(functools.partial(minibatch_step, lrn), carry, mbs)
+
+
+def learning_rate(lrn: Learner, ts: TrainState) -> jax.Array:
+    """This update's starting lr: linear decay, fixed, or the adaptive one carried on."""
+    ppo = lrn.cfg.ppo
+    if ppo.lr_schedule == "linear":
+        return ppo.learning_rate * (1.0 - ts.update.astype(jnp.float32) / lrn.cfg.num_updates)
+    if ppo.lr_schedule == "fixed":
+        return jnp.asarray(ppo.learning_rate, jnp.float32)
+    return ts.lr
+
+
+def update_metrics(lrn: Learner, ts: TrainState, traj: Transition, loss_metrics: dict,
+                   lr: jax.Array, value_stats) -> dict:
+    """One update's scalar metrics: the losses (mean over epochs and minibatches), the env's
+    metrics, episode success and length (per episode group where the env has them), the
+    reward signals the rollout used and the value statistics."""
+    n_done = jnp.sum(traj.done)
+    mean_or_nan = lambda total: jnp.where(n_done > 0, total / jnp.maximum(n_done, 1.0), jnp.nan)
+    metrics = {k: jnp.mean(v) for k, v in loss_metrics.items()}
+    metrics.update({f"env/{k}": jnp.mean(v.astype(jnp.float32)) for k, v in traj.metrics.items()
+                    if k != "group"})
+    if "is_success" in traj.metrics:
+        # the paper's success rate: episodes that end (time out) in the success condition
+        ok = traj.done * (1.0 - traj.terminated) * traj.metrics["is_success"]
+        metrics["episode_success"] = mean_or_nan(jnp.sum(ok.astype(jnp.float32)))
+        # per episode group (the env's targets): success and length of the episodes that
+        # ended in this update, NaN where none of the group ended
+        groups = lrn.env.episode_groups if "group" in traj.metrics else ()
+        for i, name in enumerate(groups):
+            m = traj.done * (traj.metrics["group"] == i)
+            n = jnp.sum(m)
+            per = lambda x: jnp.where(n > 0, jnp.sum(x * m) / jnp.maximum(n, 1.0), jnp.nan)
+            metrics[f"success/{name}"] = per(ok.astype(jnp.float32))
+            metrics[f"length/{name}"] = per(traj.episode_length.astype(jnp.float32))
+            metrics[f"share/{name}"] = mean_or_nan(n)
+    metrics.update(
+        lr=lr, reward=jnp.mean(traj.reward), done_rate=jnp.mean(traj.done),
+        terminated_rate=jnp.mean(traj.terminated),
+        episode_length=mean_or_nan(jnp.sum(traj.episode_length.astype(jnp.float32))),
+        episode_return=mean_or_nan(jnp.sum(traj.episode_return)),
+        episodes=n_done,
+        **_signal_metrics(ts.reg_scale, lrn.env.batch_signal_names),
+        value_mean=value_stats.mean, value_std=jnp.sqrt(value_stats.var),
+    )
+    return metrics
+
+
+def update(lrn: Learner, ts: TrainState, _=None) -> tuple[TrainState, dict]:
+    """One PPO update: rollout, GAE, ``ppo.num_epochs`` epochs of minibatch steps, metrics."""
+    key, k_roll, k_epochs = jax.random.split(ts.key, 3)
+    carry, traj = rollout(lrn, ts, k_roll)
+    batch, value_stats = training_batch(lrn, ts, carry, traj)
+    opt, loss_metrics = jax.lax.scan(
+        functools.partial(epoch, lrn, batch),
+        OptCarry(ts.params, ts.opt_state, learning_rate(lrn, ts)),
+        jax.random.split(k_epochs, lrn.cfg.ppo.num_epochs),
+    )
+    metrics = update_metrics(lrn, ts, traj, loss_metrics, opt.lr, value_stats)
+    # Observation stats move only after the epochs, so the policy that collected the
+    # data and the one optimized start identical (PPO ratio exactly 1 at the first step).
+    new = ts.replace(
+        params=opt.params, opt_state=opt.opt_state,
+        actor_stats=norm.update(ts.actor_stats, traj.obs_actor),
+        critic_stats=norm.update(ts.critic_stats, traj.obs_critic),
+        value_stats=value_stats, env_state=carry.env_state,
+        episode_length=carry.episode_length, episode_return=carry.episode_return,
+        key=key, update=ts.update + 1, reg_scale=reg_scale_of(lrn, traj.metrics), lr=opt.lr,
+    )
+    return new, metrics
 
 
 def _signal_metrics(signals, names) -> dict:
@@ -159,250 +404,17 @@ def _signal_metrics(signals, names) -> dict:
     return {f"signal/{n}": jnp.mean(signals[i]) for i, n in enumerate(names)}
 
 
-def _build(cfg: TrainConfig, env, mesh: Mesh) -> TrainFns:
-    ppo, B, T = cfg.ppo, cfg.num_envs, cfg.ppo.horizon
-    n_samples, n_mb = B * T, ppo.num_minibatches
-    mb_size = n_samples // n_mb
-    networks = make_networks(ppo, env.observation_size, env.action_size)
-    tx = optax.chain(
-        optax.clip_by_global_norm(ppo.max_grad_norm),
-        optax.inject_hyperparams(optax.adam)(learning_rate=ppo.learning_rate),
-    )
-    replicated = NamedSharding(mesh, P())
-
-    def shard(tree, axis=0):
-        """Constrain the env-batch axis of every leaf to the 'data' mesh axis."""
-        spec = P(*([None] * axis + ["data"]))
-        return jax.tree.map(
-            lambda x: jax.lax.with_sharding_constraint(x, NamedSharding(mesh, spec)), tree
-        )
-
-    v_reset = jax.vmap(env.reset)
-    v_step = jax.vmap(env.step, in_axes=(0, 0, None))
-
-    def reg_scale_of(metrics) -> jax.Array:
-        """The regularization scale from a batch of env metrics: the env's own
-        ``batch_signals`` where it has them (the authors' reward: [rho, mean episode step]),
-        else the mean ``reg_signal`` (paper III-A-4) floored at ``reg_scale_min``; 1 without
-        the signal or the option."""
-        own = env.batch_signals(metrics) if hasattr(env, "batch_signals") else None
-        if own is not None:
-            return jnp.asarray(own, jnp.float32)
-        if not (cfg.reg_success_scale and "reg_signal" in metrics):
-            return jnp.ones((), jnp.float32)
-        reg = jnp.maximum(jnp.mean(metrics["reg_signal"]), cfg.reg_scale_min)
-        return jnp.asarray(reg, jnp.float32)
-
-    def init(key: jax.Array) -> TrainState:
-        if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
-            key = jax.random.key_data(key)
-        k_net, k_env, k_train = jax.random.split(key, 3)
-        params = networks.init(k_net)
-        env_state = shard(v_reset(jax.random.split(k_env, B)))
-        # Start reg_scale from the env's own signal at reset (0, or the floor, until it succeeds).
-        return TrainState(
-            params=params,
-            opt_state=_set_lr(tx.init(params), ppo.learning_rate),
-            actor_stats=norm.init(networks.obs_size["actor"]),
-            critic_stats=norm.init(networks.obs_size["critic"]),
-            value_stats=norm.init(()),
-            env_state=env_state,
-            episode_length=shard(jnp.zeros((B,), jnp.int32)),
-            episode_return=shard(jnp.zeros((B,), jnp.float32)),
-            key=k_train,
-            update=jnp.zeros((), jnp.int32),
-            reg_scale=reg_scale_of(env_state.metrics),
-            lr=jnp.asarray(ppo.learning_rate, jnp.float32),
-        )
-
-    rho = ppo.noise_rho
-
-    def fresh_noise(key) -> Noise:
-        """An AR(1) restart: a stationary draw eps_{-1} ~ N(0, 1), no previous step."""
-        return Noise(jax.random.normal(key, (B, env.action_size)), jnp.ones((B,), jnp.float32),
-                     jnp.zeros((B, networks.obs_size["actor"]), jnp.float32),
-                     jnp.zeros((B, env.action_size), jnp.float32))
-
-    def rollout(ts: TrainState, key: jax.Array) -> tuple[RolloutCarry, Transition]:
-        """T steps of all envs. Exploration noise: i.i.d. N(0, 1) (rho 0), or AR(1) with
-        correlation rho, restarted from a fresh stationary draw at each rollout and episode
-        start (so it needs no place in the train state); rho 0 draws exactly as before."""
-
-        def step(carry: RolloutCarry, k):
-            obs = carry.env_state.obs
-            obs_a = norm.normalize(ts.actor_stats, obs["actor"], clip=norm.OBS_CLIP)
-            mean, log_std = networks.apply_actor(ts.params.actor, obs_a)
-            prev = carry.noise
-            if rho > 0.0:
-                k, k_restart = jax.random.split(k)
-                eps = ar1_step(prev.eps, jax.random.normal(k, mean.shape), rho)
-                mean_b, log_std_b = ar1_conditional(mean, log_std, prev.eps, rho)
-            else:
-                eps, mean_b, log_std_b = jax.random.normal(k, mean.shape), mean, log_std
-            action = mean + jnp.exp(log_std) * eps
-            nxt = shard(v_step(carry.env_state, action, ts.reg_scale))
-            done = nxt.done.astype(jnp.float32)
-            length = carry.episode_length + 1
-            ret = carry.episode_return + nxt.reward
-            trans = Transition(
-                obs_actor=obs["actor"],
-                obs_critic=obs["critic"],
-                action=action,
-                log_prob=gaussian_log_prob(action, mean_b, log_std_b),
-                mean=mean_b,
-                log_std=log_std_b,
-                noise=prev,
-                reward=nxt.reward.astype(jnp.float32),
-                done=done,
-                terminated=nxt.info["terminated"].astype(jnp.float32),
-                final_obs_critic=nxt.info["final_obs"]["critic"],
-                episode_length=jnp.where(done > 0, length, 0),
-                episode_return=jnp.where(done > 0, ret, 0.0),
-                metrics=nxt.metrics,
-            )
-            noise = None
-            if rho > 0.0:  # the next step follows this one, or restarts with its episode
-                cont = Noise(eps, jnp.zeros_like(done), obs["actor"], action)
-                noise = shard(jax.tree.map(
-                    lambda r, c: jnp.where(jnp.reshape(done, (-1,) + (1,) * (r.ndim - 1)) > 0,
-                                           r, c),
-                    fresh_noise(k_restart), cont))
-            new = RolloutCarry(
-                nxt, jnp.where(done > 0, 0, length), jnp.where(done > 0, 0.0, ret), noise
-            )
-            return new, trans
-
-        noise = None
-        if rho > 0.0:
-            key, k_noise = jax.random.split(key)
-            noise = shard(fresh_noise(k_noise))
-        carry = RolloutCarry(ts.env_state, ts.episode_length, ts.episode_return, noise)
-        return jax.lax.scan(step, carry, jax.random.split(key, T))
-
-    def value(ts: TrainState, obs_critic: jax.Array) -> jax.Array:
-        """Critic in real (denormalized) units; [..., O_c] -> [...]."""
-        v = networks.apply_critic(
-            ts.params.critic, norm.normalize(ts.critic_stats, obs_critic, clip=norm.OBS_CLIP)
-        )
-        return norm.denormalize(ts.value_stats, v) if ppo.normalize_values else v
-
-    def minibatch_step(carry: OptCarry, mb: Batch):
-        grad_fn = jax.value_and_grad(ppo_loss, has_aux=True)
-        (_, metrics), grads = grad_fn(carry.params, mb, networks, ppo)
-        opt_state = _set_lr(carry.opt_state, carry.lr)
-        updates, opt_state = tx.update(grads, opt_state, carry.params)
-        params = optax.apply_updates(carry.params, updates)
-        lr = carry.lr
-        if ppo.lr_schedule == "adaptive":  # RL-Games: steer the lr to keep KL near target
-            kl = metrics["approx_kl"]
-            lr = jnp.where(kl > 2.0 * ppo.kl_threshold, jnp.maximum(lr / 1.5, ppo.min_lr), lr)
-            lr = jnp.where(kl < 0.5 * ppo.kl_threshold, jnp.minimum(lr * 1.5, ppo.max_lr), lr)
-        return OptCarry(params, opt_state, lr), metrics
-
-    def epoch(batch: Batch, carry: OptCarry, key: jax.Array):
-        perm = jax.random.permutation(key, n_samples)
-        mbs = jax.tree.map(lambda x: x[perm].reshape((n_mb, mb_size) + x.shape[1:]), batch)
-        if mb_size % mesh.size == 0:  # keep each minibatch spread over the devices
-            mbs = shard(mbs, axis=1)
-        return jax.lax.scan(minibatch_step, carry, mbs)
-
-    def update(ts: TrainState, _):
-        key, k_roll, k_epochs = jax.random.split(ts.key, 3)
-        carry, traj = rollout(ts, k_roll)
-
-        # Values: V(s_t), V(final_obs_t) and V(s_T) for the bootstrap, in real units.
-        values = value(ts, traj.obs_critic)
-        final_values = value(ts, traj.final_obs_critic)
-        last_value = value(ts, carry.env_state.obs["critic"])
-        following = jnp.concatenate([values[1:], last_value[None]], axis=0)
-        next_values = jnp.where(traj.done > 0, final_values, following)
-        adv, returns = gae(
-            traj.reward, values, next_values, traj.terminated, traj.done,
-            ppo.gamma, ppo.gae_lambda,
-        )
-        value_stats, to_n = ts.value_stats, lambda v: v
-        if ppo.normalize_values:
-            value_stats = norm.update(ts.value_stats, returns)
-            to_n = lambda v: norm.normalize(value_stats, v)  # noqa: E731
-
-        # [T, B, ...] -> [B*T, ...]: env-major, so the sharded env axis stays contiguous.
-        flat = lambda x: jnp.swapaxes(x, 0, 1).reshape((n_samples,) + x.shape[2:])
-        batch = jax.tree.map(flat, Batch(
-            obs_actor=norm.normalize(ts.actor_stats, traj.obs_actor, clip=norm.OBS_CLIP),
-            obs_critic=norm.normalize(ts.critic_stats, traj.obs_critic, clip=norm.OBS_CLIP),
-            actions=traj.action, log_probs=traj.log_prob, means=traj.mean,
-            log_stds=traj.log_std, values=to_n(values), returns=to_n(returns), advantages=adv,
-            **({} if traj.noise is None else dict(
-                noise_prev=traj.noise.eps, noise_fresh=traj.noise.fresh,
-                prev_obs_actor=norm.normalize(ts.actor_stats, traj.noise.prev_obs,
-                                              clip=norm.OBS_CLIP),
-                prev_actions=traj.noise.prev_action)),
-        ))
-        lr = ts.lr
-        if ppo.lr_schedule == "linear":
-            lr = ppo.learning_rate * (1.0 - ts.update.astype(jnp.float32) / cfg.num_updates)
-        elif ppo.lr_schedule == "fixed":
-            lr = jnp.asarray(ppo.learning_rate, jnp.float32)
-        opt, loss_metrics = jax.lax.scan(
-            functools.partial(epoch, batch),
-            OptCarry(ts.params, ts.opt_state, lr),
-            jax.random.split(k_epochs, ppo.num_epochs),
-        )
-
-        n_done = jnp.sum(traj.done)
-        mean_or_nan = lambda total: jnp.where(n_done > 0, total / jnp.maximum(n_done, 1.0), jnp.nan)
-        metrics = {k: jnp.mean(v) for k, v in loss_metrics.items()}
-        metrics.update(
-            {f"env/{k}": jnp.mean(v.astype(jnp.float32)) for k, v in traj.metrics.items()
-             if k != "group"}
-        )
-        if "is_success" in traj.metrics:
-            # the paper's success rate: episodes that end (time out) in the success condition
-            ok = traj.done * (1.0 - traj.terminated) * traj.metrics["is_success"]
-            metrics["episode_success"] = mean_or_nan(jnp.sum(ok.astype(jnp.float32)))
-            # per episode group (the env's targets): success and length of the episodes that
-            # ended in this update, NaN where none of the group ended
-            groups = getattr(env, "episode_groups", ()) if "group" in traj.metrics else ()
-            for i, name in enumerate(groups):
-                m = traj.done * (traj.metrics["group"] == i)
-                n = jnp.sum(m)
-                per = lambda x: jnp.where(n > 0, jnp.sum(x * m) / jnp.maximum(n, 1.0), jnp.nan)
-                metrics[f"success/{name}"] = per(ok.astype(jnp.float32))
-                metrics[f"length/{name}"] = per(traj.episode_length.astype(jnp.float32))
-                metrics[f"share/{name}"] = mean_or_nan(n)
-        metrics.update(
-            lr=opt.lr,
-            reward=jnp.mean(traj.reward),
-            done_rate=jnp.mean(traj.done),
-            terminated_rate=jnp.mean(traj.terminated),
-            episode_length=mean_or_nan(jnp.sum(traj.episode_length.astype(jnp.float32))),
-            episode_return=mean_or_nan(jnp.sum(traj.episode_return)),
-            episodes=n_done,
-            **_signal_metrics(ts.reg_scale, getattr(env, "batch_signal_names", ())),
-            value_mean=value_stats.mean,
-            value_std=jnp.sqrt(value_stats.var),
-        )
-        # Observation stats move only after the epochs, so the policy that collected the
-        # data and the one optimized start identical (PPO ratio exactly 1 at the first step).
-        new = ts.replace(
-            params=opt.params,
-            opt_state=opt.opt_state,
-            actor_stats=norm.update(ts.actor_stats, traj.obs_actor),
-            critic_stats=norm.update(ts.critic_stats, traj.obs_critic),
-            value_stats=value_stats,
-            env_state=carry.env_state,
-            episode_length=carry.episode_length,
-            episode_return=carry.episode_return,
-            key=key,
-            update=ts.update + 1,
-            reg_scale=reg_scale_of(traj.metrics),
-            lr=opt.lr,
-        )
-        return new, metrics
-
+def make_train(cfg: TrainConfig, env, mesh: Mesh | None = None) -> TrainFns:
+    """The jitted ``init(key)`` and ``train_chunk(state)`` for ``env`` on ``mesh`` (default:
+    every device). The caller owns what it returns: building it again (a resumed run in the
+    same process) compiles again, which JAX's persistent cache makes cheap where enabled."""
+    mesh = default_mesh() if mesh is None else mesh
+    validate(cfg, num_devices=mesh.size)  # ConfigError naming num_envs if not divisible
+    lrn = learner(cfg, env, mesh)
+    init = functools.partial(init_state, lrn)
     # Shardings: env-batch leaves over 'data', everything else replicated.
     abstract = jax.eval_shape(init, jax.random.PRNGKey(0))
-    data = NamedSharding(mesh, P("data"))
+    replicated, data = NamedSharding(mesh, P()), NamedSharding(mesh, P("data"))
     shardings = jax.tree.map(lambda _: replicated, abstract).replace(
         env_state=jax.tree.map(lambda _: data, abstract.env_state),
         episode_length=data,
@@ -412,24 +424,21 @@ def _build(cfg: TrainConfig, env, mesh: Mesh) -> TrainFns:
         lambda a, s: jax.ShapeDtypeStruct(a.shape, a.dtype, sharding=s), abstract, shardings
     )
 
-    @functools.lru_cache(maxsize=None)
+    @functools.lru_cache(maxsize=None)  # one compiled chunk per length, for this caller
     def chunk(n: int):
         def run_chunk(ts):
-            return jax.lax.scan(update, ts, None, length=n)
+            return jax.lax.scan(functools.partial(update, lrn), ts, None, length=n)
 
         # No buffer donation: the driver may still be checkpointing the previous state.
         return jax.jit(run_chunk, in_shardings=(shardings,), out_shardings=(shardings, replicated))
-
-    def policy(ts: TrainState) -> Policy:
-        return make_policy(ppo, env.action_size, ts.params.actor, ts.actor_stats)
 
     return TrainFns(
         init=jax.jit(init, out_shardings=shardings),
         train_chunk=chunk(cfg.updates_per_chunk),
         chunk=chunk,
-        policy=policy,
+        policy=lambda ts: make_policy(cfg.ppo, env.action_size, ts.params.actor, ts.actor_stats),
         abstract_state=abstract_state,
         state_shardings=shardings,
-        networks=networks,
+        networks=lrn.networks,
         mesh=mesh,
     )

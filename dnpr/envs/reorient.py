@@ -19,7 +19,7 @@ import numpy as np
 from dnpr import control, targets
 from dnpr.config import EnvConfig
 from dnpr.envs import physics, rewards, ur5e
-from dnpr.envs.base import State
+from dnpr.envs.base import State, TrainingEnv
 from dnpr.envs.physics import ObjectParams
 
 ACTOR_OBS = 29
@@ -32,7 +32,7 @@ def rot6(R):
     return jnp.concatenate([R[..., :, 0], R[..., :, 1]], -1)
 
 
-class ReorientEnv:
+class ReorientEnv(TrainingEnv):
     """UR5e + tray throws and catches a randomized cuboid to a target orientation."""
 
     action_size = ACTION_SIZE

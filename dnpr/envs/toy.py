@@ -11,10 +11,10 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from dnpr.envs.base import State
+from dnpr.envs.base import State, TrainingEnv
 
 
-class PointMass:
+class PointMass(TrainingEnv):
     """Double integrator in the plane, action = acceleration in [-1, 1]^2."""
 
     action_size = 2
