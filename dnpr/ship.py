@@ -12,7 +12,7 @@ update the policy was exported at, and that its config is the policy's. The dest
 then holds, replaced as a whole (a half-shipped directory is never left behind):
 policy.json, arrays.npz, config.yaml, metrics.csv, curves.png (Fig. 3), the evaluation as
 ``eval_<cpu|gpu>_n<N>_seed<S>.json`` and the orbax train state of the latest update under
-``train_state/<update>`` (what ``scripts/device_train.sh --from-shipped`` continues).
+``train_state/<update>`` (what ``scripts/device.sh train --from DIR`` continues).
 ``tests/test_shipped_policy.py`` and ``tests/test_train_reorient.py`` read what they check
 from these files, so shipping needs no test edits; the README's account of the shipped
 policy and BUILD_NOTES.md are the shipper's to update.

@@ -115,7 +115,7 @@ def slow_tilt_turns(size, friction, target) -> np.ndarray:
     tips, the second with b / c inverted, so it needs mu > max(b / c, c / b) >= 1. The
     yaw targets turn about the vertical, by friction, and count as turnable. Everything
     else needs a dynamic motion: a swing, a flick, or a throw and a catch
-    (``scripts/tipping_rule.py``; BUILD_NOTES "Feasibility")."""
+    (``scripts/tipping_rule.py`` at commit 11f9db3; BUILD_NOTES "Feasibility")."""
     i = target_index(target, mirrors=True)
     size = np.atleast_2d(np.asarray(size, np.float64))
     mu = np.asarray(friction, np.float64)

@@ -2,6 +2,7 @@
 training success (BUILD_NOTES "Training runs").
 
     python scripts/direction_curves.py RUN_DIR[:TARGET,...] ... --png docs/direction_curves.png
+    python scripts/direction_curves.py --tail RUN_DIR   # a run's metrics, 25 rows and its last
 
 Each RUN_DIR is a training run (its metrics.csv); the targets after a colon are the ones
 it trains (default: every target its metrics log). Episode success per target is the
@@ -28,13 +29,42 @@ def first_reach(x, v, bar=BAR):
     return None if hit.size == 0 else float(x[hit[0]])
 
 
+TAIL = ("update", "env_steps", "wall_time", "episode_success", "env/is_success", "env/rot",
+        "episode_length", "env/ori_similarity", "env/distance", "env/dropped",
+        "env/out_of_range", "reward", "approx_kl", "lr", "explained_variance",
+        "terminated_rate", "signal/rho", "signal/mean_step")
+
+
+def tail(run: str) -> None:
+    """The run's main metrics (and per-target success), 25 rows over its updates and the
+    last one: what a GPU training chunk brings back besides the run (scripts/device.sh)."""
+    try:
+        m = read_metrics(os.path.join(run, "metrics.csv"))
+    except ValueError as e:  # stopped inside its first update (compile included)
+        raise SystemExit(f"no update finished in this chunk: {e}") from None
+    keys = list(TAIL) + [k for k in m if k.startswith(PER_TARGET)]
+    n = len(m["update"])
+    rows = list(range(0, n, max(1, n // 25))) + [n - 1]
+    print(" ".join(f"{k.split('/')[-1]:>12}" for k in keys))
+    for i in rows:
+        print(" ".join(f"{m[k][i]:12.4g}" if k in m and np.isfinite(m[k][i]) else f"{'-':>12}"
+                       for k in keys))
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("runs", nargs="+", help="RUN_DIR or RUN_DIR:target,target")
     ap.add_argument("--marks", type=int, nargs="*", default=[],
                     help="updates where the runs' settings changed (drawn dotted)")
-    ap.add_argument("--png", required=True)
+    ap.add_argument("--png", default=None, help="the figure (needed unless --tail)")
+    ap.add_argument("--tail", action="store_true", help="print each run's metrics table only")
     args = ap.parse_args()
+    if args.tail:
+        for run in args.runs:
+            tail(run)
+        return
+    if args.png is None:
+        ap.error("--png is needed (or --tail)")
     import matplotlib
 
     matplotlib.use("Agg")

@@ -23,13 +23,13 @@ _CACHE = "JAX_COMPILATION_CACHE_DIR"
 def pytest_addoption(parser):
     parser.addoption("--emulate-tf32", action="store_true",
                      help="round every float32 matrix product's operands to TensorFloat-32, "
-                          "as an NVIDIA GPU's default precision does (dnpr.envs.tf32): the "
+                          "as an NVIDIA GPU's default precision does (tests/tf32.py): the "
                           "physics tests under a GPU's arithmetic, on a CPU")
 
 
 def pytest_configure(config):
     if config.getoption("--emulate-tf32"):
-        from dnpr.envs import tf32
+        import tf32  # tests/tf32.py: the emulation is a test option, not part of the package
 
         tf32.emulate()
     if not hasattr(config, "workerinput") and _CACHE not in os.environ:

@@ -291,10 +291,10 @@ def test_physics_products_ask_for_full_float32():
 
 
 def test_tf32_rounding_keeps_10_mantissa_bits():
-    """dnpr.envs.tf32 (the GPU's default float32 products, emulated for measurements:
+    """tests/tf32.py (the GPU's default float32 products, emulated for measurements:
     `python -m pytest tests/test_physics.py --emulate-tf32`) rounds to nearest, ties to
     even, and leaves other dtypes alone."""
-    from dnpr.envs.tf32 import to_tf32
+    from tf32 import to_tf32
 
     x = jnp.array([1 + 2**-12, 1 + 2**-11, 1 + 3 * 2**-11, 1 + 2**-10, np.pi, -np.pi], jnp.float32)
     np.testing.assert_array_equal(to_tf32(x),

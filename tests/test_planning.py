@@ -135,7 +135,7 @@ def test_committed_table1_search_plans_are_eq1_plans_for_table1_objects(name):
     """docs/feasibility/table1_512 (the GPU search of BUILD_NOTES "Feasibility"): 512 Table I
     objects with their best plan each; the plans follow eq. (1) from home at q5, and the
     first solved ones convert to dnpr plans within UR5e limits. Their success is
-    ``scripts/replay_demos.py`` (minutes of MJX), not checked here."""
+    ``scripts/replay_demos.py`` at commit 11f9db3 (minutes of MJX), not checked here."""
     import pathlib
 
     from dnpr import control

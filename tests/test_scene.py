@@ -124,7 +124,7 @@ def test_slow_tilt_rule_follows_the_tipping_edge():
     for name in ("yaw-90", "yaw+90"):
         assert targets.slow_tilt_turns(size, mu, name).all()
     share = targets.slow_tilt_turns(size, mu, "pitch-90").mean()
-    assert 0.1 < share < 0.2  # 15.3% of 100,000 (scripts/tipping_rule.py)
+    assert 0.1 < share < 0.2  # 15.3% of 100,000 (scripts/tipping_rule.py at commit 11f9db3)
 
 
 def test_no_arm_pose_brings_the_tray_within_a_metre_of_the_floor():

@@ -246,7 +246,7 @@ def test_corrupt_checkpoint_is_named(resumed_runs, tmp_path, capsys):
 
 
 def test_interrupted_run_keeps_its_progress(resumed_runs, tmp_path, capsys, monkeypatch):
-    """Ctrl-C (or device_train.sh's SIGINT at its time limit) after a finished chunk: the
+    """Ctrl-C (or scripts/device.sh train's SIGINT at its time limit) after a finished chunk: the
     CLI says where the checkpoint is in one line, exits 130, and the run resumes from it."""
     import shutil
 

@@ -88,7 +88,7 @@ def _ship_the_smoke_run(run_dir, policy, dest):
 def test_shipped_gpu_checkpoint_restores_on_cpu(tmp_path):
     """The train state committed beside the shipped policy (written on a GPU, without env
     states) restores here with its config, so a later GPU run can continue it: as
-    ``scripts/device_train.sh --from-shipped`` does, from the checkpoint's own config with
+    ``scripts/device.sh train --from DIR`` does, from the checkpoint's own config with
     only resumable fields overridden (the curriculum and entropy bonus of the next call)."""
     from dnpr.config import from_dict, to_dict
     from dnpr.envs import make

@@ -402,7 +402,7 @@ def gyroscopic_correction(model: mjx.Model, data: mjx.Data, body: int, dofs=BOX_
     velocity, in the body frame), so that MJX's explicit step I dw = h (f + torque) gives
     dw = h a. Contacts keep MJX's own treatment. Exact for the box's COM at its frame
     origin; with a COM offset the rotational block alone is treated (the offsets in use
-    are a few cm). ``scripts/gyroscopic_drift.py`` prints the figures above.
+    are a few cm). ``scripts/gyroscopic_drift.py`` (at commit 11f9db3) printed the figures above.
     """
     inertia = model.body_inertia[body]
     w = data.qvel[dofs]

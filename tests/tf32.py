@@ -4,8 +4,8 @@ At JAX's default precision an NVIDIA GPU of the Ampere generation or later compu
 float32 matrix product in TensorFloat-32. ``emulate()`` makes every product traced after
 it in this process do the same on a CPU, so that what that arithmetic does to the physics
 can be measured where the tests run (``python -m pytest tests/test_physics.py
---emulate-tf32``, ``scripts/replay_demos.py --emulate-tf32``). It patches JAX's
-dot_general primitive for the rest of the process; the project never calls it itself.
+--emulate-tf32``). It patches JAX's dot_general primitive for the rest of the process, so
+it lives with the tests, outside the package, which never calls it.
 """
 
 import jax
