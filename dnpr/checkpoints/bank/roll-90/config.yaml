@@ -31,7 +31,7 @@ env:
   cone: pyramidal
   matmul_precision: highest
   contact_timeconst: 0.02
-  plastic_speed: 0.2
+  plastic_speed: 0.5
   plastic_penetration: 0.002
   kp:
   - 6000.0
@@ -59,11 +59,11 @@ env:
     - 0.5
     mass_distribution: uniform
     friction:
-    - 0.1
+    - 0.2
     - 1.0
     restitution:
     - 0.0
-    - 1.0
+    - 0.5
     q5:
     - 0.0
     - 0.3927
