@@ -490,3 +490,16 @@ def test_a_policy_path_that_names_the_wrong_thing_says_which_is_meant(tmp_path):
                                                 f"policy export is {run / 'policy'}"):
         load_policy(str(run))
     assert load_policy(str(run / "policy"))[0] is not None
+
+
+def test_plan_csv_whose_write_fails_late_is_one_line(stand_ins, monkeypatch, tmp_path, capsys):
+    """The --csv folder passes the check before planning, then the write fails (removed,
+    full): one line naming --csv, exit 2, no traceback."""
+    def full_disk(self, path, *a, **k):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(dnpr.Plan, "to_servoj_csv", full_disk)
+    status, err = _exit(PLAN_ARGS + ["--csv", str(tmp_path / "s.csv")], capsys)
+    lines = [x for x in err.splitlines() if x.strip() and "planning" not in x]
+    assert status == 2 and len(lines) == 1, err
+    assert "--csv" in lines[0] and "No space left on device" in lines[0] and "Traceback" not in err
