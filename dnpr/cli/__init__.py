@@ -17,8 +17,7 @@ from dnpr.console import EXIT_BAD_INPUT, EXIT_CODES_HELP, EXIT_OK
 def _evaluate(argv):
     from dnpr.cli import eval as ev
 
-    ev.main(argv)
-    return EXIT_OK
+    return ev.main(argv)
 
 
 def _train(argv):

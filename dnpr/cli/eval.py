@@ -19,7 +19,7 @@ from dnpr.planning.evaluate import (OBJECT_RANGES, REAL_CONTACT, RANGES, evaluat
 from dnpr.evalfile import SHIPPED_POLICY
 
 
-def main(argv=None):
+def _parser():
     ap = console.parser("dnpr eval", "Deployment-mode evaluation: plan for objects, targets "
                         "and initial wrist angles drawn from Table I (the policy's config "
                         "ranges) and execute each plan open loop in MJX; prints the success "
@@ -56,8 +56,13 @@ def main(argv=None):
                          "the ranges (repeatable), e.g. env.plastic_speed=0.5: the same plans' "
                          "policies executed on other physics")
     console.add_quiet(ap)
-    args = ap.parse_args(argv)
-    console.set_quiet(args.quiet)
+    return ap
+
+
+def _bank(ap, args):
+    """(the bank to evaluate, its routes' configs edited as the flags ask; the fingerprint
+    of its arrays), refused in one line before any work; fills in the default
+    ``--ranges``."""
     for flag in ("n", "batch"):
         if getattr(args, flag) < 1:
             ap.error(f"--{flag} must be at least 1, got {getattr(args, flag)}")
@@ -92,24 +97,19 @@ def main(argv=None):
                 cfg.env, matmul_precision=args.matmul_precision))
         return cfg if args.ranges == "policy" else with_object_ranges(cfg, args.ranges)
 
-    fp = bank.fingerprint
     try:
-        bank = bank.with_cfgs(edit)
+        return bank.with_cfgs(edit), bank.fingerprint
     except ConfigError as e:
         ap.error(f"--set: {e}")
-    cfg = next(iter(bank.routes.values())).cfg
-    t0 = time.perf_counter()
-    batch = min(args.batch, args.n)
-    mean = evaluate(bank, None, args.n, args.seed, batch, progress=True, q5=args.q5,
-                    only=args.targets)
-    smp = None if args.mean_only else evaluate(bank, None, args.n, args.seed, batch,
-                                               sampled=True, progress=True, q5=args.q5,
-                                               only=args.targets)
+
+
+def _report(args, cfg, mean, smp, seconds: float) -> None:
+    """The evaluation's tables: per target, then per q5, restitution and friction bin."""
     col = lambda x: f"{'-':>17}" if x is None else f"{x:>17.3f}"  # sampled: not run -> "-"
     smp_rate = {} if smp is None else {n: v["success"] for n, v in smp["per_target"].items()}
     print(f"deployment-mode evaluation: {args.n} objects ({args.ranges} ranges), seed {args.seed}, "
           f"{jax.devices()[0].device_kind}, physics matmul precision "
-          f"{cfg.env.matmul_precision}, {time.perf_counter() - t0:.1f} s")
+          f"{cfg.env.matmul_precision}, {seconds:.1f} s")
     print(f"{'target':>10} {'n':>6} {'success(mean)':>14} {'success(sampled)':>17} {'drops':>7}")
     for name in targets.TARGETS:
         a = mean["per_target"][name]
@@ -125,7 +125,22 @@ def main(argv=None):
                                             mean["per_target"][name][f"success_by_{split}"]))
     print(f"diverged simulations (counted as failures): {mean['diverged']} mean, "
           f"{smp['diverged'] if smp is not None else '-'} sampled")
-    res = [mean] if smp is None else [mean, smp]
+
+
+def main(argv=None) -> int:
+    """``dnpr eval``: exit 0 once the evaluation ran (its rates are the result)."""
+    ap = _parser()
+    args = ap.parse_args(argv)
+    console.set_quiet(args.quiet)
+    bank, fp = _bank(ap, args)
+    cfg = next(iter(bank.routes.values())).cfg
+    t0 = time.perf_counter()
+    batch = min(args.batch, args.n)
+    run = lambda sampled: evaluate(bank, None, args.n, args.seed, batch, sampled=sampled,
+                                   progress=True, q5=args.q5, only=args.targets)
+    mean = run(False)
+    smp = None if args.mean_only else run(True)
+    _report(args, cfg, mean, smp, time.perf_counter() - t0)
     if args.json:
         # which arrays were evaluated, on what: `dnpr ship` and the planner check the
         # fingerprint against the arrays beside the shipped copy of this file
@@ -136,4 +151,4 @@ def main(argv=None):
                  "overrides": args.set}
         out = {"policy": about, "mean": mean, **({"sampled": smp} if smp is not None else {})}
         evalfile.write_eval(args.json, out)  # strict JSON: a rate of no runs is null, not NaN
-    return res
+    return console.EXIT_OK

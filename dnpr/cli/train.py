@@ -9,6 +9,7 @@ from typing import Sequence
 
 import jax
 
+from dnpr import console
 from dnpr.config import ConfigError, from_dict, load_config, packaged_configs
 from dnpr.training import CheckpointError, init_distributed, latest_checkpoint, run, saved_config
 
@@ -33,16 +34,7 @@ def _held_run(run_dir: str) -> str | None:
     return None
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """CLI: ``train --config PATH [--resume DIR] [--run-dir DIR] [--env toy] [key=value ...]``
-    ``[--coordinator HOST:PORT --num-processes N --process-id I | --distributed]``.
-
-    Returns 0 (an exit status) after printing a one-line summary (on process 0)."""
-    argv = list(argv) if argv is not None else None
-    if argv and argv[0] == "train":  # accept being handed the subcommand too
-        argv = argv[1:]
-    from dnpr import console
-
+def _parser():
     parser = console.parser("dnpr train", "Train the PPO policy: a progress bar, metrics.csv, "
                             "orbax checkpoints and a policy export in the run directory.")
     parser.add_argument("--config", default=None,
@@ -72,13 +64,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                            "JAX_COORDINATOR_ADDRESS); flags given above override what it "
                            "detects")
     parser.add_argument("overrides", nargs="*", help="dotted key=value config overrides")
-    args = parser.parse_intermixed_args(argv)  # overrides may come anywhere
-    try:  # before anything touches JAX
-        init_distributed(args.coordinator, args.num_processes, args.process_id,
-                         auto=args.distributed)
-    except ValueError as e:
-        parser.error(str(e))
+    return parser
 
+
+def _config(parser, args):
+    """(the run's config, its run directory, whether a resumed run is already complete),
+    each doubt refused in one line before the env is built."""
     if args.config is not None and not os.path.exists(args.config):
         parser.error(f"--config {args.config}: no such file (the packaged configs: "
                      + ", ".join(f"configs/{n}.yaml" for n in packaged_configs()) + ")")
@@ -108,6 +99,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     if held:  # a second fresh run there would trip over the first one's checkpoints
         parser.error(f"{run_dir} already holds a run ({held}): continue it with --resume "
                      f"{run_dir}, or give another --run-dir")
+    return cfg, run_dir, complete
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """CLI: ``train --config PATH [--resume DIR] [--run-dir DIR] [--env toy] [key=value ...]``
+    ``[--coordinator HOST:PORT --num-processes N --process-id I | --distributed]``.
+
+    Returns 0 (an exit status) after printing a one-line summary (on process 0)."""
+    argv = list(argv) if argv is not None else None
+    if argv and argv[0] == "train":  # accept being handed the subcommand too
+        argv = argv[1:]
+    parser = _parser()
+    args = parser.parse_intermixed_args(argv)  # overrides may come anywhere
+    try:  # before anything touches JAX
+        init_distributed(args.coordinator, args.num_processes, args.process_id,
+                         auto=args.distributed)
+    except ValueError as e:
+        parser.error(str(e))
+
+    cfg, run_dir, complete = _config(parser, args)
     if args.env == "toy":
         from dnpr.envs.toy import PointMass
 

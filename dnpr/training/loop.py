@@ -83,6 +83,17 @@ def _postfix(row: dict, steps_per_s: float) -> dict:
     return post
 
 
+def _rows(metrics: dict, update: int, n: int, steps_per_update: int, wall_time: float):
+    """A chunk's metrics ([n] each) -> one metrics.csv row per update it ran."""
+    rows = []
+    for i in range(n):
+        u = update + i + 1
+        row = {k: float(np.asarray(v)[i]) for k, v in metrics.items()}
+        row.update(update=u, env_steps=u * steps_per_update, wall_time=wall_time)
+        rows.append(row)
+    return rows
+
+
 def run(
     cfg: TrainConfig,
     env,
@@ -127,13 +138,8 @@ def run(
                 new_ts, metrics = fns.chunk(n)(ts)
                 metrics = jax.device_get(metrics)  # waits for the chunk (replicated)
                 ts, toc = new_ts, time.time()  # only a finished chunk replaces the state
-                rows = []
-                for i in range(n):
-                    u = update + i + 1
-                    row = {k: float(np.asarray(v)[i]) for k, v in metrics.items()}
-                    row.update(update=u, env_steps=u * steps_per_update,
-                               wall_time=toc - t0 + (log.wall_offset if log else 0.0))
-                    rows.append(row)
+                rows = _rows(metrics, update, n, steps_per_update,
+                             toc - t0 + (log.wall_offset if log else 0.0))
                 if log is not None:
                     log.write(rows)
                 last_row = rows[-1]
