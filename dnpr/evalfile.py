@@ -2,7 +2,7 @@
 where the shipped policy lives.
 
 The lowest layer that reads an evaluation: ``dnpr.planning`` (the unsolved-target warning
-of ``dnpr.plan``, ``dnpr eval``'s writer) and ``dnpr.ship`` (above planning) both import
+of ``dnpr.plan``, ``dnpr eval``'s writer) and ``dnpr.shipping`` (above planning) both import
 it; it imports only ``dnpr.files`` and ``dnpr.targets``.
 """
 

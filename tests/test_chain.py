@@ -228,7 +228,7 @@ def test_ship_bank_writes_routes_and_ships_only_an_evaluation_of_them(bank_dir, 
     """dnpr ship --route: each target's run (or export) in a subdirectory, bank.json saying
     which plans what, the evaluation beside it only if it is of exactly these routes."""
     from dnpr import evalfile
-    from dnpr.ship import ship_bank
+    from dnpr.shipping import ship_bank
 
     routes = {"pitch-90": f"{bank_dir}/pitch", "pitch-180": "chain",
               "roll-90": f"{bank_dir}/roll", "roll-180": "chain",
@@ -297,7 +297,7 @@ def test_ship_replaces_a_bank_a_policy_or_an_empty_directory_whole(bank_dir, tmp
     """What ship may replace (a bank, a policy export, an empty or new directory) it
     replaces whole, leaving nothing beside it; a bank may be rewritten from its own members
     (they are copied before it is replaced); a failed ship leaves the old one as it was."""
-    from dnpr.ship import ship_bank
+    from dnpr.shipping import ship_bank
 
     routes = _routes(bank_dir)
     (tmp_path / "empty").mkdir()
@@ -317,7 +317,7 @@ def test_ship_replaces_a_bank_a_policy_or_an_empty_directory_whole(bank_dir, tmp
     def disk_full(*_, **__):
         raise OSError("No space left on device")
 
-    monkeypatch.setattr("dnpr.ship.yaml.safe_dump", disk_full)  # fails half-way through
+    monkeypatch.setattr("dnpr.shipping.yaml.safe_dump", disk_full)  # fails half-way through
     with pytest.raises(OSError, match="No space"):
         ship_bank(routes, str(bank))
     assert _tree(bank) == kept

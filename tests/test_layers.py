@@ -11,7 +11,7 @@ import ast
 import pathlib
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-UPPER = ("dnpr.ship", "dnpr.training", "dnpr.cli", "dnpr.viewer")
+UPPER = ("dnpr.shipping", "dnpr.training", "dnpr.cli", "dnpr.viewer")
 """Layers above planning: planning must not reach up into them."""
 
 

@@ -14,7 +14,7 @@ from dnpr import sysid
 from dnpr.config import EnvConfig
 from dnpr.envs import physics
 from dnpr.robot.objects import ObjectModel
-from dnpr.sysid import objects, observe
+from dnpr.sysid import box_fit, observe
 
 P_OBJECT = 16
 BOX = (0.1, 0.1, 0.05)
@@ -46,7 +46,7 @@ def test_friction_recovered_within_10_percent(slide_cases):
 
 
 def test_mass_observability_is_reported(slide_cases):
-    """Honest, not a pass mark: the loss over mass at the fitted friction (see objects.py:
+    """Honest, not a pass mark: the loss over mass at the fitted friction (see box_fit.py:
     fitting mass in scratch runs gave +25% / +210% errors)."""
     _, fits = slide_cases
     fit = fits[1][2]
@@ -90,7 +90,7 @@ def _obs(**edit):
 ])
 def test_bad_observations_name_the_problem(obs, message):
     with pytest.raises(observe.ObservationError, match=message):
-        objects.make_problem(obs(), sysid.slide_motion(), ObjectModel(BOX, 0.2, 0.5, 0.0),
+        box_fit.make_problem(obs(), sysid.slide_motion(), ObjectModel(BOX, 0.2, 0.5, 0.0),
                              EnvConfig())
 
 
@@ -110,7 +110,7 @@ def test_observation_file_roundtrip_and_bad_files(slide_cases, tmp_path):
     with pytest.raises(observe.ObservationError, match="format tag"):
         sysid.load_observation(str(tmp_path / "plan.npz"))
     with pytest.raises(ValueError, match="start at rest at home"):
-        objects.check_motion(sysid.Motion(motion.qdd, motion.q + 0.1, motion.qd, 0.05), EnvConfig())
+        box_fit.check_motion(sysid.Motion(motion.qdd, motion.q + 0.1, motion.qd, 0.05), EnvConfig())
 
 
 def test_cli_object(slide_cases, tmp_path, capsys):

@@ -10,7 +10,7 @@ import jax
 import numpy as np
 import pytest
 
-from dnpr import evalfile, plots, ship, targets
+from dnpr import evalfile, plots, shipping, targets
 from dnpr.agents.policy import fingerprint, load_policy
 from dnpr.config import load_config
 from dnpr.planning.evaluate import summarize
@@ -67,9 +67,9 @@ def _ship_the_smoke_run(run_dir, policy, dest):
     good.write_text(json.dumps({"policy": about, "mean": res, "sampled": res}))
     bad.write_text(json.dumps({"policy": {**about, "fingerprint": "0" * 16}, "mean": res}))
     with pytest.raises(ValueError, match="evaluated arrays 0000"):
-        ship.ship(run_dir, str(bad), str(dest))
+        shipping.ship(run_dir, str(bad), str(dest))
     assert not dest.exists()
-    ship.ship(run_dir, str(good), str(dest))
+    shipping.ship(run_dir, str(good), str(dest))
     assert sorted(os.listdir(dest)) == ["arrays.npz", "config.yaml", "curves.png",
                                         "eval_cpu_n6_seed7.json", "metrics.csv", "policy.json",
                                         "train_state"]
@@ -81,7 +81,7 @@ def _ship_the_smoke_run(run_dir, policy, dest):
     assert result["policy"]["fingerprint"] == fingerprint(policy)
     solved = [t.name for t, s in zip(targets.TARGET_LIST, ok) if s]
     assert evalfile.solved_targets(result) == solved
-    ship.ship(run_dir, str(good), str(dest))  # again: the old one is replaced, not merged
+    shipping.ship(run_dir, str(good), str(dest))  # again: the old one is replaced, not merged
     assert len(os.listdir(dest)) == 7 and not os.path.exists(f"{dest}.replaced")
 
 

@@ -1,11 +1,11 @@
-"""``dnpr ship``: ship a run, or write a bank (``dnpr.ship`` does the work)."""
+"""``dnpr ship``: ship a run, or write a bank (``dnpr.shipping`` does the work)."""
 
 from __future__ import annotations
 
 import os
 
 from dnpr.evalfile import SHIPPED_POLICY
-from dnpr.ship import dest_problem, report, ship, ship_bank
+from dnpr.shipping import dest_problem, report, ship, ship_bank
 
 
 def main(argv=None):

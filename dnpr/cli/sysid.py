@@ -213,7 +213,7 @@ def synth_obs(argv):
 
     from dnpr.robot.objects import ObjectModel
     from dnpr.sysid.motions import slide_motion
-    from dnpr.sysid.objects import synthesize_observation
+    from dnpr.sysid.box_fit import synthesize_observation
     from dnpr.sysid.observe import save_observation
 
     true = ObjectModel(tuple(args.size), args.mass, args.friction, 0.0)

@@ -284,7 +284,7 @@ def load_bank(path: str, with_evaluation: bool = True) -> Bank:
 
 def clear_caches() -> None:
     """Forget the banks and exports read so far (after a bank or export was rewritten in
-    place, as ``dnpr.ship`` does)."""
+    place, as ``dnpr.shipping`` does)."""
     load_bank.cache_clear()
     _read_export.cache_clear()
     shipped_env_config.cache_clear()

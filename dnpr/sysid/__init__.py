@@ -13,7 +13,7 @@ from dnpr.sysid.fragment import apply_fragment, fragment_overrides, read_fragmen
 from dnpr.sysid.gains import GainsFit, identify_gains
 from dnpr.sysid.logs import LogError, TrackingLog, read_log, write_log
 from dnpr.sysid.friction import ObjectFit, identify_object
-from dnpr.sysid.objects import synthesize_observation
+from dnpr.sysid.box_fit import synthesize_observation
 from dnpr.sysid.observe import (BoxObservation, ObservationError, load_motion,
                                 load_observation, save_motion, save_observation)
 

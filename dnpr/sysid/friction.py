@@ -36,7 +36,7 @@ import numpy as np
 
 from dnpr.config import EnvConfig
 from dnpr.robot.objects import ObjectModel
-from dnpr.sysid.objects import (FRICTION_RANGE, compiled_programs, motion_arrays, check_motion,
+from dnpr.sysid.box_fit import (FRICTION_RANGE, compiled_programs, motion_arrays, check_motion,
                                 make_problem, population_losses, residuals, simulate_boxes)
 
 

@@ -43,9 +43,9 @@ controls (top right, "Animations") replay or scrub it.
 """
 
 from dnpr.plots import plot_curves, plot_sweep  # noqa: F401  (re-exported)
-from dnpr.viewer.export import (page_commands, embedded_commands, html, save_html,  # noqa: F401
+from dnpr.viewer.html import (page_commands, embedded_commands, html, save_html,  # noqa: F401
                                 screenshot)
-from dnpr.viewer.plots import orientation_error, plot_joints, plot_orientation_error  # noqa: F401
+from dnpr.viewer.plan_figures import orientation_error, plot_joints, plot_orientation_error  # noqa: F401
 from dnpr.viewer.scene import BACKGROUND, close, replay, start_visualizer  # noqa: F401
 from dnpr.viewer.frames import animation_frames  # noqa: F401
 from dnpr.viewer.sources import scene_model, goal_rotations  # noqa: F401
