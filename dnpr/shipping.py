@@ -68,10 +68,7 @@ def ship(run_dir: str, eval_json: str, dest: str) -> dict:
         plot_curves(stage, os.path.join(stage, "curves.png"))
         shutil.copytree(ckpt, os.path.join(stage, "train_state", str(step)))
         write_eval(os.path.join(stage, eval_file_name(result)), result)
-    from dnpr.planning.policies import clear_caches
-
-    clear_caches()
-    return result
+    return result  # (what was read from dest before is not served again: policies._stamp)
 
 
 def dest_problem(dest: str) -> str | None:
@@ -199,10 +196,7 @@ def ship_bank(routes: dict, dest: str, eval_json: str | None = None) -> dict | N
             json.dump({"format": BANK_FORMAT, "targets": files}, f, indent=1)
         if result is not None:
             write_eval(os.path.join(stage, eval_file_name(result)), result)
-    from dnpr.planning.policies import clear_caches
-
-    clear_caches()  # a bank read before from this path is not the one there now
-    return result
+    return result  # (a bank read before from dest is not served again: policies._stamp)
 
 
 def report(result: dict) -> str:

@@ -322,3 +322,22 @@ def test_ship_replaces_a_bank_a_policy_or_an_empty_directory_whole(bank_dir, tmp
         ship_bank(routes, str(bank))
     assert _tree(bank) == kept
     assert sorted(p.name for p in tmp_path.iterdir()) == ["empty", "export", "new"]
+
+
+def test_a_bank_rewritten_in_place_is_read_again_without_clearing_caches(bank_dir, tmp_path):
+    """The banks and exports read are cached on their files' content: shipping a new bank
+    over one read before serves the new one, with no cache to clear."""
+    from dnpr.shipping import ship_bank
+
+    dest = str(tmp_path / "bank")
+    ship_bank(_routes(bank_dir), dest)
+    first = policies.load_bank(dest)
+    assert policies.load_bank(dest) is first  # read once while unchanged
+    swapped = {**_routes(bank_dir), "pitch-90": f"{bank_dir}/yaw"}
+    ship_bank(swapped, dest)
+    again = policies.load_bank(dest)
+    assert again is not first and again.fingerprint != first.fingerprint
+    yaw = policies.load_bank(f"{bank_dir}/yaw")
+    from dnpr.agents.policy import fingerprint
+
+    assert fingerprint(again.route("pitch-90").policy) == fingerprint(yaw.route("yaw-90").policy)

@@ -29,8 +29,11 @@ import warnings
 import numpy as np
 
 from dnpr import targets
-from dnpr.config import uniform_targets
+from dnpr.agents.policy import Policy, PolicyLoadError, fingerprint
+from dnpr.agents.policy import load_policy as read_export
+from dnpr.config import RandomizationConfig, TrainConfig, uniform_targets
 from dnpr.envs import make
+from dnpr.envs.reorient import ReorientEnv
 from dnpr.evalfile import BAR_MIN, LEGACY_POLICY, SHIPPED_POLICY, check_eval, shipped_eval
 from dnpr.robot.objects import q5_bin
 
@@ -64,9 +67,9 @@ class Route:
     and ``q5``, the initial wrist-2 angle used when the caller gives none."""
 
     target: str
-    policy: object
-    cfg: object
-    env: object
+    policy: Policy
+    cfg: TrainConfig | None
+    env: ReorientEnv
     chain: bool
     q5: float
 
@@ -177,15 +180,11 @@ def _routes(entries: dict, q5_of) -> dict:
 
 
 def _q5_range(cfg):
-    from dnpr.config import RandomizationConfig
-
     return (cfg.env.randomization if cfg is not None else RandomizationConfig()).q5
 
 
 def fingerprint_routes(entries: dict) -> str:
     """One fingerprint of a bank: its targets' policies' arrays and how each plans."""
-    from dnpr.agents.policy import fingerprint
-
     text = json.dumps({n: [fingerprint(p), bool(c)] for n, (p, _, c) in sorted(entries.items())})
     return "bank-" + hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -201,8 +200,6 @@ def _single(entries: dict):
 def _fingerprint(entries: dict) -> str:
     """What an evaluation of these routes records: the one policy's array fingerprint, or
     ``fingerprint_routes`` of several (or with chained targets)."""
-    from dnpr.agents.policy import fingerprint
-
     one = _single(entries)
     return fingerprint(one) if one is not None else fingerprint_routes(entries)
 
@@ -210,8 +207,6 @@ def _fingerprint(entries: dict) -> str:
 def _evaluation_of(path: str, fp: str):
     """The evaluation in ``path`` if it is of arrays ``fp``, else None; a corrupt one
     raises (its warnings would be lost silently)."""
-    from dnpr.agents.policy import PolicyLoadError
-
     try:
         result = shipped_eval(path, check=False)
     except FileNotFoundError:  # an export without an evaluation (a training run's)
@@ -229,11 +224,28 @@ def _evaluation_of(path: str, fp: str):
                               "remove it)") from None
 
 
-@functools.lru_cache(maxsize=8)
-def _read_export(path: str):
-    from dnpr.agents.policy import load_policy as read
+def _stamp(path: str) -> tuple:
+    """What a directory's policy files are now: (name, inode, mtime, size) of each file in
+    it and in its subdirectories one level down (a bank's members; train states left
+    out). A cache keyed on it is keyed on the content on disk: a ship that rewrites the
+    directory makes new files (new inodes), so nothing read before is served again."""
+    out = []
+    for base in [path] + sorted(e.path for e in os.scandir(path) if e.is_dir()
+                                and e.name != "train_state") if os.path.isdir(path) else []:
+        for e in sorted(os.scandir(base), key=lambda e: e.name):
+            if e.is_file():
+                st = e.stat()
+                out.append((os.path.relpath(e.path, path), st.st_ino, st.st_mtime_ns, st.st_size))
+    return tuple(out)
 
-    return read(path)
+
+def _read_export(path: str):
+    return _read_export_at(path, _stamp(path))
+
+
+@functools.lru_cache(maxsize=8)
+def _read_export_at(path: str, stamp: tuple):
+    return read_export(path)
 
 
 def read_bank_file(path: str) -> dict:
@@ -263,10 +275,15 @@ def read_bank_file(path: str) -> dict:
     return out
 
 
-@functools.lru_cache(maxsize=8)
 def load_bank(path: str, with_evaluation: bool = True) -> Bank:
     """The bank (or single policy export) in directory ``path``, with its evaluation
-    unless not ``with_evaluation`` (then q5 falls back to ``fallback_q5``)."""
+    unless not ``with_evaluation`` (then q5 falls back to ``fallback_q5``). Read once per
+    content on disk (``_stamp``): a bank rewritten in place is read again."""
+    return _load_bank(path, with_evaluation, _stamp(path))
+
+
+@functools.lru_cache(maxsize=8)
+def _load_bank(path: str, with_evaluation: bool, stamp: tuple) -> Bank:
     if os.path.exists(os.path.join(path, BANK_FILE)):
         where = read_bank_file(path)
         entries = {n: (*_read_export(d), c) for n, (d, c) in where.items()}
@@ -277,22 +294,30 @@ def load_bank(path: str, with_evaluation: bool = True) -> Bank:
     q5_of = lambda n, cfg: best_q5(evaluation, n, _q5_range(cfg))
     bank = Bank(_routes(entries, q5_of), evaluation, path)
     one = _single(entries)
-    if one is not None and with_evaluation:
-        _EVALUATED[id(one)] = (one, bank)
+    if one is not None and evaluation is not None:
+        _evaluated[_content_key(one, entries[next(iter(entries))][1])] = bank
+        while len(_evaluated) > 8:
+            _evaluated.pop(next(iter(_evaluated)))
     return bank
 
 
 def clear_caches() -> None:
-    """Forget the banks and exports read so far (after a bank or export was rewritten in
-    place, as ``dnpr.shipping`` does)."""
-    load_bank.cache_clear()
-    _read_export.cache_clear()
-    shipped_env_config.cache_clear()
+    """Forget the banks and exports read so far (never needed for correctness: the caches
+    are keyed on the files' content; it frees their memory)."""
+    _load_bank.cache_clear()
+    _read_export_at.cache_clear()
+    _evaluated.clear()
 
 
-_EVALUATED: dict[int, tuple] = {}
-"""id(policy) -> (policy, Bank) for single policies read by ``load_bank``: a
-``load_policy`` pair passed back to the API keeps its evaluation's warnings and q5."""
+def _content_key(policy, cfg) -> tuple:
+    return fingerprint(policy), cfg
+
+
+_evaluated: dict[tuple, Bank] = {}
+"""(arrays' fingerprint, train config) -> the evaluated Bank of a single policy export
+``load_bank`` read, the 8 latest: a ``load_policy`` pair passed back to the API keeps its
+evaluation's warnings and q5 (keyed on content: the same arrays and config have the same
+evaluation, whichever object holds them)."""
 
 
 def load_policy(path: str | None = None):
@@ -313,9 +338,6 @@ def resolve(policy) -> Bank:
     (Policy, TrainConfig) pair as ``load_policy`` returns; a bare Policy: with the default
     env; a Bank: itself.
     """
-    from dnpr.agents.policy import Policy
-    from dnpr.config import TrainConfig
-
     if isinstance(policy, Bank):
         return policy
     if policy is None or isinstance(policy, (str, os.PathLike)):
@@ -330,9 +352,9 @@ def resolve(policy) -> Bank:
         raise TypeError("policy must be None (the shipped checkpoint), a policy export or "
                         "bank directory, a (Policy, TrainConfig) pair as load_policy returns, "
                         f"or a Policy; got {type(policy).__name__}")
-    known = _EVALUATED.get(id(p))
-    if known is not None and known[0] is p and cfg is not None:
-        return known[1]
+    known = _evaluated.get(_content_key(p, cfg)) if cfg is not None else None
+    if known is not None:
+        return known
     return Bank(_routes({n: (p, cfg, False) for n in targets.TARGETS},
                         lambda n, c: fallback_q5(n, _q5_range(c))))
 
@@ -350,7 +372,6 @@ def resolve_policy(policy, target=None):
     return r.policy, r.env
 
 
-@functools.lru_cache(maxsize=1)
 def shipped_env_config():
     """The env the shipped policy (its first target's) was trained in: what ``simulate``
     and the viewer use for a plan that does not carry its own."""
