@@ -11,7 +11,7 @@ import time
 
 import jax
 
-from dnpr.agents.ppo import make_train
+from dnpr.training.builder import make_train
 from dnpr.config import load_config
 from dnpr.envs import make
 

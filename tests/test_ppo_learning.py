@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import pytest
 
-from dnpr.agents.ppo import make_train
+from dnpr.training.builder import make_train
 from dnpr.config import load_config
 from dnpr.envs.toy import PointMass
 

@@ -358,7 +358,7 @@ _TWO_DEVICES = textwrap.dedent("""
     from jax.sharding import Mesh
     from dnpr.config import ConfigError, from_dict
     from dnpr.envs.toy import PointMass
-    from dnpr.agents.ppo import make_train
+    from dnpr.training import make_train
     assert len(jax.devices()) == 2, jax.devices()
     tiny, env, out = %r, PointMass(), {}
     for n in ((1, 2) if sys.argv[2] == "both" else (2,)):

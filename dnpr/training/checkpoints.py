@@ -13,7 +13,8 @@ import jax.numpy as jnp
 import numpy as np
 import orbax.checkpoint as ocp
 
-from dnpr.agents.ppo import TrainFns, TrainState
+from dnpr.agents.ppo import TrainState
+from dnpr.training.builder import TrainFns
 from dnpr.config import ConfigError, TrainConfig, flatten, resumable_fields, to_dict
 
 

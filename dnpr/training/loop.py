@@ -4,7 +4,7 @@ resume, policy export.
     dnpr train --config configs/x.yaml [--resume DIR] [--run-dir DIR] [key=value ...]
     dnpr train --resume DIR [key=value ...]     (the checkpoint's own config, overridden)
 
-``make_train`` (re-exported from ``dnpr.agents.ppo``) builds the pure jitted functions;
+``make_train`` (``dnpr.training.builder``) builds the pure jitted functions;
 ``run`` is the host loop around them. A run directory holds::
 
     config.yaml      the full config (config.to_dict)
@@ -33,7 +33,7 @@ import numpy as np
 import yaml
 
 from dnpr.agents.policy import save_policy
-from dnpr.agents.ppo import make_train
+from dnpr.training.builder import make_train
 from dnpr.config import ConfigError, TrainConfig, to_dict
 from dnpr.training.checkpoints import checkpoint_manager, save_checkpoint, restore_checkpoint
 
