@@ -2,8 +2,8 @@
 # project's GPU scale: their reward and curriculum (env.reward.variant: authors), 96-step
 # episodes, a_t = clip(a_{t-1} + 0.2 pi_t, -1, 1), the box-below-the-tray termination, and
 # their narrower object ranges (friction U(0.3, 1), restitution U(0, 0.5), mass log-uniform).
-# Frames, home and tray-relative targets are the defaults. Stage 1 of the shipped run;
-# configs/table1.yaml widens the ranges to the paper's Table I (stage 2, --resume).
+# Frames, home and tray-relative targets are the defaults. The shipped specialists started
+# here, then widened the ranges with --resume overrides (BUILD_NOTES "Training runs").
 name: authors
 seed: 0
 num_envs: 8192
