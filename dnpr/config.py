@@ -130,6 +130,22 @@ def target_weights(v) -> str | None:
     return None
 
 
+def names_of(choices: tuple[str, ...]) -> Check:
+    """Distinct names, each one of ``choices``."""
+    def check(v):
+        bad = [x for x in v if x not in choices]
+        if bad:
+            return f"{tuple(v)!r}: {bad[0]!r} is not one of {', '.join(choices)}"
+        return f"{tuple(v)!r} names a term twice" if len(set(v)) != len(v) else None
+    return check
+
+
+ABLATABLE = ("live", "ori", "rot", "success", "pos")
+"""The reward terms the paper's Fig. 3 ablates: r_L, R_Ori, r_Rot, r_Succ and r_p, the
+names ``RewardConfig.ablate`` takes; which of each variant's terms they switch off is
+``dnpr.envs.rewards.ABLATED_TERMS``."""
+
+
 def horizontal_home(v) -> str | None:
     """Six finite joint angles whose joints 2 + 3 + 4 sum to 0 (the tray horizontal)."""
     if len(v) != 6 or not all(_real(x) for x in v):
@@ -219,6 +235,10 @@ class RewardConfig(_Section):
     step of the curriculum s) average over: 'batch', the whole batch as in their code;
     'per_target', each env's own target's envs (so one direction's successes do not set
     another's penalty scale). Fixed for a run (it sets the train state's signal shape)."""
+    ablate: tuple[str, ...] = _spec((), names_of(ABLATABLE))
+    """Reward terms switched off (the paper's Fig. 3 ablations): any of ``ABLATABLE``, in
+    either variant (``rewards.ABLATED_TERMS`` maps them to the authors' terms). The terms
+    are still computed and logged; they leave the reward only."""
     live: float = _spec(1.0, finite)
     """Constant survival reward r_L."""
     ori: float = _spec(1.0, finite)

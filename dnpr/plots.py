@@ -91,6 +91,45 @@ def plot_curves(run_dir_or_csv: str, out: str | None = None) -> str:
     return out
 
 
+FIG3 = (  # the paper's Fig. 3 panels: (column, title)
+    ("episode_success", "success rate"),
+    ("env/ori_similarity", "rotation cosine similarity"),
+    ("env/distance", "relative object position error d_p [m]"),
+    ("episode_length", "episode length [steps]"),
+)
+
+
+def compare_runs(runs: dict, out: str, smooth: int = SMOOTH) -> list[dict]:
+    """Fig. 3 of several runs: the paper's four panels against env steps, one line per run
+    (``runs``: {label: run directory or metrics.csv}), each a ``smooth``-update trailing
+    mean -> the rows of its table: per run, env steps and each panel's value at its end."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(FIG3), figsize=(4 * len(FIG3), 3.2))
+    rows = []
+    for label, run in runs.items():
+        m = read_metrics(os.path.join(run, "metrics.csv") if os.path.isdir(run) else run)
+        x = m["env_steps"] / 1e6
+        row = {"run": label, "env_steps_M": float(x[-1])}
+        for ax, (key, _) in zip(axes, FIG3):
+            v = running_mean(m[key], smooth) if key in m else np.full_like(x, np.nan)
+            ax.plot(x, v, lw=1.2, label=label)
+            row[key] = float(v[-1])
+        rows.append(row)
+    for ax, (_, title) in zip(axes, FIG3):
+        ax.set_title(f"{title} ({smooth}-update mean)", fontsize=9)
+        ax.set_xlabel("env steps [M]")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return rows
+
+
 def plot_sweep(result, path, title=""):
     """One panel per kind: success rate against the modelling error -> PNG."""
     import matplotlib

@@ -377,3 +377,31 @@ def test_target_weights_follow_per_direction_success():
     assert uniform_targets(cfg).randomization.follow_success == 0.0
     with pytest.raises(ConfigError, match="follow_success: 0.5 needs the per-direction"):
         load_config("configs/authors.yaml", ["env.randomization.follow_success=0.5"])
+
+
+@pytest.mark.parametrize("variant", ["paper", "authors"])
+def test_an_ablated_term_leaves_the_reward_and_only_it(variant):
+    """Fig. 3's switches (env.reward.ablate): each of the five terms the paper ablates
+    drops exactly its terms (rewards.ABLATED_TERMS) from the total, in either variant."""
+    import dataclasses as dc
+
+    from dnpr.config import ABLATABLE, RewardConfig
+    from dnpr.envs import rewards
+
+    rc = RewardConfig(variant=variant)
+    paper = variant == "paper"
+    names = rewards.PAPER_TERMS + rewards.PAPER_PENALTIES if paper else rewards.AUTHORS_TERMS
+    terms = {n: jnp.float32(1.5 + i) for i, n in enumerate(names)}
+    total = (lambda c: rewards.paper_total(c, terms, 0.7)) if paper else (
+        lambda c: rewards.authors_total(c, terms))
+    weight = (lambda n: getattr(rc, n)) if paper else (lambda n: 1.0)
+    full = float(total(rc))
+    for a in ABLATABLE:
+        off = rewards.ABLATED_TERMS[variant][a]
+        assert off and all(n in names for n in off), (a, off)
+        want = full - sum(weight(n) * float(terms[n]) for n in off)
+        np.testing.assert_allclose(float(total(dc.replace(rc, ablate=(a,)))), want, rtol=1e-6,
+                                   err_msg=a)
+    np.testing.assert_allclose(float(total(dc.replace(rc, ablate=ABLATABLE))),
+                               full - sum(weight(n) * float(terms[n]) for a in ABLATABLE
+                                          for n in rewards.ABLATED_TERMS[variant][a]), rtol=1e-6)

@@ -222,23 +222,47 @@ def replay(argv):
 
 
 def plot_curves(argv):
-    """Plot a training run's learning curves (Fig. 3) from its metrics.csv."""
+    """Plot a training run's learning curves (Fig. 3) from its metrics.csv; several runs
+    (e.g. a reward and its ablations) side by side in the paper's four panels, with the
+    table of their values at the end."""
     ap = console.parser("dnpr plot-curves", plot_curves.__doc__)
-    ap.add_argument("run_dir", help="a training run directory (or its metrics.csv)")
-    ap.add_argument("--out", default=None, help="PNG (default: curves.png beside metrics.csv)")
+    ap.add_argument("runs", nargs="+", metavar="RUN_DIR[=LABEL]",
+                    help="training run directories (or their metrics.csv); with several, "
+                         "LABEL names each line (default: the directory's name)")
+    ap.add_argument("--out", default=None,
+                    help="PNG (default: curves.png beside metrics.csv; needed for several runs)")
     args = ap.parse_args(argv)
-    csv = args.run_dir if os.path.isfile(args.run_dir) else os.path.join(args.run_dir, "metrics.csv")
-    if not os.path.isfile(csv):
-        ap.error(f"no metrics.csv at {csv} (a training run directory holds one)")
+    runs = {}
+    for spec in args.runs:
+        run, _, label = spec.partition("=") if len(args.runs) > 1 else (spec, "", "")
+        csv = run if os.path.isfile(run) else os.path.join(run, "metrics.csv")
+        if not os.path.isfile(csv):
+            ap.error(f"no metrics.csv at {csv} (a training run directory holds one)")
+        runs[label or os.path.basename(os.path.normpath(os.path.dirname(csv)))] = csv
+    if len(args.runs) > 1 and args.out is None:
+        ap.error("--out is needed to compare several runs")
+    if len(runs) < len(args.runs):
+        ap.error("two runs have one label: give each its own (RUN_DIR=LABEL)")
     console.check_outputs("dnpr plot-curves", {"--out": args.out}, figures=("--out",))
+    from dnpr.plots import FIG3, compare_runs, read_metrics
     from dnpr.plots import plot_curves as pc
-    from dnpr.plots import read_metrics
 
-    try:
-        read_metrics(csv)
-    except ValueError as e:
-        refuse("dnpr plot-curves", str(e))
-    print(pc(args.run_dir, args.out))
+    for csv in runs.values():
+        try:
+            read_metrics(csv)
+        except ValueError as e:
+            refuse("dnpr plot-curves", str(e))
+    if len(args.runs) == 1:
+        print(pc(args.runs[0], args.out))
+        return EXIT_OK
+    rows = compare_runs(runs, args.out)
+    keys = [k for k, _ in FIG3]
+    print(f"{'run':>20} {'env steps [M]':>14} " + " ".join(f"{k.split('/')[-1]:>15}" for k in keys))
+    for r in rows:
+        print(f"{r['run']:>20} {r['env_steps_M']:>14.1f} "
+              + " ".join(f"{r[k]:>15.4g}" for k in keys))
+    print(args.out)
+    return EXIT_OK
 
 
 def sweep(argv):

@@ -172,7 +172,7 @@ class ReorientEnv(TrainingEnv):
 
     def total_reward(self, terms, signals):
         if self.cfg.reward.variant == "authors":
-            return rewards.authors_total(terms)
+            return rewards.authors_total(self.cfg.reward, terms)
         return rewards.paper_total(self.cfg.reward, terms, signals)
 
     @property

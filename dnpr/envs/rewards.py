@@ -113,9 +113,27 @@ def paper_terms(rc, s, U, R_o, R_prev, p_o, p_ee, q, q0, qd, a, a_prev):
     }
 
 
+ABLATED_TERMS = {  # a Fig. 3 ablation (config.ABLATABLE) -> the terms it removes, per variant
+    "paper": {"live": ("live",), "ori": ("ori",), "rot": ("rot",), "success": ("success",),
+              "pos": ("pos",)},
+    # the authors' code: r_L is its constant 2; R_Ori its (pi - theta_err) term; r_Rot its
+    # rotation term on the axes perpendicular to U; r_Succ its success term and the
+    # success-gated joint term (20 s alpha (1 - |q - q0|_1)), both zero unless alpha; r_p its
+    # (1 - d_xy / 0.2) term. The batch bonus 10 rho, the joint term and the penalty stay.
+    "authors": {"live": ("live",), "ori": ("ori",), "rot": ("rot",),
+                "success": ("success", "joint_pos_success"), "pos": ("pos",)},
+}
+
+
+def kept_terms(rc, names) -> tuple[str, ...]:
+    """``names`` less those ``rc.ablate`` switches off (``ABLATED_TERMS``)."""
+    off = {t for a in rc.ablate for t in ABLATED_TERMS[rc.variant][a]}
+    return tuple(n for n in names if n not in off)
+
+
 def paper_total(rc, terms, reg_scale):
     total = 0.0
-    for name in PAPER_TERMS:
+    for name in kept_terms(rc, PAPER_TERMS):
         total = total + getattr(rc, name) * terms[name]
     for name in PAPER_PENALTIES:
         total = total + reg_scale * getattr(rc, name) * terms[name]
@@ -160,5 +178,5 @@ def authors_terms(s, U, U_box, R_target, R_o, R_prev, p_o, p_ee, q_meas, q0, qdd
     }
 
 
-def authors_total(terms):
-    return sum(terms[name] for name in AUTHORS_TERMS)
+def authors_total(rc, terms):
+    return sum(terms[name] for name in kept_terms(rc, AUTHORS_TERMS))
