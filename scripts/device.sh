@@ -31,9 +31,9 @@
 #       e.g.  bank-eval 4096 1024 "docs/runs/bank_d authors real table1"
 #   scripts/device.sh robustness BANK N
 #       scripts/robustness.py on N objects per direction -> $OUT/robustness.json.
-#   scripts/device.sh bench [--latency] [--train] [--sweep]
+#   scripts/device.sh bench [--latency] [--train] [--sweep] [--profile]
 #       The shipped bank's 4096-object evaluation, then the planner-latency,
-#       training-throughput and Fig. 4 sweep tables asked for.
+#       training-throughput, Fig. 4 sweep and training-profile tables asked for.
 #
 # Several subcommands chain in one call (a machine goes back 30 s after it):
 #   bash scripts/device.sh ship D "pitch-90=runs/p ..." && bash scripts/device.sh bank-eval 4096 1024 "runs/bankD authors"
@@ -154,6 +154,8 @@ bench() {
         | tee "$OUT/train_throughput.txt" ;;
       --sweep) python3 -m dnpr sweep --png "$OUT/sweep.png" 2>&1 | quiet | tail -40 \
         | tee "$OUT/sweep.txt" ;;
+      --profile) python3 benchmarks/train_profile.py --envs 8192 16384 2>&1 | quiet \
+        | tee "$OUT/train_profile.txt" ;;
       *) echo "bench: unknown $a"; exit 2 ;;
     esac
   done
