@@ -14,6 +14,7 @@ import math
 import os
 
 from dnpr.files import atomic_write
+from dnpr.targets import TARGETS
 
 _CHECKPOINTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "checkpoints")
 """The shipped policies: package data (pyproject's package-data lists what loading them
@@ -33,8 +34,6 @@ any one direction may have."""
 def check_eval(result, path: str) -> dict:
     """``result`` if it has what ``dnpr eval --json`` writes and what shipping and the
     planner's unsolved-target warning read, else a ValueError naming ``path`` and the part."""
-    from dnpr.targets import TARGETS
-
     def need(ok, what):
         if not ok:
             raise ValueError(f"{path}: not a dnpr eval result ({what})")

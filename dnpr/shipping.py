@@ -21,22 +21,24 @@ policy and BUILD_NOTES.md are the shipper's to update.
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import shutil
 import tempfile
 
 import yaml
 
+from dnpr import targets
+from dnpr.agents.policy import fingerprint, load_policy
+from dnpr.config import flatten, from_dict, to_dict
 from dnpr.evalfile import BAR_MEAN, BAR_MIN, eval_file_name, read_eval, write_eval
+from dnpr.planning.policies import BANK_FILE, BANK_FORMAT, fingerprint_routes
+from dnpr.plots import plot_curves, read_metrics
+from dnpr.training import latest_checkpoint, saved_config
 
 
 def ship(run_dir: str, eval_json: str, dest: str) -> dict:
     """Check the run against its evaluation, then replace ``dest`` with it -> the evaluation."""
-    from dnpr.agents.policy import fingerprint, load_policy
-    from dnpr.config import flatten, from_dict, to_dict
-    from dnpr.plots import plot_curves, read_metrics
-    from dnpr.training import latest_checkpoint, saved_config
-
     _check_dest(dest)
     policy, cfg = load_policy(os.path.join(run_dir, "policy"))
     result = read_eval(eval_json)
@@ -145,14 +147,6 @@ def ship_bank(routes: dict, dest: str, eval_json: str | None = None) -> dict | N
     ``eval_json`` (``dnpr eval --checkpoint`` of the bank as written, ``--json``), the
     evaluation is checked to be of these routes and shipped beside ``bank.json``; returns
     it (None without one)."""
-    import json
-
-    from dnpr import targets
-    from dnpr.agents.policy import load_policy
-    from dnpr.config import to_dict
-    from dnpr.planning.policies import BANK_FILE, BANK_FORMAT, fingerprint_routes
-    from dnpr.plots import plot_curves
-
     _check_dest(dest)
     if set(routes) != set(targets.TARGETS):
         raise ValueError(f"a bank names a route for each of the six targets {list(targets.TARGETS)}"

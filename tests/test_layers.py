@@ -113,3 +113,21 @@ def test_no_private_name_is_imported_from_another_module():
                     found += [f"{p.relative_to(ROOT)}: {node.module}.{a.name}" for a in node.names
                               if a.name.startswith("_") and not a.name.startswith("__")]
     assert not found, found
+
+
+def test_only_the_command_line_defers_imports_of_dnpr():
+    """A module's dependencies on the package are read at its top. The command line alone
+    imports the rest of dnpr inside its functions, so that each command loads only what it
+    runs (`dnpr plan` neither the trainer and orbax nor sysid; `import dnpr` itself brings
+    JAX and MJX, 1.2-2.7 s on a 2-core CPU, for every command)."""
+    deferred = {}
+    for p in (ROOT / "dnpr").rglob("*.py"):
+        tree = ast.parse(p.read_text(), str(p))
+        top = {id(x) for x in tree.body}
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.Import, ast.ImportFrom)) and id(node) not in top:
+                mod = node.module if isinstance(node, ast.ImportFrom) else node.names[0].name
+                if mod and mod.split(".")[0] == "dnpr":
+                    deferred.setdefault(str(p.relative_to(ROOT)), []).append(node.lineno)
+    outside = {f: lines for f, lines in deferred.items() if not f.startswith("dnpr/cli/")}
+    assert not outside, f"imports of dnpr inside functions outside dnpr/cli: {outside}"

@@ -23,6 +23,7 @@ from dnpr.envs import sample_params
 from dnpr.planning import policies
 from dnpr.robot.objects import q5_bin
 from dnpr.planning.simulate import plan_and_simulate
+from dnpr.config import RandomizationConfig, load_config, packaged_config
 
 
 def evaluate(policy, train_cfg=None, n: int = 4096, seed: int = 12345, batch: int = 1024,
@@ -113,8 +114,6 @@ paper used on its real boxes (``REAL_CONTACT``)."""
 
 def with_object_ranges(train_cfg, ranges: str):
     """``train_cfg`` with its object ranges replaced by those ``ranges`` names (``RANGES``)."""
-    from dnpr.config import RandomizationConfig, load_config, packaged_config
-
     if ranges == "table1":
         src = RandomizationConfig()
     elif ranges == "authors":

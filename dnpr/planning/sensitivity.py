@@ -31,6 +31,8 @@ from dnpr.robot.objects import ObjectModel, check_inputs
 from dnpr.planning.chain import plan_chained
 from dnpr.planning.planner import plan_params
 from dnpr.planning.simulate import simulate_params
+from dnpr.planning.api import horizon
+from dnpr.planning.policies import resolve
 
 PARAM_NAMES = ("mass", "friction")
 
@@ -150,9 +152,6 @@ def sensitivity(object, target, policy=None, q5: float | None = None, method: st
     bar over the four calls of "ad"; "smoothed" is one call, by design: the simulation's
     scan runs once for all its executions).
     """
-    from dnpr.planning.api import horizon
-    from dnpr.planning.policies import resolve
-
     if not isinstance(object, ObjectModel):
         raise TypeError(f"sensitivity() takes one ObjectModel, got {type(object).__name__}")
     if method not in ("smoothed", "ad"):

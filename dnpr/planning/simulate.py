@@ -15,6 +15,9 @@ from flax import struct
 
 from dnpr.envs.physics import ObjectParams, batched, physics_precision
 from dnpr.envs.reorient import ReorientEnv
+from dnpr.planning.chain import plan_chained
+from dnpr.planning.planner import plan_params
+from dnpr.targets import TARGET_LIST
 
 REST_SPEED = 0.25  # m/s: box speed relative to the tray below which it counts as resting
 
@@ -55,8 +58,6 @@ class Outcome:
 
     def summary(self) -> str:
         """One line: what the execution came to (a batched Outcome: counts and medians)."""
-        from dnpr.targets import TARGET_LIST
-
         success, dropped = np.asarray(self.success), np.asarray(self.terminated)
         err = np.degrees(np.asarray(self.ori_error, float))
         dist = np.asarray(self.distance, float)
@@ -138,9 +139,6 @@ def plan_and_simulate(policy, env: ReorientEnv, model: ObjectParams, true: Objec
     ``keys`` [B]: sample the policy's actions instead of taking its mean. ``chained``: plan
     each (180-degree) target as two half turns (``dnpr.planning.chain``).
     """
-    from dnpr.planning.chain import plan_chained
-    from dnpr.planning.planner import plan_params
-
     one = plan_chained if chained else plan_params
     if keys is None:
         qdd, q, qd = jax.vmap(lambda p: one(policy, env, p))(model)

@@ -21,6 +21,7 @@ import numpy as np
 from dnpr import console, targets
 from dnpr.robot.objects import TRAY_HALF, ObjectModel, as_list, check_inputs
 from dnpr.planning.simulate import compiled_plan_and_simulate
+from dnpr.planning.policies import resolve
 
 DEFAULT_ERRORS = {
     "mass": np.linspace(-0.6, 0.6, 7),
@@ -118,8 +119,6 @@ def sweep(objects, target_names, policy=None, errors: dict | None = None, q5=Non
 
     Returns {kind: {"errors": [E], "success": [E] (mean over objects and targets)}}.
     """
-    from dnpr.planning.policies import resolve
-
     objects = as_list(objects, ObjectModel, "sweep() (the ground truths)")[1]
     target_names = [target_names] if isinstance(target_names, (str, int)) else list(target_names)
     if not target_names:

@@ -10,6 +10,8 @@ import numpy as np
 
 from dnpr.envs.ur5e import matrix_from_quat as mat_from_quat
 from dnpr.envs.ur5e import quat_from_matrix as quat_from_mat
+from dnpr.envs.physics import make_params
+from dnpr.viewer.sources import scene_for
 
 
 def _slerp(q0, q1, u):
@@ -66,8 +68,6 @@ def animation_frames(plan, outcome, fps, model):
         return np.array(data.site_xpos[site]), np.array(data.site_xmat[site]).reshape(3, 3)
 
     # the box at its start pose, centred on the tray (physics.Scene.initial_box_pose)
-    from dnpr.envs.physics import make_params
-    from dnpr.viewer.sources import scene_for
 
     start, quat = (np.asarray(x, float) for x in scene_for(plan).initial_box_pose(
         make_params(plan.object.size, plan.object.mass, plan.object.friction,

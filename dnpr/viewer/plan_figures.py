@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from dnpr import control
+from dnpr.config import RewardConfig
+from dnpr.envs.ur5e import JOINT_NAMES
 from dnpr.files import atomic_write
-from dnpr.viewer.sources import resolve_source
+from dnpr.planning.plans import Plan
+from dnpr.viewer.sources import goal_rotations, resolve_source
 
 
 def _figure(**kw):
@@ -25,9 +29,6 @@ def plot_joints(plan, path: str, hz: float = 120) -> str:
     The UR5e joint speed limit (+-pi rad/s, ``dnpr.control.UR5E_MAX_JOINT_SPEED``) is drawn
     on the velocity panel.
     """
-    from dnpr import control
-    from dnpr.envs.ur5e import JOINT_NAMES
-
     plan, _ = resolve_source(plan)
     if plan is None:
         raise ValueError("plot_joints takes a Plan (an Outcome does not carry accelerations)")
@@ -54,8 +55,6 @@ def plot_joints(plan, path: str, hz: float = 120) -> str:
 def orientation_error(outcome, target, plan=None) -> np.ndarray:
     """Angle [rad] from the box rotation to the target's, at every 20 Hz knot (the goal in
     the target frame, turning with the tray by default)."""
-    from dnpr.viewer.sources import goal_rotations
-
     R_goal = goal_rotations(target, outcome.tray_rot, plan)
     R = np.asarray(outcome.box_rot, float)
     cos = (np.einsum("tij,tij->t", R, R_goal) - 1.0) / 2.0
@@ -68,9 +67,6 @@ def plot_orientation_error(outcome, target, path: str, dt: float = 0.05) -> str:
     ``target``: a target name or index, or the Plan (its target and step are used). The
     success threshold (each of the box's z and y axes within 60 degrees) is drawn.
     """
-    from dnpr.config import RewardConfig
-    from dnpr.planning.plans import Plan
-
     plan = target if isinstance(target, Plan) else None
     if plan is not None:
         target, dt = plan.target, plan.dt

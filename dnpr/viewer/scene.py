@@ -9,6 +9,7 @@ import numpy as np
 from dnpr.viewer.frames import animation_frames, mat_from_quat, quat_from_mat
 from dnpr.viewer.sources import (drawn_box_size, check_until, scene_model, resolve_source, scene_for,
                                  warn_no_plan, goal_rotations)
+from dnpr.envs.physics import ARM_DOF, BOX_QPOS
 
 ROOT = "dnpr"
 FLOOR_PATCH = 1.5  # side of the drawn floor square [m]
@@ -193,7 +194,6 @@ def draw_scene(vis, plan, outcome, fps, play, camera, until=None, box_size=None)
     # body poses per frame: mujoco's kinematics at the frame's joints; the box from its track
     import mujoco
 
-    from dnpr.envs.physics import ARM_DOF, BOX_QPOS
 
     data = mujoco.MjData(model)
     poses = np.zeros((len(t), model.nbody, 4, 4))

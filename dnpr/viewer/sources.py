@@ -11,13 +11,17 @@ import warnings
 
 import numpy as np
 
+from dnpr import targets
+from dnpr.envs.physics import get_scene
+from dnpr.planning.plans import Plan
+from dnpr.planning.policies import env_of, shipped_env_config
+from dnpr.planning.simulate import Outcome
+from dnpr.robot.objects import ObjectModel
+
 
 def scene_for(plan=None):
     """The scene of ``plan``'s env (``policies.env_of``: its base, home and target frame;
     no plan: the shipped policy's), as ``simulate``'s."""
-    from dnpr.envs.physics import get_scene
-    from dnpr.planning.policies import env_of, shipped_env_config
-
     return get_scene(shipped_env_config() if plan is None else env_of(plan))
 
 
@@ -28,8 +32,6 @@ def scene_model(plan=None):
 def goal_rotations(target, tray_rot, plan=None) -> np.ndarray:
     """The goal orientation [..., 3, 3] for the tray rotations ``tray_rot`` [..., 3, 3]: the
     target's rotation in the scene's target frame (turning with the tray by default)."""
-    from dnpr import targets
-
     R_tray = np.asarray(tray_rot, np.float32)
     R_goal = scene_for(plan).goal_rotation(R_tray, targets.target_index(target))
     return np.asarray(R_goal, float)
@@ -67,9 +69,6 @@ def _check_outcome(outcome):
 
 def resolve_source(source, plan=None):
     """(plan or None, outcome or None) from any accepted source; raises on bad input."""
-    from dnpr.planning.plans import Plan
-    from dnpr.planning.simulate import Outcome
-
     outcome = None
     if isinstance(source, (str, os.PathLike)):
         source = Plan.load(os.fspath(source))  # FileNotFoundError / ValueError naming the file
@@ -120,8 +119,6 @@ def check_until(until):
 
 def drawn_box_size(plan, true_object):
     """Full edges [3] of the box to draw, or None for the model's default."""
-    from dnpr.robot.objects import ObjectModel
-
     if true_object is not None:
         if not isinstance(true_object, ObjectModel):
             raise ValueError(f"true_object= must be a dnpr ObjectModel, got {type(true_object).__name__}")
