@@ -1,8 +1,19 @@
 """Frozen configuration dataclasses, loaded from ``configs/*.yaml``.
 
-Every tunable number of the project lives here exactly once: randomization ranges (paper
-Table I), reward weights (Table III), physics and control settings, PPO hyper-parameters.
-Configs are frozen and hashable, so they can be static arguments of ``jax.jit``.
+Every number a run may tune lives here exactly once, with its check: randomization ranges
+(paper Table I), reward weights (Table III), physics and control settings, PPO
+hyper-parameters. Configs are frozen and hashable, so they can be static arguments of
+``jax.jit``. The fixed constants that are not a run's to tune live, documented, beside the
+code they define:
+
+- ``dnpr.envs.rewards.AUTHORS_*``: the authors' reward constants (their code's, fixed:
+  ``RewardConfig.variant`` chooses the variant, not its numbers);
+- ``dnpr.envs.ur5e``: the robot's parameters (limits, kinematics, tray geometry);
+- ``dnpr.planning.simulate.REST_SPEED``: when an executed plan's box counts as resting;
+- ``dnpr.planning.chain.RETURN_STEPS``: the return home between two half turns;
+- ``dnpr.planning.policies.Q5_BIN_MIN_RUNS``: when an evaluation's q5 bin speaks for a plan;
+- ``dnpr.evalfile.BAR_MEAN``, ``BAR_MIN``: the shipping bar a report states, and the rate
+  under which ``dnpr.plan`` warns.
 
 ``load_config(path, overrides)`` reads YAML, applies ``key=value`` overrides with dotted
 names (``ppo.learning_rate=3e-4``) and rejects unknown keys and inconsistent values with a

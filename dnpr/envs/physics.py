@@ -31,6 +31,10 @@ IMPACT = 0
 """The slot of ``mjx.Data.userdata`` (the MJCF's nuserdata) that ``Scene.contact_regime``
 carries from one physics step to the next: whether the box/tray contact began as an
 impact (faster than the bounce threshold)."""
+SPIN_RADIUS = 0.05
+"""[m] The lever arm that turns the box's angular speed relative to the tray into a speed in
+``Scene.contact_regime``'s tests (about a Table I box's half edge: a box rocking at w rad/s
+moves its corners at about 0.05 w m/s)."""
 
 
 @struct.dataclass
@@ -351,9 +355,9 @@ class Scene:
         on_tray = jnp.any(contact.geom == self.tray_geom, axis=-1)
         penetration = jnp.max(jnp.where(on_tray, -contact.dist, -1.0))
         rel = self.box_velocity(data) - self.tray_velocity(data)
-        speed = jnp.linalg.norm(rel[:3]) + 0.05 * jnp.linalg.norm(rel[3:])
+        speed = jnp.linalg.norm(rel[:3]) + SPIN_RADIUS * jnp.linalg.norm(rel[3:])
         normal = data.site_xmat[self.tray_site].reshape(3, 3)[:, 2]
-        approach = jnp.maximum(-rel[:3] @ normal, 0.0) + 0.05 * jnp.linalg.norm(rel[3:])
+        approach = jnp.maximum(-rel[:3] @ normal, 0.0) + SPIN_RADIUS * jnp.linalg.norm(rel[3:])
         # out of contact the flag follows the approach speed, so the step in which a contact
         # first acts already has its damping; in contact it keeps the value it began with
         impact = jnp.where(penetration > 0.0, data.userdata[IMPACT] > 0.5,
