@@ -59,10 +59,11 @@ def output_problem(path: str) -> str | None:
 
 
 def figure_formats() -> list[str]:
-    """The file suffixes matplotlib writes a figure as (png, pdf, svg, ...)."""
+    """The file suffixes matplotlib writes a figure as on its own (png, pdf, svg, ...; not
+    pgf, which needs a LaTeX installation)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    return sorted(FigureCanvasAgg.get_supported_filetypes())
+    return sorted(set(FigureCanvasAgg.get_supported_filetypes()) - {"pgf"})
 
 
 def check_outputs(prog: str, paths: dict, figures=()) -> None:

@@ -39,7 +39,7 @@ from dnpr.training import latest_checkpoint, saved_config
 
 def ship(run_dir: str, eval_json: str, dest: str) -> dict:
     """Check the run against its evaluation, then replace ``dest`` with it -> the evaluation."""
-    _check_dest(dest)
+    _check_dest(dest, [run_dir])
     policy, cfg = load_policy(os.path.join(run_dir, "policy"))
     result = read_eval(eval_json)
     about = result["policy"]
@@ -81,6 +81,10 @@ def dest_problem(dest: str) -> str | None:
     if not dest or not dest.strip():
         return "--dest is empty: name the directory to write (a new one, or a policy or bank)"
     full = os.path.abspath(dest)
+    here = os.path.realpath(os.getcwd())
+    if here == os.path.realpath(full) or here.startswith(os.path.realpath(full) + os.sep):
+        return (f"--dest {dest} is the working directory or holds it: run ship from "
+                "elsewhere, or name another directory")
     if os.path.islink(full) or (os.path.exists(full) and not os.path.isdir(full)):
         return (f"--dest {dest} is a file, not a policy or bank directory: it is left as it "
                 "is; name a new directory")
@@ -97,8 +101,16 @@ def dest_problem(dest: str) -> str | None:
     return None
 
 
-def _check_dest(dest: str):
+def _check_dest(dest: str, sources=()):
+    """``dest_problem``, and no training run among ``sources`` inside ``dest`` (replacing
+    ``dest`` would delete it; a bank's own member exports are copied before and may be)."""
     problem = dest_problem(dest)
+    if problem is None:
+        inside = [r for r in sources if r != "chain" and os.path.realpath(r).startswith(
+            os.path.realpath(dest) + os.sep) and os.path.isdir(os.path.join(r, "checkpoints"))]
+        if inside:
+            problem = (f"--dest {dest} holds the training run {inside[0]}, which replacing it "
+                       "would delete: name another directory")
     if problem is not None:
         raise ValueError(problem)
 
@@ -121,10 +133,18 @@ def _replaced_whole(dest: str):
         shutil.rmtree(stage, ignore_errors=True)
         raise
     old = None
-    if os.path.exists(dest):
-        old = tempfile.mkdtemp(prefix=f".{name}.replaced-", dir=parent)
-        os.replace(dest, os.path.join(old, name))
-    os.replace(stage, dest)
+    try:
+        if os.path.exists(dest):
+            old = tempfile.mkdtemp(prefix=f".{name}.replaced-", dir=parent)
+            os.replace(dest, os.path.join(old, name))
+        os.replace(stage, dest)
+    except BaseException:  # the swap itself failed: put the old one back, leave no junk
+        if old is not None and not os.path.exists(dest) and os.path.exists(os.path.join(old, name)):
+            os.replace(os.path.join(old, name), dest)
+        shutil.rmtree(stage, ignore_errors=True)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+        raise
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
 
@@ -147,7 +167,7 @@ def ship_bank(routes: dict, dest: str, eval_json: str | None = None) -> dict | N
     ``eval_json`` (``dnpr eval --checkpoint`` of the bank as written, ``--json``), the
     evaluation is checked to be of these routes and shipped beside ``bank.json``; returns
     it (None without one)."""
-    _check_dest(dest)
+    _check_dest(dest, list(routes.values()))
     if set(routes) != set(targets.TARGETS):
         raise ValueError(f"a bank names a route for each of the six targets {list(targets.TARGETS)}"
                          f"; got {sorted(routes)}")
@@ -186,6 +206,9 @@ def ship_bank(routes: dict, dest: str, eval_json: str | None = None) -> dict | N
                 plot_curves(out, os.path.join(out, "curves.png"))
             if os.path.isdir(os.path.join(run, "train_state")):  # an export that carries it
                 shutil.copytree(os.path.join(run, "train_state"), os.path.join(out, "train_state"))
+            elif os.path.isdir(os.path.join(run, "checkpoints")):  # a training run: its latest
+                step, ckpt = latest_checkpoint(run)
+                shutil.copytree(ckpt, os.path.join(out, "train_state", str(step)))
         with open(os.path.join(stage, BANK_FILE), "w") as f:
             json.dump({"format": BANK_FORMAT, "targets": files}, f, indent=1)
         if result is not None:

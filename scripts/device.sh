@@ -61,8 +61,9 @@ train() {
       --resume) resume=(--resume "runs/$run")
         [ -d "runs/$run/checkpoints" ] || tar xzf ".device_in/${run}_run.tgz" || exit 1; shift ;;
       --from) from=$2; resume=(--resume "runs/$run"); mkdir -p "runs/$run/checkpoints"
-        cp -r "$from"/train_state/* "runs/$run/checkpoints/"
-        cp "$from/metrics.csv" "runs/$run/"; shift 2 ;;
+        [ -d "$from/train_state" ] || { echo "train --from $from: no train_state there"; exit 2; }
+        cp -r "$from"/train_state/* "runs/$run/checkpoints/" || exit 1
+        cp "$from/metrics.csv" "runs/$run/" || exit 1; shift 2 ;;
       *) break ;;
     esac
   done
@@ -78,11 +79,13 @@ train() {
   [ ${#resume[@]} -gt 0 ] && config=()
   timeout -k 60 -s INT "$secs" python3 -m dnpr train "${config[@]}" --run-dir "runs/$run" \
     "${resume[@]}" --no-progress "$@" 2>&1 | quiet | tail -40 > "$OUT/${run}_log.txt"
+  local status=${PIPESTATUS[0]}  # 124/130: stopped at the time limit, its progress saved
   pkill -P $saver 2>/dev/null; kill $saver 2>/dev/null; wait $saver 2>/dev/null
   rm -f "$OUT/${run}_run.part"
   tail -5 "$OUT/${run}_log.txt"
   python3 scripts/direction_curves.py --tail "runs/$run" | tee "$OUT/${run}_train_tail.txt"
   snapshot "$OUT/${run}_run.final"
+  case $status in 0|124|130) return 0 ;; *) return "$status" ;; esac
 }
 
 side() {
@@ -100,7 +103,8 @@ side() {
   wait
   for name in "${names[@]}"; do
     local t="$OUT/${name}_train_tail.txt"
-    { echo "== $name: last lines of the training log"; cat "$OUT/${name}_log.txt" 2>/dev/null
+    { echo "== $name: the driver's last lines"; tail -8 "/tmp/${name}_driver.txt" 2>/dev/null
+      echo "== $name: last lines of the training log"; cat "$OUT/${name}_log.txt" 2>/dev/null
       echo "== $name: metrics"; cat "$t" 2>/dev/null; } > "$t.new" && mv "$t.new" "$t"
     rm -f "$OUT/${name}_log.txt"
     echo "== $name"; tail -4 "$t"
@@ -110,12 +114,13 @@ side() {
 ship() {
   local name=$1 routes=() r
   unpack_runs
+  mkdir -p runs
   for r in $2; do routes+=(--route "$r"); done
   python3 -m dnpr ship "${routes[@]}" --dest "runs/bank$name"
 }
 
 ev() { python3 -m dnpr eval --n "$1" --seed 24680 --batch 1024 --mean-only --quiet "${@:2}" \
-  2>&1 | quiet; }
+  2>&1 | quiet; return "${PIPESTATUS[0]}"; }
 
 bank_eval() {
   local n=$1 dn=$2 spec b ranges d r
@@ -123,22 +128,23 @@ bank_eval() {
   nvidia-smi --query-gpu=name --format=csv,noheader
   for spec in "$@"; do
     read -r d ranges <<< "$spec"
-    b=$(basename "$d")
+    b=$(basename "$(realpath "$d")")
     if ! ls "$d"/eval_*.json >/dev/null 2>&1; then
       echo "== $b: drawn q5, $dn Table I objects"
-      ev "$dn" --checkpoint "$d" --ranges table1 --json "$OUT/${b}_drawn.json"
+      ev "$dn" --checkpoint "$d" --ranges table1 --json "$OUT/${b}_drawn.json" || return 1
       # beside bank.json it is the bank's evaluation, which dnpr.plan's q5 choice reads
-      cp "$OUT/${b}_drawn.json" "$d/eval_gpu_n${dn}_seed24680.json"
+      cp "$OUT/${b}_drawn.json" "$d/eval_gpu_n${dn}_seed24680.json" || return 1
     fi
     for r in $ranges; do
       echo "== $b: chosen q5, $n objects, $r ranges"
-      ev "$n" --checkpoint "$d" --ranges "$r" --q5 chosen --json "$OUT/${b}_$r.json"
+      ev "$n" --checkpoint "$d" --ranges "$r" --q5 chosen --json "$OUT/${b}_$r.json" || return 1
     done
   done
 }
 
 robustness() {
   python3 scripts/robustness.py --policy "$1" --n "$2" --json "$OUT/robustness.json" 2>&1 | quiet
+  return "${PIPESTATUS[0]}"
 }
 
 bench() {
@@ -172,4 +178,6 @@ case "$job" in
   bench) bench "$@" ;;
   *) sed -n '2,/^set -uo/p' "$0" | sed '$d'; exit 2 ;;
 esac
+status=$?  # the job's: a chain (job && job) stops at a failed one
 ls -la "$OUT"
+exit $status

@@ -2,6 +2,7 @@
 90-degree plans with a return home between them (dnpr.planning.policies, .chain)."""
 
 import json
+import os
 import math
 
 import jax
@@ -341,3 +342,46 @@ def test_a_bank_rewritten_in_place_is_read_again_without_clearing_caches(bank_di
     from dnpr.agents.policy import fingerprint
 
     assert fingerprint(again.route("pitch-90").policy) == fingerprint(yaw.route("yaw-90").policy)
+
+
+def test_ship_refuses_the_working_directory_and_a_dest_holding_a_training_run(
+        bank_dir, tmp_path, monkeypatch):
+    """A bank that is the working directory, or one holding a training run that a route
+    names: replacing it would pull the directory from under the shell, or delete the run."""
+    from dnpr.shipping import ship_bank
+
+    bank = tmp_path / "bank"
+    ship_bank(_routes(bank_dir), str(bank))
+    monkeypatch.chdir(bank)
+    with pytest.raises(ValueError, match="is the working directory"):
+        ship_bank(_routes(bank_dir), ".")
+    monkeypatch.chdir(tmp_path)
+    run = bank / "run"
+    (run / "checkpoints").mkdir(parents=True)
+    save_policy(str(run / "policy"), *_policy(4))
+    with pytest.raises(ValueError, match="holds the training run"):
+        ship_bank({**_routes(bank_dir), "pitch-90": str(run)}, str(bank))
+    assert (run / "checkpoints").is_dir()
+
+
+def test_a_failed_swap_puts_the_old_bank_back(bank_dir, tmp_path, monkeypatch):
+    """The swap itself failing (after the old bank moved aside): the old one is back in
+    place and nothing is left beside it."""
+    from dnpr import shipping
+
+    bank = tmp_path / "bank"
+    shipping.ship_bank(_routes(bank_dir), str(bank))
+    kept = _tree(bank)
+    real, calls = os.replace, []
+
+    def second_fails(a, b):
+        calls.append(a)
+        if len(calls) == 2:
+            raise OSError("device busy")
+        return real(a, b)
+
+    monkeypatch.setattr(shipping.os, "replace", second_fails)
+    with pytest.raises(OSError, match="device busy"):
+        shipping.ship_bank(_routes(bank_dir), str(bank))
+    monkeypatch.undo()
+    assert _tree(bank) == kept and sorted(p.name for p in tmp_path.iterdir()) == ["bank"]

@@ -472,6 +472,10 @@ def test_eval_of_a_bank_draws_from_table1_unless_its_routes_share_ranges(monkeyp
     monkeypatch.setattr(cli_eval, "evaluate", _no_work)
     status, err = _exit(["eval", "--n", "4", "--ranges", "policy"], capsys)
     assert status == 2 and "trained on different object ranges" in err, err
+    # an object range given with --set would be replaced by Table I's: refused, not dropped
+    status, err = _exit(["eval", "--n", "4", "--set", "env.randomization.friction=[0.2,0.3]"],
+                        capsys)
+    assert status == 2 and "--ranges table1 replaces the object ranges" in err, err
 
 
 def test_a_policy_path_that_names_the_wrong_thing_says_which_is_meant(tmp_path):

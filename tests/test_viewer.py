@@ -182,6 +182,8 @@ def test_plots_write_pngs(plan, outcome, tmp_path):
         with open(p, "rb") as f:
             assert f.read(8) == b"\x89PNG\r\n\x1a\n"
         assert os.path.getsize(p) > 10_000
+    with open(viewer.plot_joints(plan, str(tmp_path / "joints.pdf")), "rb") as f:
+        assert f.read(5) == b"%PDF-"  # the suffix the command line accepts is the format
     err = viewer.orientation_error(outcome, plan.target)
     assert err.shape == (plan.q.shape[0],)
     np.testing.assert_allclose(err[-1], outcome.ori_error, atol=1e-3)

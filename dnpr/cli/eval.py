@@ -84,6 +84,11 @@ def _bank(ap, args):
            for r in bank.routes.values()}
     if args.ranges is None:
         args.ranges = "policy" if len(own) == 1 else "table1"
+    ranged = [kv for kv in args.set if kv.split("=", 1)[0].rsplit(".", 1)[-1] in OBJECT_RANGES
+              and ".randomization." in "." + kv.split("=", 1)[0]]
+    if ranged and args.ranges != "policy":
+        ap.error(f"--set {ranged[0]}: --ranges {args.ranges} replaces the object ranges; "
+                 "give --ranges policy to draw from the ranges --set gives")
     elif args.ranges == "policy" and len(own) > 1:
         ap.error("--ranges policy: this bank's routes trained on different object ranges "
                  f"(e.g. q5 {sorted({r.cfg.env.randomization.q5 for r in bank.routes.values()})}"

@@ -279,7 +279,15 @@ def load_bank(path: str, with_evaluation: bool = True) -> Bank:
     """The bank (or single policy export) in directory ``path``, with its evaluation
     unless not ``with_evaluation`` (then q5 falls back to ``fallback_q5``). Read once per
     content on disk (``_stamp``): a bank rewritten in place is read again."""
-    return _load_bank(path, with_evaluation, _stamp(path))
+    bank = _load_bank(path, with_evaluation, _stamp(path))
+    one = bank.single
+    if one is not None and bank.evaluation is not None:  # every call: _evaluated keeps the
+        key = _content_key(one[0], next(iter(bank.routes.values())).cfg)  # latest 8 in use
+        _evaluated.pop(key, None)
+        _evaluated[key] = bank
+        while len(_evaluated) > 8:
+            _evaluated.pop(next(iter(_evaluated)))
+    return bank
 
 
 @functools.lru_cache(maxsize=8)
@@ -292,13 +300,7 @@ def _load_bank(path: str, with_evaluation: bool, stamp: tuple) -> Bank:
         entries = {n: (policy, cfg, False) for n in targets.TARGETS}
     evaluation = _evaluation_of(path, _fingerprint(entries)) if with_evaluation else None
     q5_of = lambda n, cfg: best_q5(evaluation, n, _q5_range(cfg))
-    bank = Bank(_routes(entries, q5_of), evaluation, path)
-    one = _single(entries)
-    if one is not None and evaluation is not None:
-        _evaluated[_content_key(one, entries[next(iter(entries))][1])] = bank
-        while len(_evaluated) > 8:
-            _evaluated.pop(next(iter(_evaluated)))
-    return bank
+    return Bank(_routes(entries, q5_of), evaluation, path)
 
 
 def clear_caches() -> None:

@@ -27,7 +27,8 @@ _OBJECT_OUT = "object outside the training ranges: "
 def as_float(field: str, value) -> float:
     """``value`` as one Python float, or a ValueError naming ``field`` (a bool or a string
     is not taken for a number: ``mass=True`` is not 1 kg)."""
-    if isinstance(value, (bool, np.bool_, str, bytes)):
+    if isinstance(value, (bool, np.bool_, str, bytes)) or (
+            hasattr(value, "dtype") and np.dtype(value.dtype).kind in "bSU"):
         raise ValueError(f"{field} must be one real number, got {value!r}")
     try:
         return float(value)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 from dnpr import control
@@ -20,7 +22,8 @@ def _figure(**kw):
 
 
 def _save_fig(fig, path, dpi=110):
-    return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=dpi, format="png"))
+    fmt = os.path.splitext(path)[1].lstrip(".").lower() or "png"  # the suffix decides
+    return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=dpi, format=fmt))
 
 
 def plot_joints(plan, path: str, hz: float = 120) -> str:
