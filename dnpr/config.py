@@ -643,14 +643,39 @@ def packaged_config(name: str) -> str:
     return str(path)
 
 
+def _merged(base: dict, over: dict) -> dict:
+    """``over`` written over ``base``, section by section (a mapping merges, any other value
+    replaces)."""
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merged(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def read_config_file(path: str, _seen: tuple = ()) -> dict:
+    """The YAML config at ``path`` as a dict, with ``extends: OTHER.yaml`` (a path relative
+    to the file) resolved: the other config first, this one's fields written over it, so
+    a variant names only what it changes."""
+    data = read_yaml(path)
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: top level must be a mapping")
+    parent = data.pop("extends", None)
+    if parent is None:
+        return data
+    if not isinstance(parent, str):
+        raise ConfigError(f"{path}: extends must name a config file, got {parent!r}")
+    base = os.path.join(os.path.dirname(os.fspath(path)), parent)
+    if not os.path.isfile(base):
+        raise ConfigError(f"{path}: extends {parent}: no such file beside it")
+    if os.path.realpath(base) in _seen + (os.path.realpath(path),):
+        raise ConfigError(f"{path}: extends {parent}, which extends it back")
+    return _merged(read_config_file(base, _seen + (os.path.realpath(path),)), data)
+
+
 def load_config(path: str | None = None, overrides: Sequence[str] = ()) -> TrainConfig:
-    """Load ``path`` (YAML) with overrides; ``None`` gives the defaults."""
-    data: dict = {}
-    if path is not None:
-        data = read_yaml(path)
-        if not isinstance(data, dict):
-            raise ConfigError(f"{path}: top level must be a mapping")
-    return from_dict(data, overrides)
+    """Load ``path`` (YAML, ``extends`` resolved) with overrides; ``None`` gives the
+    defaults."""
+    return from_dict({} if path is None else read_config_file(path), overrides)
 
 
 def to_dict(cfg) -> dict:

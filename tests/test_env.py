@@ -405,3 +405,22 @@ def test_an_ablated_term_leaves_the_reward_and_only_it(variant):
     np.testing.assert_allclose(float(total(dc.replace(rc, ablate=ABLATABLE))),
                                full - sum(weight(n) * float(terms[n]) for a in ABLATABLE
                                           for n in rewards.ABLATED_TERMS[variant][a]), rtol=1e-6)
+
+
+def test_a_config_extends_another_and_names_only_what_it_changes(tmp_path):
+    """configs/pitch90.yaml is configs/authors.yaml but for its name, q5 range and target:
+    `extends` merges section by section; a missing or circular parent is refused by name."""
+    from dnpr.config import flatten, to_dict
+
+    a = flatten(to_dict(load_config("configs/authors.yaml")))
+    b = flatten(to_dict(load_config("configs/pitch90.yaml")))
+    assert {k for k in a if a[k] != b[k]} == {"name", "env.randomization.q5",
+                                               "env.randomization.target_weights"}
+    assert b["env.randomization.friction"] == [0.3, 1.0] and b["ppo.horizon"] == 32
+    (tmp_path / "a.yaml").write_text("extends: b.yaml\nnum_envs: 16\n")
+    (tmp_path / "b.yaml").write_text("extends: a.yaml\n")
+    (tmp_path / "c.yaml").write_text("extends: nowhere.yaml\n")
+    with pytest.raises(ConfigError, match="extends it back"):
+        load_config(str(tmp_path / "a.yaml"))
+    with pytest.raises(ConfigError, match="extends nowhere.yaml: no such file"):
+        load_config(str(tmp_path / "c.yaml"))
