@@ -23,7 +23,7 @@ from dnpr.planning.plans import Plan
 from dnpr.robot.objects import (ObjectModel, as_list, check_inputs, offsets_array,
                                 refuse_or_warn, stack_params)
 from dnpr.planning.policies import (UnsolvedTargetWarning, load_policy, planning_env, resolve,
-                                    resolve_policy, shipped_env_config, env_of)
+                                    resolve_policy, shipped_env_config, env_of, home_of)
 from dnpr.planning.simulate import Outcome, simulate_params
 
 
@@ -148,15 +148,18 @@ def simulate(plans, true_object: ObjectModel | None = None, placement_offset=(0.
 def execution_problem(plan: Plan, env_cfg=None) -> str | None:
     """Why ``plan`` cannot be executed in ``env_cfg`` (None: its own, ``env_of``), or None:
     a step other than the env's control step, a start off the env's home, a NaN."""
-    env = planning_env(env_cfg or env_of(plan))
-    if abs(plan.dt - env.cfg.ctrl_dt) > 1e-6 * env.cfg.ctrl_dt:
+    cfg = env_cfg or env_of(plan)
+    ctrl_dt = planning_env(cfg).cfg.ctrl_dt
+    if abs(plan.dt - ctrl_dt) > 1e-6 * ctrl_dt:
         return (f"holds {plan.dt * 1000:g} ms steps, the simulator executes "
-                f"{env.cfg.ctrl_dt * 1000:g} ms ones")
-    home = np.asarray(env.scene.home_q(plan.q5))
-    if not np.allclose(np.asarray(plan.q[0], float), home, atol=1e-4):
+                f"{ctrl_dt * 1000:g} ms ones")
+    home = home_of(plan, cfg)
+    if home is not None:
+        # a plan without its env: env_of tried the earlier policy's home too
+        nor = " (nor of the earlier policy's)" if env_cfg is None and plan.env is None else ""
         return (f"starts at q {np.round(plan.q[0], 4).tolist()}, not at the home of its env "
-                f"{np.round(home, 4).tolist()} (nor of the earlier policy's): plan it again "
-                "(dnpr plan ... --out), or simulate it in its policy's env (env_cfg=)")
+                f"{np.round(home, 4).tolist()}{nor}: plan it again (dnpr plan ... --out), or "
+                "simulate it in its policy's env (env_cfg=)")
     if plan.nonfinite_field():
         return "holds a NaN or infinite joint value: nothing to execute"
     return None

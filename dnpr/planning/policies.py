@@ -381,6 +381,13 @@ def shipped_env_config():
     return r.cfg.env
 
 
+def home_of(plan, env_cfg) -> np.ndarray | None:
+    """The home pose [6] of ``env_cfg`` at ``plan``'s q5 if the plan does not start there,
+    else None (float32 tolerance)."""
+    home = np.asarray(planning_env(env_cfg).scene.home_q(plan.q5))
+    return None if np.allclose(np.asarray(plan.q[0], float), home, atol=1e-4) else home
+
+
 def env_of(plan):
     """The env config ``plan`` executes in: its own (``Plan.env``). A plan without one (a
     file written before plans carried their env) starts at the home of the env it was made
@@ -390,11 +397,7 @@ def env_of(plan):
         return plan.env
     shipped = shipped_env_config()
     legacy = _read_export(os.path.abspath(LEGACY_POLICY))[1].env
-    for cfg in (shipped, legacy):
-        home = np.asarray(planning_env(cfg).scene.home_q(plan.q5))
-        if np.allclose(np.asarray(plan.q[0], float), home, atol=1e-4):
-            return cfg
-    return shipped
+    return next((cfg for cfg in (shipped, legacy) if home_of(plan, cfg) is None), shipped)
 
 
 def q5_choice(policy=None) -> dict:
@@ -403,5 +406,6 @@ def q5_choice(policy=None) -> dict:
 
 
 __all__ = ["Bank", "Route", "BankError", "UnsolvedTargetWarning", "resolve", "resolve_policy",
-           "load_policy", "load_bank", "planning_env", "shipped_env_config", "env_of", "q5_choice",
+           "load_policy", "load_bank", "planning_env", "shipped_env_config", "env_of", "home_of",
+           "q5_choice",
            "best_q5", "fallback_q5", "Q5_BIN_MIN_RUNS"]
