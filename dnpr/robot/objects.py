@@ -36,6 +36,15 @@ def as_float(field: str, value) -> float:
         raise ValueError(f"{field} must be one real number, got {value!r}") from None
 
 
+def as_floats(field: str, value) -> np.ndarray:
+    """``value`` (a number, a sequence or an array of them) as a float64 array of its
+    shape, each element checked as ``as_float`` checks one; a numeric array passes whole."""
+    if hasattr(value, "dtype") and np.dtype(value.dtype).kind in "fiu":
+        return np.asarray(value, np.float64)
+    raw = np.asarray(value, dtype=object)
+    return np.asarray([as_float(field, x) for x in raw.ravel()], np.float64).reshape(raw.shape)
+
+
 def as_list(value, kind: type, call: str) -> tuple[bool, list]:
     """``value``, one ``kind`` or a non-empty sequence of them -> (it was one, the list);
     anything else (None, a number, an empty list) is a TypeError naming ``call``."""
@@ -123,8 +132,7 @@ class ObjectModel:
 def q5_array(q5, n: int) -> np.ndarray:
     """The initial wrist-2 angle, one float or one per object -> float32 [n]; rejects a wrong
     shape and a NaN or infinite angle, naming the value."""
-    raw = np.asarray(q5, dtype=object)
-    a = np.asarray([as_float("q5", x) for x in raw.ravel()], np.float64).reshape(raw.shape)
+    a = as_floats("q5", q5)
     if a.ndim > 1 or (a.ndim == 1 and a.shape[0] != n):
         raise ValueError(f"q5 must be one angle [rad] or one per object ({n}), got shape {a.shape}")
     if not np.all(np.isfinite(a)):
@@ -165,8 +173,7 @@ def offsets_array(objects: Sequence[ObjectModel], placement, com_offset):
     out = []
     for name, value, k in (("placement_offset", placement, 2), ("com_offset", com_offset, 3)):
         try:
-            raw = np.asarray(value, dtype=object)
-            a = np.asarray([as_float(name, x) for x in raw.ravel()], np.float64).reshape(raw.shape)
+            a = as_floats(name, value)
         except (TypeError, ValueError):
             raise ValueError(f"{name} must be {k} lengths [m], got {value!r}") from None
         if a.shape not in ((k,), (n, k)):
