@@ -138,15 +138,14 @@ def _replaced_whole(dest: str):
             old = tempfile.mkdtemp(prefix=f".{name}.replaced-", dir=parent)
             os.replace(dest, os.path.join(old, name))
         os.replace(stage, dest)
-    except BaseException:  # the swap itself failed: put the old one back, leave no junk
+    except BaseException:  # the swap itself failed: put the old one back
         if old is not None and not os.path.exists(dest) and os.path.exists(os.path.join(old, name)):
             os.replace(os.path.join(old, name), dest)
         shutil.rmtree(stage, ignore_errors=True)
+        raise
+    finally:  # no junk beside dest either way
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
-        raise
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
 
 
 def _export_of(run: str) -> str:
