@@ -73,6 +73,7 @@ def _config(parser, args):
     if args.config is not None and not os.path.exists(args.config):
         parser.error(f"--config {args.config}: no such file (the packaged configs: "
                      + ", ".join(f"configs/{n}.yaml" for n in packaged_configs()) + ")")
+    done = None  # the resumed checkpoint's update
     try:
         if args.resume and args.config is None:  # continue the checkpoint's own config
             source = f"config of the checkpoint in {args.resume}"
@@ -80,17 +81,16 @@ def _config(parser, args):
         else:
             source = args.config or "default config"
             cfg = load_config(args.config, args.overrides)
-            if args.resume:  # found now, not after the env is built
-                source = f"--resume {args.resume}"
-                latest_checkpoint(args.resume)
+        if args.resume:  # found now, not after the env is built
+            source = f"--resume {args.resume}"
+            done = latest_checkpoint(args.resume)[0]
     except (ConfigError, FileNotFoundError, CheckpointError) as e:
         parser.error(str(e) if str(e).startswith(source) else f"{source}: {e}")
     run_dir = args.run_dir or args.resume or os.path.join("runs", cfg.name)
     if os.path.exists(run_dir) and not os.path.isdir(run_dir):
         parser.error(f"--run-dir {run_dir} is a file: give a directory (new or empty)")
     complete = False
-    if args.resume:  # before the env is built
-        done = latest_checkpoint(args.resume)[0]
+    if done is not None:
         if done > cfg.num_updates:
             parser.error(f"num_updates: {cfg.num_updates} is below the checkpoint's "
                          f"{done} in {args.resume}")
