@@ -626,7 +626,7 @@ def packaged_configs() -> list[str]:
     """The names of the configs that ship inside the package (``dnpr/configs/*.yaml``)."""
     from importlib import resources
 
-    return sorted(f.name[:-5] for f in resources.files("dnpr.configs").iterdir()
+    return sorted(f.name[:-5] for f in (resources.files("dnpr") / "configs").iterdir()
                   if f.name.endswith(".yaml"))
 
 
