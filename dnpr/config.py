@@ -214,6 +214,11 @@ class RandomizationConfig(_Section):
     """Object/tray coefficient of restitution, mapped to MuJoCo solref."""
     q5: Range = _spec((0.0, math.pi / 2), span(), resumable=True)
     """Initial wrist-2 (fifth joint) angle [rad]: yaws the horizontal tray."""
+    yaw: Range = _spec((0.0, 0.0), span(-math.pi / 4, math.pi / 4), resumable=True)
+    """The box's start turned about the tray's normal from aligned [rad] (the goal turns
+    with it). (0, 0), the paper's: aligned. The second half of a chained 180 starts a few
+    degrees off, where roll-90 loses up to a fifth of its boxes (BUILD_NOTES "Banks");
+    training only: every plan assumes the box aligned."""
     target_weights: tuple[float, ...] = _spec((1.0,) * targets.NUM_TARGETS, target_weights,
                                               resumable=True)
     """Relative probability of each rotation direction, in ``dnpr.targets.TARGET_LIST``
@@ -583,17 +588,17 @@ def validate(cfg: TrainConfig, num_devices: int = 1) -> TrainConfig:
 
 def uniform_targets(env_cfg: EnvConfig | None) -> EnvConfig | None:
     """The env as plans are made, simulated and evaluated in: every rotation direction
-    equally likely (a training curriculum's ``randomization.target_weights`` and
-    ``follow_success`` left out). None (the default env, as ``envs.make`` takes it) is
-    returned as it is."""
+    equally likely and the box aligned at the start (a training curriculum's
+    ``randomization.target_weights`` and ``follow_success``, and a start ``yaw`` range,
+    left out). None (the default env, as ``envs.make`` takes it) is returned as it is."""
     if env_cfg is None:
         return None
     r = env_cfg.randomization
     uniform = RandomizationConfig().target_weights
-    if tuple(r.target_weights) == uniform and r.follow_success == 0:
+    if tuple(r.target_weights) == uniform and r.follow_success == 0 and tuple(r.yaw) == (0, 0):
         return env_cfg
     return dataclasses.replace(env_cfg, randomization=dataclasses.replace(
-        r, target_weights=uniform, follow_success=0.0))
+        r, target_weights=uniform, follow_success=0.0, yaw=(0.0, 0.0)))
 
 
 def from_dict(data: Mapping[str, Any], overrides: Sequence[str] = ()) -> TrainConfig:

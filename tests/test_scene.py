@@ -102,6 +102,45 @@ def test_box_starts_aligned_with_the_tray_or_the_base():
             np.testing.assert_allclose(R_box.reshape(3, 3), want, atol=1e-6)
 
 
+def test_a_yawed_start_turns_the_box_and_its_goal_alike():
+    """randomization.yaw: the box starts turned about the tray's normal, the goal is the
+    target applied to that start, so the turned box meets it and the aligned goal misses
+    by the yaw; the other draws are those of a config without the range; plans and
+    evaluations (planning_env) start aligned."""
+    import dataclasses
+
+    import jax
+
+    from dnpr import targets
+    from dnpr.config import RandomizationConfig, uniform_targets
+    from dnpr.envs.physics import make_params, sample_params, start_rotation
+    from dnpr.envs.rewards import orientation_reward
+
+    scene = get_scene(EnvConfig())
+    p = make_params((0.1, 0.08, 0.06), 0.2, 0.5, 0.2, 0.7, targets.TARGETS["roll-90"])
+    yawed = p.replace(yaw=np.float32(0.3))
+    _, R_tray = scene.home_tray_pose(0.7)
+    R_box = np.zeros(9)
+    mujoco.mju_quat2Mat(R_box, np.asarray(scene.initial_box_pose(yawed)[1], float))
+    np.testing.assert_allclose(np.asarray(R_tray).T @ R_box.reshape(3, 3),
+                               start_rotation(0.3), atol=1e-6)
+    R_goal = np.asarray(scene.goal_rotation(R_tray, p.target, yawed.yaw))
+    turned = np.asarray(R_tray) @ targets.TARGET_ROTATION[p.target] @ np.asarray(start_rotation(0.3))
+    np.testing.assert_allclose(R_goal, turned, atol=1e-6)
+    aligned = np.asarray(scene.goal_rotation(R_tray, p.target))
+    # trace(R1^T R2) = 1 + 2 cos(angle): the aligned goal is the yaw away
+    assert abs(float(orientation_reward(turned, aligned)) - (1 + 2 * np.cos(0.3))) < 1e-5
+
+    cfg = EnvConfig(randomization=RandomizationConfig(yaw=(-0.2, 0.2)))
+    keys = jax.random.split(jax.random.PRNGKey(3), 64)
+    drawn = jax.vmap(lambda k: sample_params(k, cfg))(keys)
+    plain = jax.vmap(lambda k: sample_params(k, EnvConfig()))(keys)
+    assert plain.yaw is None and np.all(np.abs(drawn.yaw) <= 0.2) and np.std(drawn.yaw) > 0.05
+    np.testing.assert_array_equal(drawn.size, plain.size)
+    np.testing.assert_array_equal(drawn.target, plain.target)
+    assert uniform_targets(dataclasses.replace(cfg)).randomization.yaw == (0.0, 0.0)
+
+
 def test_slow_tilt_rule_follows_the_tipping_edge():
     """targets.slow_tilt_turns: pitch (about the tray frame's Y) tips a box over its x
     half-extent, roll over its y one; a box tips before it slides iff that half-extent over

@@ -46,6 +46,9 @@ class ObjectParams:
     restitution: [] in [0, 1].  q5: [] initial wrist-2 angle [rad].  target: [] int32.
     placement: [2] offset of the box centre on the tray, tray frame x/y [m].
     com_offset: [3] centre of mass from the box centroid, box frame [m].
+    yaw: [] the box's start turned about the tray's normal from aligned [rad], or None
+      (aligned: every plan, evaluation and older checkpoint; ``start_rotation``). The goal
+      is the target applied to the start, so a yawed box meets it turned alike.
     """
 
     size: jax.Array
@@ -56,6 +59,7 @@ class ObjectParams:
     target: jax.Array
     placement: jax.Array
     com_offset: jax.Array
+    yaw: jax.Array | None = None
 
 
 def make_params(size, mass, friction, restitution, q5=0.0, target=0, placement=(0.0, 0.0),
@@ -86,8 +90,20 @@ def following_weights(weights, follow: float, rho):
     return jnp.asarray(weights, jnp.float32) * (1.0 - follow * rho)
 
 
+def start_rotation(yaw):
+    """The box's start in the target frame, turned ``yaw`` [rad] about its z from aligned:
+    Rz(yaw) [3, 3], or the identity for None."""
+    if yaw is None:
+        return jnp.eye(3)
+    c, s = jnp.cos(yaw), jnp.sin(yaw)
+    z, o = jnp.zeros_like(c), jnp.ones_like(c)
+    return jnp.stack([jnp.stack([c, -s, z]), jnp.stack([s, c, z]), jnp.stack([z, z, o])])
+
+
 def sample_params(key, cfg: EnvConfig) -> ObjectParams:
-    """Draw one object and episode set-up from the ranges of ``cfg`` (Table I's by default)."""
+    """Draw one object and episode set-up from the ranges of ``cfg`` (Table I's by default).
+    The start yaw is drawn only where its range is not (0, 0), from a key of its own, so
+    the other draws are those of a config without it."""
     r = cfg.randomization
     k = jax.random.split(key, 6)
     u = lambda kk, rng, shape=(): jax.random.uniform(kk, shape, minval=rng[0], maxval=rng[1])
@@ -104,6 +120,7 @@ def sample_params(key, cfg: EnvConfig) -> ObjectParams:
         target=sample_target(k[5], r.target_weights),
         placement=jnp.zeros(2),
         com_offset=jnp.zeros(3),
+        yaw=None if tuple(r.yaw) == (0.0, 0.0) else u(jax.random.fold_in(key, 6), r.yaw),
     )
 
 
@@ -243,12 +260,17 @@ class Scene:
             return R_tray
         return jnp.broadcast_to(jnp.eye(3, dtype=R_tray.dtype), R_tray.shape)
 
-    def goal_rotation(self, R_tray, target):
+    def goal_rotation(self, R_tray, target, yaw=None):
         """The box orientation [3, 3] that meets ``target`` (an index into
         ``targets.TARGET_ROTATION``) while the tray is at ``R_tray``: the target's rotation
-        in the target frame, applied to the box's start orientation there."""
+        in the target frame, applied to the box's start orientation there (turned by
+        ``yaw``, ``ObjectParams.yaw``)."""
         R_target = jnp.asarray(targets.TARGET_ROTATION)[target]
-        return self.target_frame(R_tray) @ R_target @ jnp.asarray(self.box_offset)
+        return self.target_frame(R_tray) @ R_target @ self.start_axes(yaw)
+
+    def start_axes(self, yaw=None):
+        """The box's start orientation in the target frame [3, 3]."""
+        return start_rotation(yaw) @ jnp.asarray(self.box_offset)
 
     def apply_params(self, model: mjx.Model, p: ObjectParams) -> mjx.Model:
         """Write one object's size, mass, inertia, COM, friction and restitution into the model.
@@ -296,6 +318,8 @@ class Scene:
         offset = R[:, 0] * p.placement[0] + R[:, 1] * p.placement[1]
         yaw = (self.q5_zsign * p.q5 + self.tray_yaw0 if self.tray_frames
                else jnp.asarray(self.cfg.base_yaw))
+        if p.yaw is not None:  # about the tray's normal, which at home is the world's z
+            yaw = yaw + p.yaw
         quat = jnp.stack([jnp.cos(0.5 * yaw), 0.0 * yaw, 0.0 * yaw, jnp.sin(0.5 * yaw)])
         return pos + offset + R[:, 2] * (0.5 * p.size[2]), quat
 

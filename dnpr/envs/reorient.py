@@ -134,7 +134,8 @@ class ReorientEnv(TrainingEnv):
     def success_measures(self, params: ObjectParams, R_obj, p_obj, p_ee, R_ee):
         """The success test (``rewards.success_measures``) in this env's target frame."""
         return rewards.success_measures(self.cfg.reward,
-                                        self.scene.goal_rotation(R_ee, params.target),
+                                        self.scene.goal_rotation(R_ee, params.target,
+                                                                 params.yaw),
                                         params.size, R_obj, p_obj, p_ee, R_ee)
 
     def reward_terms(self, params, R_o, R_prev, p_o, p_ee, R_ee, q, qd, qdd, qdd_prev,
@@ -146,7 +147,7 @@ class ReorientEnv(TrainingEnv):
         frame = self.scene.target_frame(R_ee)
         U_local = jnp.asarray(targets.TARGET_AXIS)[params.target]
         U = frame @ U_local
-        U_box = jnp.asarray(self.scene.box_offset).T @ U_local  # U on the box's start axes
+        U_box = self.scene.start_axes(params.yaw).T @ U_local  # U on the box's start axes
         q0 = self.scene.home_q(params.q5)
         a, a_prev = qdd / cfg.action_scale, qdd_prev / cfg.action_scale
         if rc.variant == "authors":
@@ -157,7 +158,8 @@ class ReorientEnv(TrainingEnv):
                 rho, curr = sig[0], rewards.curriculum(sig[1], cfg.episode_length)
             else:  # a plain scale (evaluation, tests): rho = it, the curriculum done
                 rho, curr = sig, jnp.ones(())
-            R_target = jnp.asarray(targets.TARGET_ROTATION)[params.target]
+            R_target = (jnp.asarray(targets.TARGET_ROTATION)[params.target]
+                        @ physics.start_rotation(params.yaw))
             terms = rewards.authors_terms(s, U, U_box, R_target, R_o, R_prev, p_o, p_ee, q_meas, q0,
                                           qdd, qdd_prev, a, a_prev, rho, curr)
         else:
