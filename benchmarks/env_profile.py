@@ -31,7 +31,7 @@ def main():
     cfg = env.cfg
     s = jax.jit(env.reset_batch, static_argnums=1)(jax.random.PRNGKey(0), n)
     a = jnp.zeros((n, 6))
-    full = jax.jit(lambda s: jax.lax.scan(lambda c, _: (env.step_batch(c, a, 1.0), None), s, None, T)[0])
+    full = jax.jit(lambda s: jax.lax.scan(lambda c, _: (env.step_batch(c, a), None), s, None, T)[0])
 
     def physics(s):
         def one(st, d):

@@ -36,7 +36,7 @@ def main():
         def run(state, key):
             def body(s, k):
                 a = jax.random.uniform(k, (n, 6), minval=-1.0, maxval=1.0)
-                s = env.step_batch(s, a, 1.0)
+                s = env.step_batch(s, a)
                 return s, s.reward.mean()
 
             return jax.lax.scan(body, state, jax.random.split(key, args.steps))

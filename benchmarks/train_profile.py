@@ -58,7 +58,7 @@ def profile(cfg, repeats: int) -> dict[str, float]:
     step = jax.vmap(env.step, in_axes=(0, 0, None))
 
     def env_steps(s):
-        return jax.lax.scan(lambda c, _: (step(c, zeros, ts.reg_scale), None), s, None, T)[0]
+        return jax.lax.scan(lambda c, _: (step(c, zeros, ts.signals), None), s, None, T)[0]
 
     def physics(s):
         c = env.cfg

@@ -36,7 +36,7 @@ def main():
         def raw(state, key):
             def body(s, k):
                 a = jax.random.uniform(k, (n, 6), minval=-1.0, maxval=1.0)
-                return env.step_batch(s, a, 1.0), None
+                return env.step_batch(s, a), None
 
             return jax.lax.scan(body, state, jax.random.split(key, T * args.updates))[0]
 

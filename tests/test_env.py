@@ -9,6 +9,7 @@ import pytest
 from dnpr import targets
 from dnpr.config import ConfigError, load_config
 from dnpr.envs import make, make_params
+from dnpr.envs.base import Signals
 from dnpr.envs.rewards import kernel, orientation_reward, rotation_reward
 
 N = 4  # envs per batch in every compiled call of this module
@@ -25,7 +26,7 @@ def rollout(env, reset_batch, step_batch):
         states = []
         for _ in range(10):
             key, k = jax.random.split(key)
-            s = step_batch(s, jax.random.uniform(k, (N, 6), minval=-1, maxval=1), 1.0)
+            s = step_batch(s, jax.random.uniform(k, (N, 6), minval=-1, maxval=1))
             states.append(s)
         return first, states
 
@@ -77,7 +78,7 @@ def _start_params(restitution):
 def _settle(env, step_batch, params):
     s = jax.jit(jax.vmap(env.reset_with))(params)
     for _ in range(4):  # 0.2 s holding still
-        s = step_batch(s, jnp.zeros((N, 6)), 1.0)
+        s = step_batch(s, jnp.zeros((N, 6)))
     return s
 
 
@@ -241,7 +242,7 @@ def test_reward_weights_and_success_by_hand(env):
     qdd, qdd_prev = jnp.full(6, 0.5) * sc, jnp.full(6, 0.25) * sc
     terms = lambda R_o, sig: env.reward_terms(p, R_o, R_goal, p_o, p_ee, jnp.eye(3), q, qd, qdd,
                                               qdd_prev, q, 5, sig)
-    t = terms(R_goal, 0.5)
+    t = terms(R_goal, None)
     assert float(t["ori"]) == pytest.approx(3.0)
     assert float(t["pos"]) == pytest.approx(-0.05, rel=1e-5)
     assert float(t["distance"]) == pytest.approx(0.05, rel=1e-5)
@@ -250,14 +251,14 @@ def test_reward_weights_and_success_by_hand(env):
     assert float(t["success"]) == pytest.approx(0.25 * k, rel=1e-5)
     assert float(t["joint_pos"]) == pytest.approx(-0.1 * np.sqrt(6), rel=1e-5)
     assert float(t["action_rate"]) == pytest.approx(-0.25 * np.sqrt(6), rel=1e-5)
-    total = float(env.total_reward(t, 0.5))
+    total = float(env.total_reward(t, Signals(jnp.float32(0.5))))
     by_hand = (rc.live + 3 * rc.ori + 0 * rc.rot - 0.05 * rc.pos + rc.success * 0.25 * k
                + 0.5 * (rc.joint_pos * t["joint_pos"] + rc.joint_vel * t["joint_vel"]
                         + rc.action * t["action"] + rc.action_rate * t["action_rate"]))
     assert total == pytest.approx(float(by_hand), rel=1e-5)
     # 70 degrees off about z: no success (the y axis is out of its 60 degrees)
-    assert float(terms(_rz(70 / 180 * np.pi) @ R_goal, 0.5)["is_success"]) == 0.0
-    assert float(terms(_rz(50 / 180 * np.pi) @ R_goal, 0.5)["is_success"]) == 1.0
+    assert float(terms(_rz(70 / 180 * np.pi) @ R_goal, None)["is_success"]) == 0.0
+    assert float(terms(_rz(50 / 180 * np.pi) @ R_goal, None)["is_success"]) == 1.0
 
 
 def test_authors_reward_and_curriculum_by_hand():
@@ -280,7 +281,7 @@ def test_authors_reward_and_curriculum_by_hand():
     qdd, qdd_prev = jnp.full(6, 0.5) * sc, jnp.full(6, 0.25) * sc
     rho, mean_step = 0.3, 24.0
     t = env.reward_terms(p, R_goal, R_goal, p_o, p_ee, jnp.eye(3), q0, q0 * 0, qdd, qdd_prev,
-                         q_meas, 5, jnp.array([rho, mean_step]))
+                         q_meas, 5, Signals(jnp.float32(rho), jnp.float32(mean_step)))
     s = 0.1 + 0.9 * 0.55
     joint = 1 - 0.06
     sech = 1 / np.cosh(0.05 / 0.05)
@@ -294,6 +295,11 @@ def test_authors_reward_and_curriculum_by_hand():
     assert float(t["reg_signal"]) == pytest.approx(sech, rel=1e-4)
     metrics = {"reg_signal": jnp.array([1.0, 0.0]), "episode_step": jnp.array([10.0, 30.0])}
     np.testing.assert_allclose(env.batch_signals(metrics), [0.5, 20.0])
+    # outside training (no signals): full penalties, the curriculum done
+    t1 = env.reward_terms(p, R_goal, R_goal, p_o, p_ee, jnp.eye(3), q0, q0 * 0, qdd, qdd_prev,
+                          q_meas, 5, None)
+    assert float(t1["penalty"]) == pytest.approx(-pen, rel=1e-4)
+    assert float(t1["ori"]) == pytest.approx(np.pi, rel=1e-4)
 
 
 def test_bad_input_is_named(env):
@@ -331,7 +337,8 @@ def test_per_target_signals_average_over_each_targets_own_envs():
     metrics = {"reg_signal": jnp.array([[1.0, 0.5, 0.0, 0.2], [0.3, 0.0, 0.6, 0.4]]),
                "episode_step": jnp.array([[10.0, 20.0, 30.0, 40.0], [50.0, 60.0, 70.0, 80.0]]),
                "group": group}
-    sig = np.asarray(env.batch_signals(metrics))
+    signals = env.batch_signals(metrics)
+    sig = np.asarray(signals)
     assert sig.shape == (2, targets.NUM_TARGETS)
     np.testing.assert_allclose(sig[:, 0], [(1.0 + 0.5 + 0.3) / 3, (10 + 20 + 50) / 3], rtol=1e-6)
     np.testing.assert_allclose(sig[:, 4], [(0.0 + 0.0 + 0.6) / 3, (30 + 60 + 70) / 3], rtol=1e-6)
@@ -346,12 +353,17 @@ def test_per_target_signals_average_over_each_targets_own_envs():
     qdd = jnp.full(6, 2.0)
     terms = lambda signals: env.reward_terms(params, I, I, z + 0.05, z, I, q, z.repeat(2), qdd,
                                              qdd * 0.5, q, 5, signals)
-    a, b = terms(sig), terms(sig[:, 4])
+    batch_env = make(dataclasses.replace(cfg, reward=dataclasses.replace(cfg.reward,
+                                                                         signals="batch")))
+    column = lambda t: Signals(*(jnp.asarray(v[t]) for v in sig))
+    batch_terms = lambda signals: batch_env.reward_terms(params, I, I, z + 0.05, z, I, q,
+                                                         z.repeat(2), qdd, qdd * 0.5, q, 5,
+                                                         signals)
+    a, b = terms(signals), batch_terms(column(4))
     for k in ("penalty", "pos", "rho"):
         np.testing.assert_allclose(a[k], b[k], rtol=1e-6)
-    assert float(a["penalty"]) != float(terms(sig[:, 0])["penalty"])
-    batch = make(dataclasses.replace(cfg, reward=dataclasses.replace(cfg.reward, signals="batch")))
-    np.testing.assert_allclose(batch.batch_signals(metrics), whole, rtol=1e-6)
+    assert float(a["penalty"]) != float(batch_terms(column(0))["penalty"])
+    np.testing.assert_allclose(batch_env.batch_signals(metrics), whole, rtol=1e-6)
     with pytest.raises(ConfigError, match="env.reward.signals"):
         load_config("configs/authors.yaml", ["env.reward.signals=each"])
 
@@ -369,10 +381,10 @@ def test_target_weights_follow_per_direction_success():
     cfg = load_config("configs/authors.yaml", ["env.reward.signals=per_target",
                                                "env.randomization.follow_success=1.0"]).env
     env = make(cfg)
-    signals = jnp.stack([jnp.array([1.0, 1.0, 1.0, 1.0, 0.25, 1.0]), jnp.full(6, 40.0)])
+    signals = Signals(jnp.array([1.0, 1.0, 1.0, 1.0, 0.25, 1.0]), jnp.full(6, 40.0))
     draw = jax.jit(jax.vmap(lambda k: env.reset_for(k, signals).info["params"].target))
     assert set(np.asarray(draw(jax.random.split(jax.random.PRNGKey(0), 64))).tolist()) == {4}
-    fixed = jax.jit(jax.vmap(lambda k: env.reset_for(k, 1.0).info["params"].target))
+    fixed = jax.jit(jax.vmap(lambda k: env.reset_for(k, None).info["params"].target))
     assert len(set(np.asarray(fixed(jax.random.split(jax.random.PRNGKey(0), 64))).tolist())) > 3
     assert uniform_targets(cfg).randomization.follow_success == 0.0
     with pytest.raises(ConfigError, match="follow_success: 0.5 needs the per-direction"):
@@ -393,7 +405,7 @@ def test_an_ablated_term_leaves_the_reward_and_only_it(variant):
     names = rewards.PAPER_TERMS + rewards.PAPER_PENALTIES if paper else rewards.AUTHORS_TERMS
     terms = {n: jnp.float32(1.5 + i) for i, n in enumerate(names)}
     total = (lambda c: rewards.paper_total(c, terms, 0.7)) if paper else (
-        lambda c: rewards.authors_total(c, terms))
+        lambda c: rewards.authors_total(c, terms, 0.7))
     weight = (lambda n: getattr(rc, n)) if paper else (lambda n: 1.0)
     full = float(total(rc))
     for a in ABLATABLE:

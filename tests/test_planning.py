@@ -49,7 +49,7 @@ def test_plan_integrates_eq1_and_matches_the_env_actor(shipped):
     s = jax.jit(jax.vmap(env.reset_with))(params)
     policy = shipped[0]
     for t in range(3):
-        s = step_batch(s, policy.mean_action(s.obs["actor"]), 1.0)
+        s = step_batch(s, policy.mean_action(s.obs["actor"]))
         np.testing.assert_allclose(s.info["qdd"][0], p.qdd[t], atol=1e-4)
 
 

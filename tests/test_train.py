@@ -404,19 +404,19 @@ def test_two_devices_match_one(tmp_path, resumed_runs):
 
 
 class _RegPointMass(PointMass):
-    """PointMass that reports a ``reg_signal`` and echoes the reg_scale it was given."""
+    """PointMass that reports a ``reg_signal`` and echoes the penalty scale it was given."""
 
-    def _with(self, state, reg_scale):
+    def _with(self, state, signals):
         sig = jnp.clip(1.0 - state.metrics["dist"], 0.0, 1.0)
-        seen = jnp.asarray(reg_scale) + 0.0 * sig
+        seen = jnp.asarray(1.0 if signals is None else signals.scale) + 0.0 * sig
         metrics = dict(state.metrics, reg_signal=sig, seen_reg_scale=seen)
         return state.replace(metrics=metrics)
 
     def reset(self, key):
-        return self._with(super().reset(key), 1.0)
+        return self._with(super().reset(key), None)
 
-    def step(self, state, action, reg_scale=1.0):
-        return self._with(super().step(state, action), reg_scale)
+    def step(self, state, action, signals=None):
+        return self._with(super().step(state, action), signals)
 
 
 def test_reg_scale_is_last_rollout_mean_of_reg_signal():
@@ -424,12 +424,13 @@ def test_reg_scale_is_last_rollout_mean_of_reg_signal():
     cfg = tiny_cfg(num_updates=2, reg_success_scale=True)
     fns = make_train(cfg, env)
     ts0 = fns.init(jax.random.PRNGKey(0))
-    np.testing.assert_allclose(ts0.reg_scale, jnp.mean(ts0.env_state.metrics["reg_signal"]))
+    assert ts0.signals.mean_step is None  # a penalty scale alone
+    np.testing.assert_allclose(ts0.signals.scale, jnp.mean(ts0.env_state.metrics["reg_signal"]))
     ts, m = fns.train_chunk(ts0)
     seen, sig = m["env/seen_reg_scale"], m["env/reg_signal"]
-    np.testing.assert_allclose(seen[0], ts0.reg_scale, rtol=1e-6)
+    np.testing.assert_allclose(seen[0], ts0.signals.scale, rtol=1e-6)
     np.testing.assert_allclose(seen[1], sig[0], rtol=1e-5)  # update 2 used update 1's mean
-    np.testing.assert_allclose(ts.reg_scale, sig[1], rtol=1e-5)
+    np.testing.assert_allclose(ts.signals.scale, sig[1], rtol=1e-5)
 
 
 def test_reg_scale_floor():
@@ -439,14 +440,14 @@ def test_reg_scale_floor():
     ts, m = fns.train_chunk(ts0)
     sig = m["env/reg_signal"]
     assert float(sig[1]) < 0.9, "the toy signal must lie under the floor for this test"
-    np.testing.assert_allclose(ts.reg_scale, 0.9, rtol=1e-6)
+    np.testing.assert_allclose(ts.signals.scale, 0.9, rtol=1e-6)
     np.testing.assert_allclose(m["env/seen_reg_scale"], 0.9, rtol=1e-6)
     with pytest.raises(ConfigError, match="reg_scale_min"):
         tiny_cfg(reg_scale_min=1.5)
 
 
 def test_reg_scale_is_one_without_reg_signal(resumed_runs):
-    assert float(resumed_runs[1]["train_state"].reg_scale) == 1.0  # PointMass has none
+    assert float(resumed_runs[1]["train_state"].signals.scale) == 1.0  # PointMass has none
 
 
 @pytest.mark.parametrize("override", [
@@ -485,3 +486,30 @@ def test_two_updates_keep_their_numbers(variant):
     for k in names:
         np.testing.assert_allclose(metrics[k], ref[f"{variant}/metric/{k}"], rtol=1e-4,
                                    atol=1e-6, err_msg=k)
+
+
+def test_a_shipped_train_state_restores_its_signals(tmp_path):
+    """Checkpoints hold the batch signals packed as one array under ``reg_scale``
+    (``Signals.pack``): the shipped roll-90 train state, written so, restores its rho and
+    mean episode step as ``Signals``, which a checkpoint would store as the same array."""
+    import json
+    import shutil
+
+    from dnpr.config import from_dict
+    from dnpr.envs import make
+    from dnpr.evalfile import SHIPPED_POLICY
+    from dnpr.training.checkpoints import _checkpointed, restore_checkpoint, saved_config
+
+    src = os.path.join(SHIPPED_POLICY, "roll-90", "train_state")
+    shutil.copytree(src, tmp_path / "checkpoints")
+    cfg = from_dict(saved_config(str(tmp_path)))
+    assert cfg.env.reward.variant == "authors" and cfg.env.reward.signals == "batch"
+    ts = restore_checkpoint(str(tmp_path), cfg, make_train(cfg, make(cfg.env)))
+    assert ts.signals.scale.shape == () and ts.signals.mean_step.shape == ()
+    assert 0.0 < float(ts.signals.scale) < 1.0 and 0.0 < float(ts.signals.mean_step) <= 96.0
+    stored = _checkpointed(ts, cfg)
+    assert "signals" not in stored
+    np.testing.assert_array_equal(stored["reg_scale"], [ts.signals.scale, ts.signals.mean_step])
+    meta = json.loads((tmp_path / "checkpoints" / str(int(ts.update)) / "state" / "_METADATA")
+                      .read_text())["tree_metadata"]
+    assert "('reg_scale',)" in meta

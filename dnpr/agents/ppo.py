@@ -29,6 +29,7 @@ from dnpr.agents.networks import (
     Networks, Params, ar1_conditional, ar1_step, gaussian_log_prob, make_networks,
 )
 from dnpr.config import TrainConfig
+from dnpr.envs.base import Signals
 
 
 @struct.dataclass
@@ -36,9 +37,9 @@ class TrainState:
     """Everything a run needs to continue exactly (all leaves are arrays).
 
     env_state, episode_length [B] (steps so far), episode_return [B]: sharded over 'data'.
-    key: raw uint32 PRNG key [2]; update: [] int32 updates done; reg_scale: [] multiplier
-    (or the env's batch signals, e.g. [2])
-    passed to ``env.step``; lr: [] current learning rate.
+    key: raw uint32 PRNG key [2]; update: [] int32 updates done; signals: the reward's
+    batch signals (``envs.base.Signals``) passed to ``env.step``, from the last rollout;
+    lr: [] current learning rate.
     """
 
     params: Params
@@ -51,7 +52,7 @@ class TrainState:
     episode_return: jax.Array
     key: jax.Array
     update: jax.Array
-    reg_scale: jax.Array
+    signals: Signals
     lr: jax.Array
 
 
@@ -141,18 +142,18 @@ def shard(lrn: Learner, tree, axis: int = 0):
     )
 
 
-def reg_scale_of(lrn: Learner, metrics) -> jax.Array:
-    """The regularization scale from a batch of env metrics: the env's own
-    ``batch_signals`` where it has them (the authors' reward: [rho, mean episode step]),
-    else the mean ``reg_signal`` (paper III-A-4) floored at ``reg_scale_min``; 1 without
-    the signal or the option."""
+def signals_of(lrn: Learner, metrics) -> Signals:
+    """The reward's batch signals from a batch of env metrics: the env's own
+    ``batch_signals`` where it has them (the authors' reward: rho and the mean episode
+    step), else a penalty scale alone: the mean ``reg_signal`` (paper III-A-4) floored at
+    ``reg_scale_min``, 1 without the signal or the option."""
     own = lrn.env.batch_signals(metrics)
     if own is not None:
-        return jnp.asarray(own, jnp.float32)
+        return jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), own)
     if not (lrn.cfg.reg_success_scale and "reg_signal" in metrics):
-        return jnp.ones((), jnp.float32)
+        return Signals(jnp.ones((), jnp.float32))
     reg = jnp.maximum(jnp.mean(metrics["reg_signal"]), lrn.cfg.reg_scale_min)
-    return jnp.asarray(reg, jnp.float32)
+    return Signals(jnp.asarray(reg, jnp.float32))
 
 
 def init_state(lrn: Learner, key: jax.Array) -> TrainState:
@@ -163,7 +164,7 @@ def init_state(lrn: Learner, key: jax.Array) -> TrainState:
     k_net, k_env, k_train = jax.random.split(key, 3)
     params = lrn.networks.init(k_net)
     env_state = shard(lrn, jax.vmap(lrn.env.reset)(jax.random.split(k_env, B)))
-    # Start reg_scale from the env's own signal at reset (0, or the floor, until it succeeds).
+    # Start the signals from the env's own at reset (0, or the floor, until it succeeds).
     return TrainState(
         params=params,
         opt_state=_set_lr(lrn.tx.init(params), ppo.learning_rate),
@@ -175,7 +176,7 @@ def init_state(lrn: Learner, key: jax.Array) -> TrainState:
         episode_return=shard(lrn, jnp.zeros((B,), jnp.float32)),
         key=k_train,
         update=jnp.zeros((), jnp.int32),
-        reg_scale=reg_scale_of(lrn, env_state.metrics),
+        signals=signals_of(lrn, env_state.metrics),
         lr=jnp.asarray(ppo.learning_rate, jnp.float32),
     )
 
@@ -203,7 +204,7 @@ def rollout_step(lrn: Learner, ts: TrainState, carry: RolloutCarry, k):
         eps, mean_b, log_std_b = jax.random.normal(k, mean.shape), mean, log_std
     action = mean + jnp.exp(log_std) * eps
     nxt = shard(lrn, jax.vmap(lrn.env.step, in_axes=(0, 0, None))(carry.env_state, action,
-                                                                 ts.reg_scale))
+                                                                 ts.signals))
     done = nxt.done.astype(jnp.float32)
     length = carry.episode_length + 1
     ret = carry.episode_return + nxt.reward
@@ -347,7 +348,7 @@ def update_metrics(lrn: Learner, ts: TrainState, traj: Transition, loss_metrics:
         episode_length=mean_or_nan(jnp.sum(traj.episode_length.astype(jnp.float32))),
         episode_return=mean_or_nan(jnp.sum(traj.episode_return)),
         episodes=n_done,
-        **_signal_metrics(ts.reg_scale, lrn.env.batch_signal_names),
+        **_signal_metrics(ts.signals, lrn.env.batch_signal_names),
         value_mean=value_stats.mean, value_std=jnp.sqrt(value_stats.var),
     )
     return metrics
@@ -372,14 +373,15 @@ def update(lrn: Learner, ts: TrainState, _=None) -> tuple[TrainState, dict]:
         critic_stats=norm.update(ts.critic_stats, traj.obs_critic),
         value_stats=value_stats, env_state=carry.env_state,
         episode_length=carry.episode_length, episode_return=carry.episode_return,
-        key=key, update=ts.update + 1, reg_scale=reg_scale_of(lrn, traj.metrics), lr=opt.lr,
+        key=key, update=ts.update + 1, signals=signals_of(lrn, traj.metrics), lr=opt.lr,
     )
     return new, metrics
 
 
-def _signal_metrics(signals, names) -> dict:
-    """The reward's batch signals as scalar metrics: ``reg_scale``, or one per name."""
-    if jnp.ndim(signals) == 0:
-        return {"reg_scale": signals}
-    # per-target signals [n, NUM_TARGETS]: their mean over the targets
-    return {f"signal/{n}": jnp.mean(signals[i]) for i, n in enumerate(names)}
+def _signal_metrics(signals: Signals, names) -> dict:
+    """The reward's batch signals as scalar metrics: ``reg_scale`` for a penalty scale
+    alone, else one per name (``batch_signal_names``; per-target ones: their mean over
+    the targets)."""
+    if signals.mean_step is None:
+        return {"reg_scale": signals.scale}
+    return {f"signal/{n}": jnp.mean(v) for n, v in zip(names, signals)}

@@ -19,7 +19,7 @@ import numpy as np
 from dnpr import control, targets
 from dnpr.config import EnvConfig
 from dnpr.envs import physics, rewards, ur5e
-from dnpr.envs.base import State, TrainingEnv
+from dnpr.envs.base import Signals, State, TrainingEnv
 from dnpr.envs.physics import ObjectParams
 
 ACTOR_OBS = 29
@@ -43,6 +43,10 @@ class ReorientEnv(TrainingEnv):
         self.scene = physics.get_scene(self.cfg)
         self._q_lo = jnp.asarray(ur5e.JOINT_RANGE[:, 0], jnp.float32)
         self._q_hi = jnp.asarray(ur5e.JOINT_RANGE[:, 1], jnp.float32)
+        self._terms, self._total = rewards.VARIANTS[self.cfg.reward.variant]
+        # the scope of the signals batch_signals makes: one per target, or the batch's
+        self._per_target = (self.cfg.reward.variant, self.cfg.reward.signals) == (
+            "authors", "per_target")
 
     # ------------------------------------------------------------------ observation
     def actor_obs(self, step, last_action, params: ObjectParams, q, qd):
@@ -98,17 +102,18 @@ class ReorientEnv(TrainingEnv):
         k_params, k_state = jax.random.split(key)
         return self.reset_with(physics.sample_params(k_params, self.cfg), k_state)
 
-    def reset_for(self, key, signals) -> State:
+    def reset_for(self, key, signals: Signals | None) -> State:
         """``reset`` as the auto-reset of ``step`` does it: with ``randomization.
-        follow_success`` > 0 and per-direction signals [2, NUM_TARGETS] the direction is
-        drawn with ``physics.following_weights`` of their success row; else as ``reset``."""
+        follow_success`` > 0 (which the config allows only with per-target signals) the
+        direction is drawn with ``physics.following_weights`` of the signals' per-target
+        success; else, or outside training (``signals`` None), as ``reset``."""
         follow = self.cfg.randomization.follow_success
-        if follow == 0 or jnp.ndim(signals) != 2:
+        if follow == 0 or signals is None:
             return self.reset(key)
         k_params, k_state, k_target = jax.random.split(key, 3)
         params = physics.sample_params(k_params, self.cfg)
         w = physics.following_weights(self.cfg.randomization.target_weights, follow,
-                                      jnp.asarray(signals, jnp.float32)[0])
+                                      jnp.asarray(signals.scale, jnp.float32))
         target = physics.sample_target(k_target, w)
         return self.reset_with(params.replace(target=target), k_state)
 
@@ -138,32 +143,36 @@ class ReorientEnv(TrainingEnv):
                                                                  params.yaw),
                                         params.size, R_obj, p_obj, p_ee, R_ee)
 
+    def own_signals(self, signals: Signals | None, target):
+        """This env's (penalty scale, curriculum factor s) from the batch ``signals``: its
+        target's entries where they are per target (``reward.signals``), s = 1 without a
+        mean step; outside training (None) full penalties and the curriculum done."""
+        if signals is None:
+            return jnp.ones(()), jnp.ones(())
+        mine = ((lambda x: jnp.asarray(x, jnp.float32)[target]) if self._per_target
+                else (lambda x: jnp.asarray(x, jnp.float32)))
+        curr = (jnp.ones(()) if signals.mean_step is None
+                else rewards.curriculum(mine(signals.mean_step), self.cfg.episode_length))
+        return mine(signals.scale), curr
+
     def reward_terms(self, params, R_o, R_prev, p_o, p_ee, R_ee, q, qd, qdd, qdd_prev,
-                     q_meas, step, signals):
+                     q_meas, step, signals: Signals | None):
         """Raw reward terms of the configured variant and the diagnostics, as scalars;
-        ``signals``: ``step``'s ``reg_scale`` (see there)."""
-        rc, cfg = self.cfg.reward, self.cfg
-        s = self.success_measures(params, R_o, p_o, p_ee, R_ee)
+        ``signals``: ``step``'s (see there)."""
+        cfg = self.cfg
         frame = self.scene.target_frame(R_ee)
         U_local = jnp.asarray(targets.TARGET_AXIS)[params.target]
-        U = frame @ U_local
-        U_box = self.scene.start_axes(params.yaw).T @ U_local  # U on the box's start axes
-        q0 = self.scene.home_q(params.q5)
-        a, a_prev = qdd / cfg.action_scale, qdd_prev / cfg.action_scale
-        if rc.variant == "authors":
-            sig = jnp.asarray(signals, jnp.float32)
-            if sig.ndim == 2:  # per target [2, NUM_TARGETS]: this env's target's column
-                sig = sig[:, params.target]
-            if sig.ndim:
-                rho, curr = sig[0], rewards.curriculum(sig[1], cfg.episode_length)
-            else:  # a plain scale (evaluation, tests): rho = it, the curriculum done
-                rho, curr = sig, jnp.ones(())
-            R_target = (jnp.asarray(targets.TARGET_ROTATION)[params.target]
-                        @ physics.start_rotation(params.yaw))
-            terms = rewards.authors_terms(s, U, U_box, R_target, R_o, R_prev, p_o, p_ee, q_meas, q0,
-                                          qdd, qdd_prev, a, a_prev, rho, curr)
-        else:
-            terms = rewards.paper_terms(rc, s, U, R_o, R_prev, p_o, p_ee, q, q0, qd, a, a_prev)
+        rho, curr = self.own_signals(signals, params.target)
+        s = self.success_measures(params, R_o, p_o, p_ee, R_ee)
+        terms = self._terms(cfg.reward, rewards.RewardInputs(
+            s=s, U=frame @ U_local,
+            U_box=self.scene.start_axes(params.yaw).T @ U_local,  # U on the box's start axes
+            R_target=(jnp.asarray(targets.TARGET_ROTATION)[params.target]
+                      @ physics.start_rotation(params.yaw)),
+            R_o=R_o, R_prev=R_prev, p_o=p_o, p_ee=p_ee, q=q, qd=qd, q_meas=q_meas,
+            q0=self.scene.home_q(params.q5), qdd=qdd, qdd_prev=qdd_prev,
+            a=qdd / cfg.action_scale, a_prev=qdd_prev / cfg.action_scale, rho=rho,
+            curriculum=curr))
         return {
             **terms,
             "is_success": s["alpha"].astype(jnp.float32),
@@ -172,33 +181,34 @@ class ReorientEnv(TrainingEnv):
             "episode_step": jnp.asarray(step, jnp.float32),
         }
 
-    def total_reward(self, terms, signals):
-        if self.cfg.reward.variant == "authors":
-            return rewards.authors_total(self.cfg.reward, terms)
-        return rewards.paper_total(self.cfg.reward, terms, signals)
+    def total_reward(self, terms, signals: Signals | None, target=0):
+        """The reward from ``reward_terms``' terms; ``target``: the env's (per-target
+        signals)."""
+        return self._total(self.cfg.reward, terms, self.own_signals(signals, target)[0])
 
     @property
     def batch_signal_names(self) -> tuple[str, ...]:
         """Names of ``batch_signals``' entries (the trainer logs them as signal/NAME)."""
         return ("rho", "mean_step") if self.cfg.reward.variant == "authors" else ()
 
-    def batch_signals(self, metrics):
-        """What the trainer passes to ``step`` as ``reg_scale`` from a batch of metrics:
-        None for the paper variant (the trainer's mean success kernel), the batch means of
-        the success signal and the episode step [2] for the authors', or with
-        ``reward.signals: per_target`` those means over each target's envs [2, NUM_TARGETS]
+    def batch_signals(self, metrics) -> Signals | None:
+        """The ``Signals`` the trainer passes to ``step`` from a batch of metrics: None for
+        the paper variant (the trainer's mean success kernel); for the authors' the batch
+        means of the success signal (rho) and of the episode step, [] each, or with
+        ``reward.signals: per_target`` those means over each target's envs [NUM_TARGETS]
         (the batch's where a target has none)."""
         if self.cfg.reward.variant != "authors":
             return None
         both = jnp.stack([metrics["reg_signal"], metrics["episode_step"]])
         whole = jnp.mean(both.reshape(2, -1), -1)
         if self.cfg.reward.signals == "batch":
-            return whole
+            return Signals(whole[0], whole[1])
         onehot = (metrics["group"][..., None] == jnp.arange(targets.NUM_TARGETS)).astype(
             jnp.float32).reshape(-1, targets.NUM_TARGETS)
         count = jnp.sum(onehot, 0)
         per = both.reshape(2, -1) @ onehot / jnp.maximum(count, 1.0)
-        return jnp.where(count > 0, per, whole[:, None])
+        per = jnp.where(count > 0, per, whole[:, None])
+        return Signals(per[0], per[1])
 
     # ------------------------------------------------------------------ step
     def _check_action(self, action):
@@ -210,11 +220,11 @@ class ReorientEnv(TrainingEnv):
             raise ValueError(f"action contains NaN or inf: {np.asarray(action)}")
 
     @physics.at_physics_precision
-    def step(self, state: State, action, reg_scale=1.0) -> State:
-        """Advance 50 ms; auto-resets on done. ``reg_scale``: the paper variant's scale in
-        [0, 1] of the regularization penalties (the trainer passes the mean success, paper
-        III-A-4); the authors' variant takes [rho, mean episode step] (``batch_signals``)
-        or a plain rho."""
+    def step(self, state: State, action, signals: Signals | None = None) -> State:
+        """Advance 50 ms; auto-resets on done. ``signals``: the trainer's batch signals
+        (``Signals``: the paper variant's penalty scale in [0, 1], the mean success kernel
+        of III-A-4; the authors' rho and mean episode step, ``batch_signals``); None
+        outside training: full penalties, the curriculum done."""
         self._check_action(action)
         cfg, info = self.cfg, state.info
         params = info["params"]
@@ -227,8 +237,8 @@ class ReorientEnv(TrainingEnv):
         p_ee, R_ee = self.scene.tray_pose(data)
         p_o, R_o = self.scene.box_pose(data)
         terms = self.reward_terms(params, R_o, R_prev, p_o, p_ee, R_ee, q, qd, qdd, info["qdd"],
-                                  data.qpos[:6], step, reg_scale)
-        reward = self.total_reward(terms, reg_scale)
+                                  data.qpos[:6], step, signals)
+        reward = self.total_reward(terms, signals, params.target)
         finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
         dropped = jnp.abs(p_ee[2] - p_o[2]) > cfg.drop_height
         if cfg.drop_below is not None:  # the box fell off the tray's edge
@@ -240,7 +250,7 @@ class ReorientEnv(TrainingEnv):
         truncated = (step >= cfg.episode_length).astype(jnp.float32) * (1.0 - terminated)
         done = jnp.maximum(terminated, truncated)
         # a diverged env (rare: deep penetration at a violent catch) ends its episode; its
-        # NaNs must not reach the learner, nor the batch means (reg_scale) through metrics
+        # NaNs must not reach the learner, nor the batch signals through metrics
         sanitize = lambda x: jnp.where(finite, x, 0.0)
         reward = sanitize(reward)
         terms = jax.tree.map(sanitize, terms)
@@ -252,7 +262,7 @@ class ReorientEnv(TrainingEnv):
         obs = jax.tree.map(sanitize, self._obs(data, step, a, params, q, qd))
 
         key, k_reset = jax.random.split(info["key"])
-        fresh = self.reset_for(k_reset, reg_scale)
+        fresh = self.reset_for(k_reset, signals)
         cont = State(
             data=data,
             obs=obs,
@@ -275,5 +285,5 @@ class ReorientEnv(TrainingEnv):
     def reset_batch(self, key, num_envs: int) -> State:
         return physics.batched(self.reset)(jax.random.split(key, num_envs))
 
-    def step_batch(self, state: State, action, reg_scale=1.0) -> State:
-        return physics.batched(self.step, in_axes=(0, 0, None))(state, action, reg_scale)
+    def step_batch(self, state: State, action, signals: Signals | None = None) -> State:
+        return physics.batched(self.step, in_axes=(0, 0, None))(state, action, signals)

@@ -16,7 +16,9 @@ the box's z and y axes with the goal's.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 
 PAPER_TERMS = ("live", "ori", "rot", "pos", "success")
@@ -93,22 +95,56 @@ def success_measures(rc, R_goal, size, R_obj, p_obj, p_ee, R_ee):
             "d_p": d_p, "alpha": alpha}
 
 
-def paper_terms(rc, s, U, R_o, R_prev, p_o, p_ee, q, q0, qd, a, a_prev):
-    """Raw Table III terms from the success measures ``s`` and the target-frame axis U."""
+class RewardInputs(NamedTuple):
+    """What one env's step gives its reward, by name (each variant reads what it needs).
+
+    s: ``success_measures``. U: r_Rot's axis in the world (the target frame's U); U_box: U
+    on the box's start axes. R_target: the target applied to the box's start, fixed in
+    the world (the authors' theta_err). R_o, R_prev: the box's rotation now and one step
+    before; p_o, p_ee: box and tray centres. q, qd: the planned joints and velocities;
+    q_meas: the simulated joints; q0: home. qdd, qdd_prev: joint accelerations now and
+    before; a, a_prev: the same as normalized actions. rho: this env's penalty scale from
+    the batch signals (the authors' mean success signal; 1 outside training);
+    curriculum: the authors' factor s (1 when done or outside training).
+    """
+
+    s: dict
+    U: jax.Array
+    U_box: jax.Array
+    R_target: jax.Array
+    R_o: jax.Array
+    R_prev: jax.Array
+    p_o: jax.Array
+    p_ee: jax.Array
+    q: jax.Array
+    qd: jax.Array
+    q_meas: jax.Array
+    q0: jax.Array
+    qdd: jax.Array
+    qdd_prev: jax.Array
+    a: jax.Array
+    a_prev: jax.Array
+    rho: jax.Array
+    curriculum: jax.Array
+
+
+def paper_terms(rc, x: RewardInputs) -> dict:
+    """Raw Table III terms (``RewardConfig`` weighs them in ``paper_total``)."""
+    s = x.s
     alpha = s["alpha"].astype(jnp.float32)
-    dist_xy = jnp.linalg.norm((p_o - p_ee)[:2])
+    dist_xy = jnp.linalg.norm((x.p_o - x.p_ee)[:2])
     succ = alpha * kernel(3.0 - s["r_ori"], rc.kernel_a, rc.kernel_b) * kernel(
         dist_xy, rc.kernel_a, rc.kernel_b)
     return {
         "live": jnp.ones(()),
         "ori": s["r_ori"],
-        "rot": rotation_reward(R_o, R_prev, U),
+        "rot": rotation_reward(x.R_o, x.R_prev, x.U),
         "pos": -dist_xy,
         "success": succ,
-        "joint_pos": -jnp.linalg.norm(q - q0),
-        "joint_vel": -jnp.linalg.norm(qd),
-        "action": -jnp.linalg.norm(a),
-        "action_rate": -jnp.linalg.norm(a - a_prev),
+        "joint_pos": -jnp.linalg.norm(x.q - x.q0),
+        "joint_vel": -jnp.linalg.norm(x.qd),
+        "action": -jnp.linalg.norm(x.a),
+        "action_rate": -jnp.linalg.norm(x.a - x.a_prev),
         "reg_signal": succ * (2.0 + rc.kernel_b) ** 2,  # success kernel scaled to [0, 1]
     }
 
@@ -131,12 +167,13 @@ def kept_terms(rc, names) -> tuple[str, ...]:
     return tuple(n for n in names if n not in off)
 
 
-def paper_total(rc, terms, reg_scale):
+def paper_total(rc, terms, penalty_scale):
+    """Table III's weighted sum, the penalties times ``penalty_scale`` (III-A-4)."""
     total = 0.0
     for name in kept_terms(rc, PAPER_TERMS):
         total = total + getattr(rc, name) * terms[name]
     for name in PAPER_PENALTIES:
-        total = total + reg_scale * getattr(rc, name) * terms[name]
+        total = total + penalty_scale * getattr(rc, name) * terms[name]
     return total
 
 
@@ -147,21 +184,23 @@ def curriculum(mean_step, episode_length):
     return AUTHORS_CURRICULUM_FLOOR + (1.0 - AUTHORS_CURRICULUM_FLOOR) * ramp
 
 
-def authors_terms(s, U, U_box, R_target, R_o, R_prev, p_o, p_ee, q_meas, q0, qdd, qdd_prev,
-                  a, a_prev, rho, curr):
-    """The authors' reward terms, each already weighted (their constants); ``rho`` the
-    batch's mean success signal, ``curr`` the curriculum factor s. Sum = the reward.
+def authors_terms(rc, x: RewardInputs) -> dict:
+    """The authors' reward terms, each already weighted (their constants, not ``rc``'s);
+    ``x.rho`` the batch's mean success signal, ``x.curriculum`` the factor s. Sum = the
+    reward.
 
     theta_err is measured, as in their code, to the target's rotation fixed in the world
     (``R_target``), not turned with the tray as the success test's goal is: the two agree
     at q5 = pi/2 only (at q5 = 0 they are a quarter turn apart)."""
+    del rc
+    s, rho, curr, a, a_prev = x.s, x.rho, x.curriculum, x.a, x.a_prev
     alpha = s["alpha"].astype(jnp.float32)
-    d_xy = jnp.linalg.norm((p_o - p_ee)[:2])
-    theta_err = geodesic_angle(R_o, R_target)
+    d_xy = jnp.linalg.norm((x.p_o - x.p_ee)[:2])
+    theta_err = geodesic_angle(x.R_o, x.R_target)
     k_pos = sech_kernel(d_xy)
-    joint = 1.0 - jnp.sum(jnp.abs(q_meas - q0))
-    r_rot = rotation_reward(R_o, R_prev, U, perpendicular_columns(U_box))
-    penalty = (jnp.sum(jnp.abs(qdd)) + jnp.sum(jnp.abs(qdd - qdd_prev))
+    joint = 1.0 - jnp.sum(jnp.abs(x.q_meas - x.q0))
+    r_rot = rotation_reward(x.R_o, x.R_prev, x.U, perpendicular_columns(x.U_box))
+    penalty = (jnp.sum(jnp.abs(x.qdd)) + jnp.sum(jnp.abs(x.qdd - x.qdd_prev))
                + 10.0 * jnp.sum(jnp.abs(a)) + 10.0 * jnp.sum(jnp.abs(a - a_prev)))
     return {
         "live": 2.0 * jnp.ones(()),
@@ -178,5 +217,12 @@ def authors_terms(s, U, U_box, R_target, R_o, R_prev, p_o, p_ee, q_meas, q0, qdd
     }
 
 
-def authors_total(rc, terms):
+def authors_total(rc, terms, penalty_scale):
+    """The sum of the authors' terms (``penalty_scale`` is already inside their penalty)."""
+    del penalty_scale
     return sum(terms[name] for name in kept_terms(rc, AUTHORS_TERMS))
+
+
+VARIANTS = {"paper": (paper_terms, paper_total), "authors": (authors_terms, authors_total)}
+"""``RewardConfig.variant`` -> (terms(rc, RewardInputs) -> dict, total(rc, terms,
+penalty_scale)): one signature each, which the env selects once."""

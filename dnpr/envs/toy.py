@@ -50,8 +50,8 @@ class PointMass(TrainingEnv):
         }
         return State(data, obs, zero, zero, {"dist": jnp.linalg.norm(data["goal"] - data["pos"])}, info)
 
-    def step(self, state: State, action: jax.Array, reg_scale=1.0) -> State:
-        del reg_scale
+    def step(self, state: State, action: jax.Array, signals=None) -> State:
+        del signals
         a = jnp.clip(action, -1.0, 1.0)
         vel = state.data["vel"] + a * self.dt
         pos = state.data["pos"] + vel * self.dt

@@ -14,6 +14,7 @@ import numpy as np
 import orbax.checkpoint as ocp
 
 from dnpr.agents.ppo import TrainState
+from dnpr.envs.base import Signals
 from dnpr.training.builder import TrainFns
 from dnpr.config import ConfigError, TrainConfig, flatten, resumable_fields, to_dict
 
@@ -192,7 +193,7 @@ def restore_checkpoint(run_dir: str, cfg: TrainConfig, fns: TrainFns) -> TrainSt
             )
     finally:
         mngr.close()
-    ts = _from_saveable(restored["state"], abstract)
+    ts = _from_stored(_from_saveable(restored["state"], abstract))
     if not cfg.checkpoint_env_state:  # episodes restart from fresh envs (not bit-exact)
         fresh = fns.init(jax.random.PRNGKey(cfg.seed + int(ts.update)))
         ts = ts.replace(env_state=fresh.env_state, episode_length=fresh.episode_length,
@@ -200,11 +201,26 @@ def restore_checkpoint(run_dir: str, cfg: TrainConfig, fns: TrainFns) -> TrainSt
     return ts
 
 
-def _checkpointed(ts, cfg: TrainConfig):
-    """The part of a TrainState written to checkpoints (env states only if configured)."""
-    if cfg.checkpoint_env_state:
-        return ts
-    return ts.replace(env_state=None, episode_length=None, episode_return=None)
+def _checkpointed(ts, cfg: TrainConfig) -> dict:
+    """What a checkpoint holds of a TrainState (concrete or abstract): its fields by name,
+    env states only if configured, the batch signals packed under ``reg_scale``
+    (``Signals.pack``: every checkpoint's layout, written before the signals were typed)."""
+    if not cfg.checkpoint_env_state:
+        ts = ts.replace(env_state=None, episode_length=None, episode_return=None)
+    stored = {name: getattr(ts, name) for name in ts.__dataclass_fields__ if name != "signals"}
+    sig = ts.signals
+    if isinstance(sig.scale, jax.ShapeDtypeStruct):  # an abstract state: the packed shape
+        packed = jax.eval_shape(Signals.pack, sig)
+        packed = jax.ShapeDtypeStruct(packed.shape, packed.dtype, sharding=sig.scale.sharding)
+    else:
+        packed = sig.pack()
+    return {**stored, "reg_scale": packed}
+
+
+def _from_stored(stored: dict) -> TrainState:
+    """Inverse of ``_checkpointed`` (parts left out stay None)."""
+    stored = dict(stored)
+    return TrainState(signals=Signals.unpack(stored.pop("reg_scale")), **stored)
 
 
 def save_checkpoint(mngr: ocp.CheckpointManager, ts: TrainState, cfg: TrainConfig) -> None:
