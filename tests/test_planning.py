@@ -73,6 +73,23 @@ def test_batched_planning_equals_single(shipped):
     np.testing.assert_allclose(plans[1].qdd[:6], single.qdd[:6], atol=1e-3)
 
 
+def test_compiled_planners_are_keyed_on_the_env_config():
+    """An env is its config: two envs made from equal configs are equal and share one
+    compiled planner (the planning caches are keyed on content, not on object identity);
+    another config gets its own."""
+    import dataclasses
+
+    from dnpr.config import EnvConfig
+    from dnpr.envs import make
+    from dnpr.planning.planner import compiled_planner
+
+    a, b = make(EnvConfig()), make(EnvConfig())
+    assert a is not b and a == b and hash(a) == hash(b)
+    assert compiled_planner(a, 4, True) is compiled_planner(b, 4, True)
+    other = make(dataclasses.replace(EnvConfig(), episode_length=50))
+    assert other != a and compiled_planner(other, 4, True) is not compiled_planner(a, 4, True)
+
+
 def test_save_load_and_servoj_export(shipped, tmp_path):
     p = dnpr.plan(BOX, "yaw-90", policy=shipped)
     path = p.save(str(tmp_path / "plan.npz"))

@@ -48,6 +48,14 @@ class ReorientEnv(TrainingEnv):
         self._per_target = (self.cfg.reward.variant, self.cfg.reward.signals) == (
             "authors", "per_target")
 
+    # An env is its config: the compiled planners and simulators cached per env
+    # (dnpr.planning) are keyed on its content, not on which object holds it.
+    def __eq__(self, other):
+        return type(other) is type(self) and other.cfg == self.cfg
+
+    def __hash__(self):
+        return hash((type(self), self.cfg))
+
     # ------------------------------------------------------------------ observation
     def actor_obs(self, step, last_action, params: ObjectParams, q, qd):
         """The 29-d actor observation from the object model and the internal estimates only."""
