@@ -132,6 +132,12 @@ def compare_runs(runs: dict, out: str, smooth: int = SMOOTH) -> list[dict]:
 
 def plot_sweep(result, path, title=""):
     """One panel per kind: success rate against the modelling error -> PNG."""
+    return plot_sweeps({None: result}, path, title)
+
+
+def plot_sweeps(results: dict, path, title=""):
+    """Fig. 4: one panel per kind, one line per labelled sweep (``{label: sweep result}``;
+    a label of None draws no legend), the ground truth (no error) starred -> PNG."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -139,16 +145,21 @@ def plot_sweep(result, path, title=""):
 
     units = {"mass": "relative error", "friction": "relative error",
              "restitution": "relative error", "placement": "offset [m]", "com": "offset [m]"}
-    fig, axes = plt.subplots(1, len(result), figsize=(3.2 * len(result), 3.0), squeeze=False)
-    for ax, (kind, r) in zip(axes[0], result.items()):
-        ax.plot(r["errors"], r["success"], "o-")
-        ax.plot([0.0], [np.interp(0.0, r["errors"], r["success"])], "*", ms=14, color="gold",
-                label="ground truth")
+    kinds = list(next(iter(results.values())))
+    fig, axes = plt.subplots(1, len(kinds), figsize=(3.2 * len(kinds), 3.0), squeeze=False)
+    for ax, kind in zip(axes[0], kinds):
+        for i, (label, result) in enumerate(results.items()):
+            r = result[kind]
+            ax.plot(r["errors"], r["success"], "o-", ms=3, label=label)
+            ax.plot([0.0], [np.interp(0.0, r["errors"], r["success"])], "*", ms=12,
+                    color="gold", label="ground truth" if i == 0 else None, zorder=3)
         ax.set_ylim(-0.05, 1.05)
         ax.set_title(kind)
         ax.set_xlabel(units.get(kind, "error"))
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("success rate")
+    if len(results) > 1 or None not in results:
+        axes[0][-1].legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()

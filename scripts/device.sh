@@ -31,6 +31,8 @@
 #       e.g.  bank-eval 4096 1024 "docs/runs/bank_d authors real table1"
 #   scripts/device.sh robustness BANK N
 #       scripts/robustness.py on N objects per direction -> $OUT/robustness.json.
+#   scripts/device.sh fig4 N [fig4.py options]
+#       scripts/fig4.py on N ground-truth boxes per point -> $OUT/fig4.json, $OUT/fig4.png.
 #   scripts/device.sh bench [--latency] [--train] [--sweep] [--profile]
 #       The shipped bank's 4096-object evaluation, then the planner-latency,
 #       training-throughput, Fig. 4 sweep and training-profile tables asked for.
@@ -147,6 +149,12 @@ robustness() {
   return "${PIPESTATUS[0]}"
 }
 
+fig4() {
+  python3 scripts/fig4.py --n "$1" "${@:2}" --json "$OUT/fig4.json" --png "$OUT/fig4.png" 2>&1 \
+    | quiet
+  return "${PIPESTATUS[0]}"
+}
+
 bench() {
   local a
   nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
@@ -175,6 +183,7 @@ case "$job" in
   ship) ship "$@" ;;
   bank-eval) bank_eval "$@" ;;
   robustness) robustness "$@" ;;
+  fig4) fig4 "$@" ;;
   bench) bench "$@" ;;
   *) sed -n '2,/^set -uo/p' "$0" | sed '$d'; exit 2 ;;
 esac

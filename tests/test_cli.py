@@ -304,6 +304,36 @@ def test_sweep_bar_counts_kinds_in_one_shape(monkeypatch, capsys):
     assert "3/3" in capsys.readouterr().err
 
 
+def test_fig4_draws_one_line_per_direction(tmp_path):
+    """plots.plot_sweeps (scripts/fig4.py's figure): one panel per kind, one line per
+    labelled sweep plus the starred ground truth, a PNG file."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    from dnpr.plots import plot_sweeps
+
+    res = lambda s: {"mass": {"errors": [-0.5, 0.0, 0.5], "success": [s, 1.0, s]},
+                     "com": {"errors": [-0.01, 0.0, 0.01], "success": [0.5, 0.9, 0.4]}}
+    shown = []
+    real_savefig = plt.Figure.savefig
+
+    def spy(fig, path, **kw):
+        shown.append([[line.get_label() for line in ax.get_lines()] for ax in fig.axes])
+        return real_savefig(fig, path, **kw)
+
+    plt.Figure.savefig = spy
+    try:
+        out = plot_sweeps({"pitch-90": res(0.2), "yaw-90": res(0.8)}, tmp_path / "f.png")
+    finally:
+        plt.Figure.savefig = real_savefig
+    assert (tmp_path / "f.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out
+    assert len(shown[0]) == 2  # two panels
+    assert [n for n in shown[0][0] if not n.startswith("_")] == ["pitch-90", "ground truth",
+                                                                 "yaw-90"]
+
+
 class _Success:
     def __init__(self, success):
         self.success = success
