@@ -273,6 +273,11 @@ class RewardConfig(_Section):
     """Penalty -||a|| (scaled by the mean success)."""
     action_rate: float = _spec(1.0, finite)
     """Penalty -||a - a_prev|| (scaled by the mean success)."""
+    touchdown: float = _spec(0.0, within(0.0, math.inf))
+    """Penalty per m/s of the box's approach speed toward the tray at a touchdown (a
+    box/tray contact that begins within the control step), in either variant: for a catch
+    that rides down with the box (the paper's conclusion on high-impact catches). 0, the
+    paper's and the authors': off, and not computed."""
     kernel_a: float = _spec(10.0, positive)
     """Logistic kernel K(x) = 1 / (exp(a x) + b + exp(-a x)): sharpness a."""
     kernel_b: float = _spec(2.0, within(-2.0, math.inf, open_lo=True))

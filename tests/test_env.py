@@ -302,6 +302,44 @@ def test_authors_reward_and_curriculum_by_hand():
     assert float(t1["ori"]) == pytest.approx(np.pi, rel=1e-4)
 
 
+def test_touchdown_penalty_is_the_approach_speed_of_a_catch():
+    """reward.touchdown: a box dropped 10 cm onto the held tray is penalized once, in the
+    step its contact begins, by its approach speed (the raw term; read at the step's
+    start, so up to g x 50 ms under the impact's sqrt(2 g h)) times the weight, which the
+    reward loses exactly; a box that rests is never penalized; at weight 0 nothing is
+    computed."""
+    import dataclasses
+
+    from dnpr.config import EnvConfig, RewardConfig
+
+    cfg = dataclasses.replace(EnvConfig(), reward=RewardConfig(touchdown=2.0))
+    on, off = make(cfg), make(EnvConfig())
+    p = make_params((0.1, 0.08, 0.06), 0.2, 0.5, 0.0, 0.3)
+
+    def run(env, lift):
+        s = env.reset_with(p)
+        s = s.replace(data=s.data.replace(qpos=s.data.qpos.at[8].add(lift)))
+        step = jax.jit(env.step)
+        out = []
+        for _ in range(8):
+            s = step(s, jnp.zeros(6))
+            out.append((float(s.metrics["touchdown"]), float(s.reward)))
+        return np.array(out)
+
+    dropped, dropped_off = run(on, 0.10), run(off, 0.10)
+    v = np.sqrt(2 * 9.81 * 0.10)
+    hits = np.flatnonzero(dropped[:, 0] < 0)
+    assert len(hits) == 1, dropped[:, 0]
+    # read at the start of the step the contact begins in: at most g x 50 ms under
+    assert v - 9.81 * 0.05 - 0.01 < -dropped[hits[0], 0] < v, dropped[hits[0], 0]
+    np.testing.assert_allclose(dropped[:, 1] - dropped_off[:, 1], 2.0 * dropped[:, 0],
+                               atol=1e-4)
+    assert np.all(dropped_off[:, 0] == 0.0)
+    assert np.all(run(on, 0.0)[:, 0] == 0.0)  # resting on the tray
+    with pytest.raises(ConfigError, match="env.reward.touchdown"):
+        load_config(None, ["env.reward.touchdown=-1"])
+
+
 def test_bad_input_is_named(env):
     s = env.reset_with(make_params((0.1, 0.1, 0.1), 0.2, 0.5, 0.0))
     with pytest.raises(ValueError, match="shape"):

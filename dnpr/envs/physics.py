@@ -375,13 +375,7 @@ class Scene:
         Returns the model with the pair's damping set and the data with the flags updated.
         """
         cfg, k = self.cfg, self.pair_box_tray
-        contact = contacts(data)
-        on_tray = jnp.any(contact.geom == self.tray_geom, axis=-1)
-        penetration = jnp.max(jnp.where(on_tray, -contact.dist, -1.0))
-        rel = self.box_velocity(data) - self.tray_velocity(data)
-        speed = jnp.linalg.norm(rel[:3]) + SPIN_RADIUS * jnp.linalg.norm(rel[3:])
-        normal = data.site_xmat[self.tray_site].reshape(3, 3)[:, 2]
-        approach = jnp.maximum(-rel[:3] @ normal, 0.0) + SPIN_RADIUS * jnp.linalg.norm(rel[3:])
+        penetration, approach, speed = self.tray_contact(data)
         # out of contact the flag follows the approach speed, so the step in which a contact
         # first acts already has its damping; in contact it keeps the value it began with
         impact = jnp.where(penetration > 0.0, data.userdata[IMPACT] > 0.5,
@@ -392,6 +386,20 @@ class Scene:
         flags = data.userdata.at[IMPACT].set(impact.astype(data.userdata.dtype))
         return (model.tree_replace({"pair_solref": model.pair_solref.at[k, 1].set(damping)}),
                 data.replace(userdata=flags))
+
+    def tray_contact(self, data: mjx.Data):
+        """The box/tray contact as this step's collision found it: (deepest penetration
+        [m], > 0 in contact; the box's approach speed toward the tray [m/s]: normal
+        relative speed plus ``SPIN_RADIUS`` x relative spin; its whole relative speed,
+        measured alike)."""
+        contact = contacts(data)
+        on_tray = jnp.any(contact.geom == self.tray_geom, axis=-1)
+        penetration = jnp.max(jnp.where(on_tray, -contact.dist, -1.0))
+        rel = self.box_velocity(data) - self.tray_velocity(data)
+        spin = SPIN_RADIUS * jnp.linalg.norm(rel[3:])
+        normal = data.site_xmat[self.tray_site].reshape(3, 3)[:, 2]
+        approach = jnp.maximum(-rel[:3] @ normal, 0.0) + spin
+        return penetration, approach, jnp.linalg.norm(rel[:3]) + spin
 
     # --- readings ---
     def tray_pose(self, data):

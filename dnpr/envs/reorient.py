@@ -164,9 +164,9 @@ class ReorientEnv(TrainingEnv):
         return mine(signals.scale), curr
 
     def reward_terms(self, params, R_o, R_prev, p_o, p_ee, R_ee, q, qd, qdd, qdd_prev,
-                     q_meas, step, signals: Signals | None):
+                     q_meas, step, signals: Signals | None, touchdown=0.0):
         """Raw reward terms of the configured variant and the diagnostics, as scalars;
-        ``signals``: ``step``'s (see there)."""
+        ``signals``: ``step``'s (see there); ``touchdown``: ``touchdown_speed``'s."""
         cfg = self.cfg
         frame = self.scene.target_frame(R_ee)
         U_local = jnp.asarray(targets.TARGET_AXIS)[params.target]
@@ -180,7 +180,7 @@ class ReorientEnv(TrainingEnv):
             R_o=R_o, R_prev=R_prev, p_o=p_o, p_ee=p_ee, q=q, qd=qd, q_meas=q_meas,
             q0=self.scene.home_q(params.q5), qdd=qdd, qdd_prev=qdd_prev,
             a=qdd / cfg.action_scale, a_prev=qdd_prev / cfg.action_scale, rho=rho,
-            curriculum=curr))
+            curriculum=curr, touchdown=jnp.asarray(touchdown, jnp.float32)))
         return {
             **terms,
             "is_success": s["alpha"].astype(jnp.float32),
@@ -188,6 +188,18 @@ class ReorientEnv(TrainingEnv):
             "distance": s["d_p"],
             "episode_step": jnp.asarray(step, jnp.float32),
         }
+
+    def touchdown_speed(self, before, after):
+        """The box's approach speed toward the tray [m/s] if its contact with the tray began
+        between the control steps' data ``before`` and ``after``, else 0; 0 without the
+        touchdown penalty (``reward.touchdown``), which alone needs it. Read before the
+        step (what the box brings, not what the contact left of it), so up to g x 50 ms
+        under the speed of the impact itself."""
+        if self.cfg.reward.touchdown == 0:
+            return jnp.zeros(())
+        pen0, approach0, _ = self.scene.tray_contact(before)
+        pen1, _, _ = self.scene.tray_contact(after)
+        return jnp.where((pen0 <= 0.0) & (pen1 > 0.0), approach0, 0.0)
 
     def total_reward(self, terms, signals: Signals | None, target=0):
         """The reward from ``reward_terms``' terms; ``target``: the env's (per-target
@@ -245,7 +257,8 @@ class ReorientEnv(TrainingEnv):
         p_ee, R_ee = self.scene.tray_pose(data)
         p_o, R_o = self.scene.box_pose(data)
         terms = self.reward_terms(params, R_o, R_prev, p_o, p_ee, R_ee, q, qd, qdd, info["qdd"],
-                                  data.qpos[:6], step, signals)
+                                  data.qpos[:6], step, signals,
+                                  self.touchdown_speed(state.data, data))
         reward = self.total_reward(terms, signals, params.target)
         finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
         dropped = jnp.abs(p_ee[2] - p_o[2]) > cfg.drop_height

@@ -21,10 +21,10 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-PAPER_TERMS = ("live", "ori", "rot", "pos", "success")
+PAPER_TERMS = ("live", "ori", "rot", "pos", "success", "touchdown")
 PAPER_PENALTIES = ("joint_pos", "joint_vel", "action", "action_rate")
 AUTHORS_TERMS = ("live", "rho", "joint_pos", "joint_pos_success", "pos", "rot", "ori",
-                 "success", "penalty")
+                 "success", "penalty", "touchdown")
 DIAGNOSTICS = ("is_success", "ori_similarity", "distance", "reg_signal", "episode_step")
 
 # the authors' constants (their code, not the paper's Table III)
@@ -105,7 +105,9 @@ class RewardInputs(NamedTuple):
     q_meas: the simulated joints; q0: home. qdd, qdd_prev: joint accelerations now and
     before; a, a_prev: the same as normalized actions. rho: this env's penalty scale from
     the batch signals (the authors' mean success signal; 1 outside training);
-    curriculum: the authors' factor s (1 when done or outside training).
+    curriculum: the authors' factor s (1 when done or outside training). touchdown: the
+    box's approach speed toward the tray where a contact began within the step [m/s],
+    else 0 (computed only with ``RewardConfig.touchdown`` > 0).
     """
 
     s: dict
@@ -126,6 +128,7 @@ class RewardInputs(NamedTuple):
     a_prev: jax.Array
     rho: jax.Array
     curriculum: jax.Array
+    touchdown: jax.Array
 
 
 def paper_terms(rc, x: RewardInputs) -> dict:
@@ -141,6 +144,7 @@ def paper_terms(rc, x: RewardInputs) -> dict:
         "rot": rotation_reward(x.R_o, x.R_prev, x.U),
         "pos": -dist_xy,
         "success": succ,
+        "touchdown": -x.touchdown,
         "joint_pos": -jnp.linalg.norm(x.q - x.q0),
         "joint_vel": -jnp.linalg.norm(x.qd),
         "action": -jnp.linalg.norm(x.a),
@@ -185,14 +189,14 @@ def curriculum(mean_step, episode_length):
 
 
 def authors_terms(rc, x: RewardInputs) -> dict:
-    """The authors' reward terms, each already weighted (their constants, not ``rc``'s);
+    """The authors' reward terms, each already weighted (their constants, not ``rc``'s,
+    but for the touchdown penalty, which is not theirs);
     ``x.rho`` the batch's mean success signal, ``x.curriculum`` the factor s. Sum = the
     reward.
 
     theta_err is measured, as in their code, to the target's rotation fixed in the world
     (``R_target``), not turned with the tray as the success test's goal is: the two agree
     at q5 = pi/2 only (at q5 = 0 they are a quarter turn apart)."""
-    del rc
     s, rho, curr, a, a_prev = x.s, x.rho, x.curriculum, x.a, x.a_prev
     alpha = s["alpha"].astype(jnp.float32)
     d_xy = jnp.linalg.norm((x.p_o - x.p_ee)[:2])
@@ -212,6 +216,7 @@ def authors_terms(rc, x: RewardInputs) -> dict:
         "ori": curr * (math.pi - theta_err),
         "success": 100.0 * curr * alpha * k_pos * (math.pi - theta_err),
         "penalty": -curr * rho * penalty,
+        "touchdown": -rc.touchdown * x.touchdown,  # not theirs: RewardConfig.touchdown
         # the per-env success signal whose batch mean is the next update's rho
         "reg_signal": alpha * k_pos * jnp.maximum(s["cos_z"], 0.0) * jnp.maximum(s["cos_y"], 0.0),
     }
