@@ -23,6 +23,7 @@ import jax
 import numpy as np
 
 from dnpr import targets
+from dnpr.envs import sample_params
 from dnpr.plots import plot_sweeps
 from dnpr.planning.evaluate import RANGES, with_object_ranges
 from dnpr.planning.policies import resolve
@@ -34,14 +35,13 @@ KINDS = ("mass", "friction", "placement", "com")
 
 
 def draw_objects(policy, ranges: str, n: int, seed: int) -> list[ObjectModel]:
-    """N boxes drawn uniformly (mass as the ranges say) from ``ranges``' object ranges."""
-    r = with_object_ranges(next(iter(resolve(policy).routes.values())).cfg, ranges).env.randomization
-    rng = np.random.default_rng(seed)
-    u = lambda rng_, lo_hi, size=None: rng_.uniform(lo_hi[0], lo_hi[1], size)
-    mass = (np.exp(u(rng, np.log(r.mass), n)) if r.mass_distribution == "log_uniform"
-            else u(rng, r.mass, n))
-    return [ObjectModel(tuple(u(rng, r.size, 3)), float(m), float(u(rng, r.friction)),
-                        float(u(rng, r.restitution))) for m in mass]
+    """N boxes drawn from ``ranges``' object ranges as training and ``dnpr eval`` draw
+    them (``envs.sample_params``)."""
+    cfg = with_object_ranges(next(iter(resolve(policy).routes.values())).cfg, ranges).env
+    p = jax.device_get(jax.vmap(lambda k: sample_params(k, cfg))(
+        jax.random.split(jax.random.PRNGKey(seed), n)))
+    return [ObjectModel(tuple(float(x) for x in p.size[i]), float(p.mass[i]),
+                        float(p.friction[i]), float(p.restitution[i])) for i in range(n)]
 
 
 def run(policy, n: int, points: int, ranges: str, seed: int) -> dict:

@@ -55,10 +55,9 @@ ERRORS = {"mass": 0.05, "friction": 0.05, "restitution": 0.1, "placement": 0.01}
 absolute (placement in metres along each tray axis)."""
 
 
-def draw_true(key, model, n: int):
-    """N true boxes [len(model) * n] around each model (``ERRORS``), models repeated n
-    times each."""
-    rep = jax.tree.map(lambda a: jnp.repeat(a, n, axis=0), model)
+def draw_true(key, rep):
+    """One true box around each model of ``rep`` (``ERRORS``): the models repeated as
+    many times as true boxes are wanted of each."""
     k = jax.random.split(key, 4)
     u = lambda kk, half, shape: jax.random.uniform(kk, shape, minval=-half, maxval=half)
     m = rep.mass.shape
@@ -78,8 +77,8 @@ def run(policy=None, n: int = 10, seed: int = 4242) -> dict:
         r = bank.route(name)
         model = jax.vmap(lambda s, m: make_params(s, m, REAL_CONTACT, REAL_CONTACT, r.q5, i))(
             jnp.asarray([OBJECTS[o][0] for o in names]), jnp.asarray([OBJECTS[o][1] for o in names]))
-        true = draw_true(jax.random.fold_in(jax.random.PRNGKey(seed), i), model, n)
         plan_model = jax.tree.map(lambda a: jnp.repeat(a, n, axis=0), model)
+        true = draw_true(jax.random.fold_in(jax.random.PRNGKey(seed), i), plan_model)
         ok = np.asarray(jax.device_get(
             compiled_plan_and_simulate(r.env, r.chain)(r.policy, plan_model, true).success))
         for j, o in enumerate(names):
