@@ -9,6 +9,8 @@
 import contextlib as _contextlib
 import io as _io
 
+from dnpr import xla_flags as _xla_flags  # noqa: F401  (XLA_FLAGS, before any JAX backend)
+
 # MJX prints "Failed to import warp" (and mujoco_warp) on import where its optional Warp
 # backend is absent, as on any machine without it; dnpr uses the JAX backend. Drop those
 # two lines and pass anything else MJX prints through.
