@@ -9,6 +9,13 @@ Rows, per batch size (ms per update; share of the whole update):
   env steps        the same steps with zero actions and no policy: physics, observation,
                    reward, termination and the auto-reset (env.step)
   physics          the physics substeps alone (Scene.step on the env's eq. (1) targets)
+    mjx.step       horizon x substeps bare mjx.step calls (the rest of `physics`: eq. (1)
+                   upsampling, PD, the bounce threshold's damping, the gyroscopic term)
+    collision      mjx.collision alone (the box/tray box-box pair and the box/floor plane)
+    constraint     mjx.make_constraint alone (the contacts' and joint limits' rows)
+    solver         mjx.solve alone (Newton, its iterations and line search)
+    smooth + int.  mjx.step - the three above: kinematics, inertia, RNE, actuation and the
+                   implicitfast integration
   env overhead     env steps - physics: observation, reward, the auto-reset's draw and its
                    ``where`` over mjx.Data
   resets           horizon batched resets (an upper bound on what auto-reset draws cost)
@@ -28,12 +35,13 @@ import time
 
 import jax
 import jax.numpy as jnp
+from mujoco import mjx
 
 from dnpr import control
 from dnpr.agents import normalization as norm
 from dnpr.agents import ppo
 from dnpr.config import load_config
-from dnpr.envs import make
+from dnpr.envs import make, physics
 from dnpr.training.builder import default_mesh
 
 
@@ -45,6 +53,39 @@ def _median_s(f, *args, repeats: int) -> float:
         jax.block_until_ready(f(*args))
         times.append(time.perf_counter() - t)
     return statistics.median(times)
+
+
+def physics_split(env, state, n: int, repeats: int) -> dict[str, float]:
+    """{row: seconds} for n substeps of each part of mjx.step over the batch, on the data of
+    ``state`` forwarded once (its contacts, constraint rows and warm start filled in).
+
+    Each call's input depends (by 1e-20 of a sum of its previous output) on the one before,
+    else XLA hoists a call whose input the loop does not change out of the loop."""
+    params = state.info["params"]
+
+    def at_precision(f):
+        def traced(*args):
+            with physics.physics_precision(env.cfg):
+                return f(*args)
+        return jax.jit(traced)
+
+    def batched(f):
+        return jax.vmap(lambda p, d: f(env.model_for(p), d))
+
+    def repeated(f):
+        def body(d, _):
+            eps = 1e-20 * (jnp.sum(d.qacc) + jnp.sum(physics.contacts(d).dist)
+                           + jnp.sum(d._impl.efc_J))
+            d = d.replace(geom_xpos=d.geom_xpos + eps, qacc_warmstart=d.qacc_warmstart + eps)
+            return batched(f)(params, d), None
+        return at_precision(lambda d: jax.lax.scan(body, d, None, n)[0])
+
+    data = at_precision(batched(mjx.forward))(params, state.data)
+    t = {row: _median_s(repeated(f), data, repeats=repeats)
+         for row, f in (("mjx.step", mjx.step), ("collision", mjx.collision),
+                        ("constraint", mjx.make_constraint), ("solver", mjx.solve))}
+    t["smooth + int."] = t["mjx.step"] - t["collision"] - t["constraint"] - t["solver"]
+    return t
 
 
 def profile(cfg, repeats: int) -> dict[str, float]:
@@ -103,11 +144,14 @@ def profile(cfg, repeats: int) -> dict[str, float]:
         "learner": _median_s(jax.jit(learner), batch, key, repeats=repeats),
     }
     t["env overhead"] = t["env steps"] - t["physics"]
+    t.update(physics_split(env, ts.env_state, T * env.cfg.substeps, repeats))
     return t
 
 
-ROWS = ("update", "rollout", "env steps", "physics", "env overhead", "resets",
-        "policy forward", "GAE + batch", "learner")
+ROWS = ("update", "rollout", "env steps", "physics", "mjx.step", "collision", "constraint",
+        "solver", "smooth + int.", "env overhead", "resets", "policy forward", "GAE + batch",
+        "learner")
+INDENTED = ("mjx.step", "collision", "constraint", "solver", "smooth + int.")
 
 
 def main():
@@ -125,9 +169,10 @@ def main():
         print(f"\n{n} envs x {cfg.ppo.horizon} steps, {cfg.ppo.num_epochs} epochs x "
               f"{cfg.ppo.num_minibatches} minibatches: {steps / t['update']:,.0f} env steps/s "
               "in training")
-        print(f"{'row':>16} {'ms / update':>12} {'share':>7}")
+        print(f"{'row':<16} {'ms / update':>12} {'share':>7}")
         for row in ROWS:
-            print(f"{row:>16} {1000 * t[row]:>12.1f} {100 * t[row] / t['update']:>6.0f}%",
+            name = f"  {row}" if row in INDENTED else row
+            print(f"{name:<16} {1000 * t[row]:>12.1f} {100 * t[row] / t['update']:>6.0f}%",
                   flush=True)
 
 
