@@ -19,6 +19,7 @@ TILT = 0.35  # rad, tan = 0.365
 G = 9.81
 TUMBLE_SIZE, TUMBLE_MASS = (0.055, 0.086, 0.078), 0.16
 TUMBLE_SPINS = (20, 100)  # rad/s; a 180-degree flip in 0.3 s is ~10
+TUMBLE_COM = (0.02, 0.0, 0.0)  # m, box frame
 # no tunnelling: Table I's thinnest boxes at e = 1, dropped flat or on an edge
 TUNNEL_CASES = (("flat", (0.05, 0.05, 0.05), 0.3), ("flat", (0.05, 0.05, 0.05), 0.5),
                 ("flat", (0.06, 0.06, 0.06), 0.3), ("flat", (0.15, 0.15, 0.05), 0.5),
@@ -116,6 +117,9 @@ def _scenarios(scene):
         qvel[8] = G * T * scene.cfg.physics_dt / 2
         qvel[9:12] = w0 * np.array([0.1, 1.0, 0.1]) / np.linalg.norm([0.1, 1.0, 0.1])
         out.append((f"tumble_w{w0}", prm, qpos, *hold, qvel))
+        if w0 == TUMBLE_SPINS[0]:  # the same flight with the centre of mass off the centroid
+            out.append(("tumble_com", prm.replace(com_offset=jnp.asarray(TUMBLE_COM)), qpos,
+                        *hold, qvel))
     return out
 
 
@@ -254,6 +258,18 @@ def test_tumbling_box_keeps_its_energy_and_angular_momentum(results, w0):
     assert 0.94 < energy[-1] / energy[0] <= 1.0 + 1e-4, energy[-1] / energy[0]
     assert np.all(energy <= energy[0] * (1.0 + 1e-4))
     assert np.linalg.norm(momentum[-1] - momentum[0]) < 0.04 * np.linalg.norm(momentum[0])
+
+
+def test_a_shifted_centre_of_mass_leaves_the_free_spin_as_it_was(results):
+    """In free flight a rigid body turns about its centre of mass as its inertia there says,
+    wherever that centre sits in the body: the same start spin, the same spin after. Before
+    the box was compiled with its COM off its origin (ur5e.BOX_COM_SENTINEL), MJX dropped the
+    mass matrix's translation-rotation coupling a COM offset set at run time brings, and a
+    20 rad/s tumble 2 cm off-centre was up to 8.3 rad/s away within 0.2 s."""
+    a, b = results["tumble_w20"], results["tumble_com"]
+    n = 24  # 0.2 s
+    assert np.all(b["dist"][:n] > 0.3)
+    np.testing.assert_allclose(b["vel"][:n, 3:], a["vel"][:n, 3:], atol=2e-3)
 
 
 def _dot_precisions(fn, *args):

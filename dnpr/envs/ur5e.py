@@ -81,6 +81,12 @@ than (h + depth) / 2 into the slab is pushed out through its bottom: with the 3 
 0.10) / 2); only the box/tray pair collides, and the tray's mass and inertia stay the
 plate's. 0.15 also holds, but changed how a low-friction box slides off the edge enough
 that the friction fit of tests/test_sysid_object.py missed mu 0.15 by 21%."""
+BOX_COM_SENTINEL = 1e-6
+"""The box's centre of mass as compiled, off its frame origin [m] (``apply_params`` sets the
+object's own, 0 by default). A body compiled with its COM at its origin gets a diagonal
+mass-matrix pattern for its free joint (MuJoCo's "simple" body), and MJX then drops the
+coupling of translation and rotation that a COM set off the origin later brings: a free
+box's spin came to depend on its COM offset (BUILD_NOTES "Physics settings")."""
 TRAY_GAP = 0.01  # flange face to the tray's near edge
 TRAY_MASS = 0.5  # kg
 FLOOR_Z = -3.0
@@ -251,7 +257,8 @@ def scene_mjcf(cfg) -> str:
     {"".join(bodies_open)}{tray}{"".join(reversed(bodies_close))}
     <body name="box" pos="0.4 0 0.5">
       <freejoint name="box"/>
-      <geom name="box" type="box" size="0.05 0.05 0.05" mass="0.2" rgba="0.85 0.45 0.15 1"/>
+      <inertial pos="{BOX_COM_SENTINEL} 0 0" mass="0.2" diaginertia="3.3e-4 3.3e-4 3.3e-4"/>
+      <geom name="box" type="box" size="0.05 0.05 0.05" rgba="0.85 0.45 0.15 1"/>
     </body>
   </worldbody>
   <contact>
