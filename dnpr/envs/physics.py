@@ -18,7 +18,7 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
-from dnpr import control, targets, xla_flags
+from dnpr import control, targets
 from dnpr.config import MATMUL_PRECISIONS, EnvConfig
 from dnpr.envs import ur5e
 
@@ -125,18 +125,17 @@ def sample_params(key, cfg: EnvConfig) -> ObjectParams:
 
 
 def batched(f, in_axes=0):
-    """``jax.vmap(f, in_axes)`` for a function that simulates MJX physics, except on a CPU
-    whose XLA compiles with its fusion emitters (``dnpr.xla_flags``), where it maps ``f``
-    over the batch one element at a time (``jax.lax.map``): there MJX under vmap costs many
-    times more per element than alone (BUILD_NOTES "Throughput": the env step 108 policy
-    steps/s under vmap, 1,933 mapped; with the legacy emitters dnpr asks for, 4,594 under
-    vmap). Same values to float32 rounding; jit, grad and jacfwd go through either.
+    """``jax.vmap(f, in_axes)`` for a function that simulates MJX physics, except on the
+    CPU, where it maps ``f`` over the batch one element at a time (``jax.lax.map``): there
+    MJX under vmap costs many times more per element than alone with XLA's CPU fusion
+    emitters, and with or without them a vmapped batch of 512 stalled (BUILD_NOTES "Tests
+    and CI"). Same values to float32 rounding; jit, grad and jacfwd go through either.
     ``in_axes``: 0 or None per argument (None: shared)."""
     def run(*args):
         axes = tuple(in_axes) if isinstance(in_axes, (tuple, list)) else (in_axes,) * len(args)
         if any(a not in (0, None) for a in axes) or len(axes) != len(args):
             raise ValueError(f"batched: in_axes must be 0 or None per argument, got {in_axes}")
-        if jax.default_backend() != "cpu" or xla_flags.LEGACY_CPU_EMITTERS:
+        if jax.default_backend() != "cpu":
             return jax.vmap(f, in_axes=axes)(*args)
         mapped = tuple(a for a, ax in zip(args, axes) if ax == 0)
 
