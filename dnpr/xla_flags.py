@@ -3,8 +3,9 @@
 XLA's CPU fusion emitters (JAX 0.10's default) compile MJX's batched physics into code that
 costs many times more per element than the legacy emitters (BUILD_NOTES "Throughput"):
 ``mjx.kinematics`` of the scene, 16 arms under vmap, 18 ms a call with them against 0.5 ms
-without; the env step under vmap 108 against 4,600 policy steps/s, and compiles a third
-shorter. The option is a CPU one: a GPU's programs are the same either way. Importing dnpr
+without; the env step under vmap 108 against 4,600 policy steps/s; plans and simulations
+mapped one by one, as ``physics.batched`` runs them on a CPU, twice as fast; compiles a
+third shorter. The option is a CPU one: a GPU's programs are the same either way. Importing dnpr
 adds it to ``XLA_FLAGS`` unless that already names it (the user's choice stands) or the
 installed jaxlib is outside the versions known to have it; it takes effect only if no JAX
 backend has started yet: import dnpr before the first JAX computation, or set the variable
@@ -19,8 +20,9 @@ import os
 OPTION = "xla_cpu_use_fusion_emitters"
 FLAG = f"--{OPTION}=false"
 JAXLIB_WITH_OPTION = ((0, 5), (0, 11))
-"""jaxlib versions [from, to) that know the option: XLA aborts the process on a flag it does
-not know, and later XLA removed this one (measured here on 0.10.2)."""
+"""jaxlib versions [from, to) taken to know the option: XLA aborts the process on a flag it
+does not know, and later XLA removed this one (run here on 0.10.2 only; the option came
+with the emitters, and the device image's 0.11.2 is left alone)."""
 
 
 def apply(environ=os.environ) -> bool:
