@@ -59,8 +59,8 @@ def physics_split(env, state, n: int, repeats: int) -> dict[str, float]:
     """{row: seconds} for n substeps of each part of mjx.step over the batch, on the data of
     ``state`` forwarded once (its contacts, constraint rows and warm start filled in).
 
-    Each call's input depends (by 1e-20 of a sum of its previous output) on the one before,
-    else XLA hoists a call whose input the loop does not change out of the loop."""
+    Each call's input is nudged by 1e-20 x the loop index (a no-op in float32 that XLA
+    cannot see), else XLA hoists a call whose input the loop does not change out of it."""
     params = state.info["params"]
 
     def at_precision(f):
@@ -69,18 +69,17 @@ def physics_split(env, state, n: int, repeats: int) -> dict[str, float]:
                 return f(*args)
         return jax.jit(traced)
 
-    def batched(f):
+    def per_env(f):
         return jax.vmap(lambda p, d: f(env.model_for(p), d))
 
     def repeated(f):
-        def body(d, _):
-            eps = 1e-20 * (jnp.sum(d.qacc) + jnp.sum(physics.contacts(d).dist)
-                           + jnp.sum(d._impl.efc_J))
-            d = d.replace(geom_xpos=d.geom_xpos + eps, qacc_warmstart=d.qacc_warmstart + eps)
-            return batched(f)(params, d), None
-        return at_precision(lambda d: jax.lax.scan(body, d, None, n)[0])
+        def body(d, i):
+            d = d.replace(geom_xpos=d.geom_xpos + 1e-20 * i,
+                          qacc_warmstart=d.qacc_warmstart + 1e-20 * i)
+            return per_env(f)(params, d), None
+        return at_precision(lambda d: jax.lax.scan(body, d, jnp.arange(n, dtype=jnp.float32))[0])
 
-    data = at_precision(batched(mjx.forward))(params, state.data)
+    data = at_precision(per_env(mjx.forward))(params, state.data)
     t = {row: _median_s(repeated(f), data, repeats=repeats)
          for row, f in (("mjx.step", mjx.step), ("collision", mjx.collision),
                         ("constraint", mjx.make_constraint), ("solver", mjx.solve))}

@@ -26,8 +26,8 @@ with the emitters, and the device image's 0.11.2 is left alone)."""
 
 
 def apply(environ=os.environ) -> bool:
-    """Add ``FLAG`` to ``XLA_FLAGS`` unless it names the option already or a backend has
-    started. Returns whether the CPU backend runs (or will run) with the legacy emitters."""
+    """Add ``FLAG`` to ``XLA_FLAGS`` unless it names the option already, the installed jaxlib
+    is not one known to have it, or a backend has started. Returns whether the CPU backend runs (or will run) with the legacy emitters."""
     flags = environ.get("XLA_FLAGS", "")
     if OPTION in flags:
         return FLAG in flags.split()

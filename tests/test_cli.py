@@ -304,7 +304,7 @@ def test_sweep_bar_counts_kinds_in_one_shape(monkeypatch, capsys):
     assert "3/3" in capsys.readouterr().err
 
 
-def test_fig4_draws_one_line_per_direction(tmp_path):
+def test_fig4_draws_one_line_per_direction(tmp_path, monkeypatch):
     """plots.plot_sweeps (scripts/fig4.py's figure): one panel per kind, one line per
     labelled sweep plus the starred ground truth, a PNG file."""
     import matplotlib
@@ -323,11 +323,8 @@ def test_fig4_draws_one_line_per_direction(tmp_path):
         shown.append([[line.get_label() for line in ax.get_lines()] for ax in fig.axes])
         return real_savefig(fig, path, **kw)
 
-    plt.Figure.savefig = spy
-    try:
-        out = plot_sweeps({"pitch-90": res(0.2), "yaw-90": res(0.8)}, tmp_path / "f.png")
-    finally:
-        plt.Figure.savefig = real_savefig
+    monkeypatch.setattr(plt.Figure, "savefig", spy)
+    out = plot_sweeps({"pitch-90": res(0.2), "yaw-90": res(0.8)}, tmp_path / "f.png")
     assert (tmp_path / "f.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out
     assert len(shown[0]) == 2  # two panels
     assert [n for n in shown[0][0] if not n.startswith("_")] == ["pitch-90", "ground truth",
