@@ -219,6 +219,13 @@ class RandomizationConfig(_Section):
     with it). (0, 0), the paper's: aligned. The second half of a chained 180 starts a few
     degrees off, where roll-90 loses up to a fifth of its boxes (BUILD_NOTES "Banks");
     training only: every plan assumes the box aligned."""
+    placement_x: Range = _spec((0.0, 0.0), span(-0.1, 0.1), resumable=True)
+    """The box centre's start offset on the tray along the tray's x [m] (Fig. 4's placement
+    offset). (0, 0), the paper's: centred. Training only, as ``yaw``: every plan assumes the
+    box centred."""
+    placement_y: Range = _spec((0.0, 0.0), span(-0.1, 0.1), resumable=True)
+    """The same along the tray's y [m]: the first half of a chained roll-180 leaves the box
+    a median 4 cm toward -y (BUILD_NOTES "Banks")."""
     target_weights: tuple[float, ...] = _spec((1.0,) * targets.NUM_TARGETS, target_weights,
                                               resumable=True)
     """Relative probability of each rotation direction, in ``dnpr.targets.TARGET_LIST``
@@ -594,16 +601,22 @@ def validate(cfg: TrainConfig, num_devices: int = 1) -> TrainConfig:
 def uniform_targets(env_cfg: EnvConfig | None) -> EnvConfig | None:
     """The env as plans are made, simulated and evaluated in: every rotation direction
     equally likely and the box aligned at the start (a training curriculum's
-    ``randomization.target_weights`` and ``follow_success``, and a start ``yaw`` range,
-    left out). None (the default env, as ``envs.make`` takes it) is returned as it is."""
+    ``randomization.target_weights`` and ``follow_success``, and the start ``yaw`` and
+    ``placement_*`` ranges, left out). None (the default env, as ``envs.make`` takes it) is returned as it is."""
     if env_cfg is None:
         return None
     r = env_cfg.randomization
     uniform = RandomizationConfig().target_weights
-    if tuple(r.target_weights) == uniform and r.follow_success == 0 and tuple(r.yaw) == (0, 0):
+    start = {f: (0.0, 0.0) for f in START_OFFSETS}
+    if (tuple(r.target_weights) == uniform and r.follow_success == 0
+            and all(tuple(getattr(r, f)) == (0, 0) for f in START_OFFSETS)):
         return env_cfg
     return dataclasses.replace(env_cfg, randomization=dataclasses.replace(
-        r, target_weights=uniform, follow_success=0.0, yaw=(0.0, 0.0)))
+        r, target_weights=uniform, follow_success=0.0, **start))
+
+
+START_OFFSETS = ("yaw", "placement_x", "placement_y")
+"""The randomization ranges of the box's start pose on the tray, training only."""
 
 
 def from_dict(data: Mapping[str, Any], overrides: Sequence[str] = ()) -> TrainConfig:

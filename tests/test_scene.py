@@ -141,6 +141,38 @@ def test_a_yawed_start_turns_the_box_and_its_goal_alike():
     assert uniform_targets(dataclasses.replace(cfg)).randomization.yaw == (0.0, 0.0)
 
 
+def test_a_drawn_placement_offsets_the_box_start_and_no_other_draw():
+    """randomization.placement_x/_y: the box starts that far from the tray's centre along
+    the tray's axes; the other draws are those of a config without the ranges, and plans
+    and evaluations (planning_env) start centred."""
+    import dataclasses
+
+    import jax
+
+    from dnpr.config import RandomizationConfig, uniform_targets
+    from dnpr.envs.physics import sample_params
+
+    cfg = EnvConfig(randomization=RandomizationConfig(placement_x=(-0.01, 0.01),
+                                                      placement_y=(-0.06, 0.0)))
+    keys = jax.random.split(jax.random.PRNGKey(5), 64)
+    drawn = jax.vmap(lambda k: sample_params(k, cfg))(keys)
+    plain = jax.vmap(lambda k: sample_params(k, EnvConfig()))(keys)
+    place = np.asarray(drawn.placement)
+    assert np.all(np.abs(place[:, 0]) <= 0.01) and np.all((place[:, 1] >= -0.06) & (place[:, 1] <= 0))
+    assert np.std(place[:, 1]) > 0.01 and np.all(np.asarray(plain.placement) == 0)
+    for f in ("size", "mass", "friction", "restitution", "q5", "target"):
+        np.testing.assert_array_equal(getattr(drawn, f), getattr(plain, f))
+    r = uniform_targets(dataclasses.replace(cfg)).randomization
+    assert r.placement_x == r.placement_y == (0.0, 0.0)
+
+    scene = get_scene(EnvConfig())
+    one = jax.tree.map(lambda a: a[0], drawn)
+    centred = one.replace(placement=np.zeros(2, np.float32))
+    p_tray, R_tray = scene.home_tray_pose(one.q5)
+    shift = np.asarray(scene.initial_box_pose(one)[0]) - np.asarray(scene.initial_box_pose(centred)[0])
+    np.testing.assert_allclose(np.asarray(R_tray).T @ shift, [*place[0], 0.0], atol=1e-6)
+
+
 def test_slow_tilt_rule_follows_the_tipping_edge():
     """targets.slow_tilt_turns: pitch (about the tray frame's Y) tips a box over its x
     half-extent, roll over its y one; a box tips before it slides iff that half-extent over

@@ -102,8 +102,8 @@ def start_rotation(yaw):
 
 def sample_params(key, cfg: EnvConfig) -> ObjectParams:
     """Draw one object and episode set-up from the ranges of ``cfg`` (Table I's by default).
-    The start yaw is drawn only where its range is not (0, 0), from a key of its own, so
-    the other draws are those of a config without it."""
+    The start yaw and placement are drawn only where their ranges are not (0, 0), from
+    keys of their own, so the other draws are those of a config without them."""
     r = cfg.randomization
     k = jax.random.split(key, 6)
     u = lambda kk, rng, shape=(): jax.random.uniform(kk, shape, minval=rng[0], maxval=rng[1])
@@ -118,7 +118,9 @@ def sample_params(key, cfg: EnvConfig) -> ObjectParams:
         restitution=u(k[3], r.restitution),
         q5=u(k[4], r.q5),
         target=sample_target(k[5], r.target_weights),
-        placement=jnp.zeros(2),
+        placement=(jnp.zeros(2) if tuple(r.placement_x) == tuple(r.placement_y) == (0.0, 0.0)
+                   else jnp.stack([u(jax.random.fold_in(key, 7), r.placement_x),
+                                   u(jax.random.fold_in(key, 8), r.placement_y)])),
         com_offset=jnp.zeros(3),
         yaw=None if tuple(r.yaw) == (0.0, 0.0) else u(jax.random.fold_in(key, 6), r.yaw),
     )
