@@ -1,4 +1,4 @@
-"""docs/replay.png: the README's plan (yaw-90 of its box, the shipped bank) and its
+"""docs/replay.png: the README's plan (pitch-90 of its box, the shipped bank) and its
 simulated outcome at their end, drawn by the one-file HTML export in headless Chromium
 (software WebGL, every network request refused; virtual time past the 5 s animation).
 
@@ -19,7 +19,7 @@ def main():
     ap.add_argument("--chromium", default="chromium")
     args = ap.parse_args()
     box = dnpr.ObjectModel(size=(0.1, 0.08, 0.06), mass=0.2, friction=0.5, restitution=0.2)
-    plan = dnpr.plan(box, "yaw-90")
+    plan = dnpr.plan(box, "pitch-90")
     outcome = dnpr.simulate(plan)
     print(outcome.summary())
     with tempfile.TemporaryDirectory() as tmp:

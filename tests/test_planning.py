@@ -544,3 +544,32 @@ def test_cli_refuses_bad_arguments_before_running(argv, message, capsys):
     assert e.value.code != 0
     said = str(e.value.code) + capsys.readouterr().err
     assert message in said, said
+
+
+def test_a_box_the_tray_only_carries_round_is_no_yaw(shipped):
+    """DESIGN's success test is the box's turn relative to the tray, in every env: the
+    tray turned a quarter about its normal (q5, slowly) with the box riding passes a
+    'world'-frame env's own test for yaw+90 (the legacy conventions the earlier policy
+    trained in) and fails the outcome's."""
+    from dnpr.envs.physics import make_params
+    from dnpr.planning.chain import integrate_steps, return_accelerations
+    from dnpr.planning.simulate import simulate_params
+
+    env = dnpr.planning.policies.planning_env(shipped[1].env)
+    assert not env.scene.tray_frames
+    p = make_params((0.1, 0.08, 0.06), 0.2, 0.8, 0.0, 0.0, targets.TARGETS["yaw+90"])
+    q0 = jnp.asarray(env.scene.home_q(0.0))
+    q1 = q0.at[4].add(env.scene.q5_zsign * np.pi / 2)  # the tray's world yaw + 90 degrees
+    dt = env.cfg.ctrl_dt
+    qdd = jnp.concatenate([return_accelerations(q0, jnp.zeros(6), jnp.zeros(6), q1, 50, dt),
+                           jnp.zeros((20, 6))])
+    q, qd = integrate_steps(q0, jnp.zeros(6), qdd, dt)
+    q, qd = jnp.concatenate([q0[None], q]), jnp.concatenate([jnp.zeros((1, 6)), qd])
+    out = jax.jit(lambda *a: simulate_params(env, p, *a))(qdd, q, qd)
+    own = env.success_measures(p, out.box_rot[-1], out.box_pos[-1], out.tray_pos[-1],
+                               out.tray_rot[-1])
+    on_tray = np.asarray(out.tray_rot[-1]).T @ np.asarray(out.box_rot[-1])
+    start = np.asarray(out.tray_rot[0]).T @ np.asarray(out.box_rot[0])
+    assert np.abs(on_tray - start).max() < 0.05  # the box rode: no turn on the tray
+    assert bool(own["alpha"]) and not bool(out.success)
+    assert np.degrees(float(out.ori_error)) > 80

@@ -1,6 +1,6 @@
 """The shipped bank, end to end on a CPU: its evaluation is of its routes, each target goes
 to its own policy, and 8 Table I objects of the directions the evaluation counts as solved
-(at least 60% deployment-mode success) are planned from their models alone (mean actions,
+(at least 60% deployment-mode success at the q5 the bank picks) are planned from their models alone (mean actions,
 the planner's own q, qd) and executed open loop in MJX, in the env of the route's policy.
 
 The objects come from ``sample_params`` with PRNGKey(2026), a seed training never uses.
@@ -18,6 +18,7 @@ from dnpr.envs import sample_params
 from dnpr.planning import policies
 from dnpr.planning.api import SHIPPED_POLICY
 from dnpr.planning.simulate import compiled_plan_and_simulate
+from dnpr.robot.objects import q5_bin
 
 N = 8
 BOX = dnpr.ObjectModel((0.1, 0.08, 0.06), 0.2, 0.5, 0.2)
@@ -28,7 +29,7 @@ def test_shipped_evaluation_is_of_the_shipped_routes():
     bank = policies.resolve(None)
     assert bank.evaluation is not None and bank.evaluation["path"] == result["path"]
     assert result["policy"]["fingerprint"] == bank.fingerprint, result["path"]
-    assert evalfile.solved_targets(result), f"{result['path']}: no direction reaches 60%"
+    assert _solved_at_chosen_q5(bank), f"{result['path']}: no direction reaches 60% at its q5"
     # every 180-degree target the bank chains is planned by its half turn's policy
     for name, half in targets.HALF_TURNS.items():
         r = bank.route(name)
@@ -48,14 +49,29 @@ def test_shipped_half_turn_plans_are_within_ur5e_limits():
         assert p.limit_violations() == [], (name, p.limit_violations()[:3])
 
 
+def _solved_at_chosen_q5(bank) -> dict:
+    """{target: success} of the bank's evaluation in the q5 bin of each route's chosen q5
+    (over all q5 where that bin holds too few runs), for the targets at or over the bar."""
+    result = bank.evaluation
+    edges = result["mean"]["q5_bin_edges"]
+    out = {}
+    for name, v in result["mean"]["per_target"].items():
+        b = int(q5_bin(np.asarray([bank.route(name).q5]), edges)[0])
+        cell = policies.q5_bins(v, edges)[b]
+        rate = cell[2] if cell else v["success"]
+        if rate >= evalfile.BAR_MIN:
+            out[name] = rate
+    return out
+
+
 def test_shipped_bank_reorients_most_boxes_in_deployment_mode():
     bank = policies.resolve(None)
     result = bank.evaluation
-    solved = evalfile.solved_targets(result)
-    ids = [targets.TARGETS[solved[i % len(solved)]] for i in range(N)]
-    routes = {id(bank.route(i).policy): bank.route(i) for i in ids}
-    assert len(routes) == 1, "the solved directions share one route here (one compile)"
-    (r,) = routes.values()
+    solved = [n for n in _solved_at_chosen_q5(bank) if not bank.route(n).chain]
+    assert solved, f"{result['path']}: no unchained direction reaches 60% at its q5"
+    r = bank.route(solved[0])
+    mine = [n for n in solved if bank.route(n).policy is r.policy]  # one route: one compile
+    ids = [targets.TARGETS[mine[i % len(mine)]] for i in range(N)]
     params = jax.vmap(lambda k: sample_params(k, r.env.cfg))(
         jax.random.split(jax.random.PRNGKey(2026), N))
     params = params.replace(target=jnp.asarray(ids, jnp.int32),
@@ -68,8 +84,9 @@ def test_shipped_bank_reorients_most_boxes_in_deployment_mode():
     report = ", ".join(f"{n}: {'ok' if s else 'fail'} ({np.degrees(o):.0f} deg, {d:.3f} m)"
                        for n, s, o, d in zip(names, succ, ori, dist))
     print(report)
-    # what the evaluation's success rates predict for these 8, less two (the binomial
-    # spread of 8 runs at 85% is one)
-    expected = sum(result["mean"]["per_target"][n]["success"] for n in names)
+    # what the evaluation's success rates (at the chosen q5's bin) predict for these 8, less
+    # two (the binomial spread of 8 runs at 85% is one)
+    rates = _solved_at_chosen_q5(bank)
+    expected = sum(rates[n] for n in names)
     need = math.ceil(expected - 2)
     assert succ.sum() >= need, f"{succ.sum()} of {N} succeeded, {need} needed ({report})"

@@ -13,11 +13,12 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from dnpr.envs import rewards
 from dnpr.envs.physics import ObjectParams, batched, physics_precision
 from dnpr.envs.reorient import ReorientEnv
 from dnpr.planning.chain import plan_chained
 from dnpr.planning.planner import plan_params
-from dnpr.targets import TARGET_LIST
+from dnpr.targets import TARGET_LIST, TARGET_ROTATION
 
 REST_SPEED = 0.25  # m/s: box speed relative to the tray below which it counts as resting
 
@@ -26,8 +27,9 @@ REST_SPEED = 0.25  # m/s: box speed relative to the tray below which it counts a
 class Outcome:
     """Result of executing one plan (leading batch axes allowed).
 
-    success: [] bool, the success test at the last step with the box resting on the tray.
-      ori_error: [] final angle to the target orientation (in the target frame) [rad].
+    success: [] bool, the success test at the last step with the box resting on the tray:
+      its turn relative to the tray meets the target (``turned_on_tray``).
+      ori_error: [] final angle to that goal [rad].
     distance: [] final d_p [m].  score: [] smooth outcome in (-inf, 1]: orientation cosine
       similarity minus d_p / d_p_threshold (used for sensitivity gradients).
     box_pos [T+1, 3], box_rot [T+1, 3, 3], tray_pos [T+1, 3], tray_rot [T+1, 3, 3],
@@ -80,10 +82,22 @@ class Outcome:
 ARRAYS = ".box_pos .box_rot .tray_pos .tray_rot .q (at the knots), .success .ori_error .distance"
 
 
+def turned_on_tray(target, R_box0, R_tray0, R_tray):
+    """The goal [3, 3] of DESIGN's success test while the tray is at ``R_tray``: the box's
+    start orientation relative to the tray (``R_tray0^T R_box0``) turned by the target's
+    rotation in the tray's frame. In a 'tray'-frame env this is the env's own goal
+    (``Scene.goal_rotation``, its start yaw included) up to rounding; a 'world'-frame
+    env's test (the legacy conventions) would pass a box the tray merely carried round."""
+    R_target = jnp.asarray(TARGET_ROTATION)[target]
+    return R_tray @ R_target @ (R_tray0.T @ R_box0)
+
+
 def simulate_params(env: ReorientEnv, true: ObjectParams, qdd, q, qd) -> Outcome:
     """Execute (qdd [T,6], q [T+1,6], qd [T+1,6]) on the object ``true``; pure, jittable.
 
-    Traced at the physics' precision (``physics.physics_precision``), success test included.
+    Success is DESIGN's test in every env: the box's turn relative to the tray
+    (``turned_on_tray``), whatever frame the env trained its targets in. Traced at the
+    physics' precision (``physics.physics_precision``), success test included.
     """
     with physics_precision(env.cfg):
         return _simulate_params(env, true, qdd, q, qd)
@@ -110,7 +124,9 @@ def _simulate_params(env: ReorientEnv, true: ObjectParams, qdd, q, qd) -> Outcom
     d_end, traj = jax.lax.scan(body, data0, knots)
     traj = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), read(data0), traj)
     box_pos, box_rot, tray_pos, tray_rot, q_sim = traj
-    s = env.success_measures(true, box_rot[-1], box_pos[-1], tray_pos[-1], tray_rot[-1])
+    goal = turned_on_tray(true.target, box_rot[0], tray_rot[0], tray_rot[-1])
+    s = rewards.success_measures(rc, goal, true.size, box_rot[-1], box_pos[-1], tray_pos[-1],
+                                 tray_rot[-1])
     r_ori, dist = s["r_ori"], s["d_p"]
     v_rel = scene.box_velocity(d_end)[:3] - scene.tray_velocity(d_end)[:3]
     success = s["alpha"] & (jnp.linalg.norm(v_rel) < REST_SPEED)
