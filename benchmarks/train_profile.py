@@ -45,14 +45,17 @@ from dnpr.envs import make, physics
 from dnpr.training.builder import default_mesh
 
 
-def _median_s(f, *args, repeats: int) -> float:
+def _median_s(f, *args, repeats: int, row: str | None = None) -> float:
     jax.block_until_ready(f(*args))
     times = []
     for _ in range(repeats):
         t = time.perf_counter()
         jax.block_until_ready(f(*args))
         times.append(time.perf_counter() - t)
-    return statistics.median(times)
+    m = statistics.median(times)
+    if row:  # as soon as it is measured: a run cut off at its time limit keeps its rows
+        print(f"  measured {row}: {1000 * m:.1f} ms", flush=True)
+    return m
 
 
 def physics_split(env, state, n: int, repeats: int) -> dict[str, float]:
@@ -80,7 +83,7 @@ def physics_split(env, state, n: int, repeats: int) -> dict[str, float]:
         return at_precision(lambda d: jax.lax.scan(body, d, jnp.arange(n, dtype=jnp.float32))[0])
 
     data = at_precision(per_env(mjx.forward))(params, state.data)
-    t = {row: _median_s(repeated(f), data, repeats=repeats)
+    t = {row: _median_s(repeated(f), data, repeats=repeats, row=row)
          for row, f in (("mjx.step", mjx.step), ("collision", mjx.collision),
                         ("constraint", mjx.make_constraint), ("solver", mjx.solve))}
     t["smooth + int."] = t["mjx.step"] - t["collision"] - t["constraint"] - t["solver"]
@@ -131,17 +134,17 @@ def profile(cfg, repeats: int) -> dict[str, float]:
         return jax.lax.scan(functools.partial(ppo.epoch, lrn, batch), opt,
                             jax.random.split(k, cfg.ppo.num_epochs))[0].params
 
-    t = {
-        "update": _median_s(jax.jit(functools.partial(ppo.update, lrn)), ts, repeats=repeats),
-        "rollout": _median_s(rollout, ts, key, repeats=repeats),
-        "env steps": _median_s(jax.jit(env_steps), ts.env_state, repeats=repeats),
-        "physics": _median_s(jax.jit(physics), ts.env_state, repeats=repeats),
-        "resets": _median_s(jax.jit(resets), key, repeats=repeats),
-        "policy forward": _median_s(jax.jit(forward), ts.env_state.obs["actor"],
-                                    repeats=repeats),
-        "GAE + batch": _median_s(batch_fn, ts, carry, traj, repeats=repeats),
-        "learner": _median_s(jax.jit(learner), batch, key, repeats=repeats),
+    rows = {
+        "update": (jax.jit(functools.partial(ppo.update, lrn)), ts),
+        "rollout": (rollout, ts, key),
+        "env steps": (jax.jit(env_steps), ts.env_state),
+        "physics": (jax.jit(physics), ts.env_state),
+        "resets": (jax.jit(resets), key),
+        "policy forward": (jax.jit(forward), ts.env_state.obs["actor"]),
+        "GAE + batch": (batch_fn, ts, carry, traj),
+        "learner": (jax.jit(learner), batch, key),
     }
+    t = {row: _median_s(*f_args, repeats=repeats, row=row) for row, f_args in rows.items()}
     t["env overhead"] = t["env steps"] - t["physics"]
     t.update(physics_split(env, ts.env_state, T * env.cfg.substeps, repeats))
     return t
@@ -161,8 +164,9 @@ def main():
     ap.add_argument("overrides", nargs="*", help="dotted key=value config overrides")
     args = ap.parse_args()
     print(f"device: {jax.devices()[0].device_kind}; config {args.config} {' '.join(args.overrides)}")
-    for n in args.envs:  # a table as soon as it is measured: a cut-off run keeps its rows
+    for n in args.envs:  # each row and table as soon as measured: a cut-off run keeps them
         cfg = load_config(args.config, [f"num_envs={n}", *args.overrides])
+        print(f"\n{n} envs:", flush=True)
         t = profile(cfg, args.repeats)
         steps = n * cfg.ppo.horizon
         print(f"\n{n} envs x {cfg.ppo.horizon} steps, {cfg.ppo.num_epochs} epochs x "
