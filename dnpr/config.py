@@ -598,11 +598,16 @@ def validate(cfg: TrainConfig, num_devices: int = 1) -> TrainConfig:
     return cfg
 
 
+START_OFFSETS = ("yaw", "placement_x", "placement_y")
+"""The randomization ranges of the box's start pose on the tray, training only."""
+
+
 def uniform_targets(env_cfg: EnvConfig | None) -> EnvConfig | None:
     """The env as plans are made, simulated and evaluated in: every rotation direction
     equally likely and the box aligned at the start (a training curriculum's
     ``randomization.target_weights`` and ``follow_success``, and the start ``yaw`` and
-    ``placement_*`` ranges, left out). None (the default env, as ``envs.make`` takes it) is returned as it is."""
+    ``placement_*`` ranges, left out). None (the default env, as ``envs.make`` takes it)
+    is returned as it is."""
     if env_cfg is None:
         return None
     r = env_cfg.randomization
@@ -613,10 +618,6 @@ def uniform_targets(env_cfg: EnvConfig | None) -> EnvConfig | None:
         return env_cfg
     return dataclasses.replace(env_cfg, randomization=dataclasses.replace(
         r, target_weights=uniform, follow_success=0.0, **start))
-
-
-START_OFFSETS = ("yaw", "placement_x", "placement_y")
-"""The randomization ranges of the box's start pose on the tray, training only."""
 
 
 def from_dict(data: Mapping[str, Any], overrides: Sequence[str] = ()) -> TrainConfig:

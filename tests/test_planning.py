@@ -573,3 +573,11 @@ def test_a_box_the_tray_only_carries_round_is_no_yaw(shipped):
     assert np.abs(on_tray - start).max() < 0.05  # the box rode: no turn on the tray
     assert bool(own["alpha"]) and not bool(out.success)
     assert np.degrees(float(out.ori_error)) > 80
+    # the viewer's goal (its ghost, its orientation-error plot) is the outcome's
+    from dnpr import viewer
+
+    box = dnpr.ObjectModel((0.1, 0.08, 0.06), 0.2, 0.8, 0.0)
+    plan = dnpr.Plan(np.asarray(qdd), np.asarray(q), np.asarray(qd), box, "yaw+90", q5=0.0,
+                     env=shipped[1].env)
+    err = viewer.orientation_error(out, "yaw+90", plan)
+    np.testing.assert_allclose(err[-1], out.ori_error, atol=1e-3)

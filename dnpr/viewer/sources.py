@@ -15,7 +15,7 @@ from dnpr import targets
 from dnpr.envs.physics import get_scene
 from dnpr.planning.plans import Plan
 from dnpr.planning.policies import env_of, shipped_env_config
-from dnpr.planning.simulate import Outcome
+from dnpr.planning.simulate import Outcome, turned_on_tray
 from dnpr.robot.objects import ObjectModel
 
 
@@ -30,10 +30,15 @@ def scene_model(plan=None):
 
 
 def goal_rotations(target, tray_rot, plan=None) -> np.ndarray:
-    """The goal orientation [..., 3, 3] for the tray rotations ``tray_rot`` [..., 3, 3]: the
-    target's rotation in the scene's target frame (turning with the tray by default)."""
+    """The goal orientation [..., 3, 3] for the tray rotations ``tray_rot`` [..., 3, 3], as
+    the success test has it (``simulate.turned_on_tray``): the box's start on the tray
+    turned by the target's rotation in the tray's frame, in every env (a 'world'-frame
+    env's box starts aligned with the base, so its start on the tray depends on q5)."""
+    scene = scene_for(plan)
+    R_tray0 = scene.home_tray_pose(0.0 if plan is None else plan.q5)[1]
+    R_box0 = scene.target_frame(R_tray0) @ scene.start_axes()
     R_tray = np.asarray(tray_rot, np.float32)
-    R_goal = scene_for(plan).goal_rotation(R_tray, targets.target_index(target))
+    R_goal = turned_on_tray(targets.target_index(target), R_box0, R_tray0, R_tray)
     return np.asarray(R_goal, float)
 
 
