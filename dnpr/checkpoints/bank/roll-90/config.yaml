@@ -67,6 +67,15 @@ env:
     q5:
     - 0.0
     - 0.3927
+    yaw:
+    - -0.17
+    - 0.17
+    placement_x:
+    - 0.0
+    - 0.0
+    placement_y:
+    - 0.0
+    - 0.0
     target_weights:
     - 0.0
     - 0.0
@@ -78,6 +87,7 @@ env:
   reward:
     variant: authors
     signals: batch
+    ablate: []
     live: 1.0
     ori: 1.0
     rot: 1.0
@@ -87,6 +97,7 @@ env:
     joint_vel: 0.1
     action: 1.0
     action_rate: 1.0
+    touchdown: 0.0
     kernel_a: 10.0
     kernel_b: 2.0
     axis_cos_threshold: 0.5
