@@ -18,12 +18,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from dnpr import targets
-from dnpr.envs.physics import batched, sample_params
+from dnpr.envs.physics import sample_params
 from dnpr.planning import policies
-from dnpr.planning.chain import RETURN_STEPS, plan_chained
+from dnpr.planning.chain import RETURN_STEPS
 from dnpr.planning.evaluate import RANGES, with_object_ranges
-from dnpr.planning.planner import plan_params
-from dnpr.planning.simulate import simulate_params
+from dnpr.planning.simulate import plan_and_simulate
 
 
 def main():
@@ -39,19 +38,18 @@ def main():
         raise SystemExit(f"{args.target} is not chained in this bank")
     env = policies.planning_env(with_object_ranges(r.cfg, args.ranges).env)
     n = args.n
-    p = jax.vmap(lambda k: sample_params(k, env.cfg))(jax.random.split(jax.random.PRNGKey(args.seed), n))
+    keys = jax.random.split(jax.random.PRNGKey(args.seed), n)
+    p = jax.vmap(lambda k: sample_params(k, env.cfg))(keys)
     p = p.replace(target=jnp.full(n, targets.target_index(args.target), jnp.int32),
                   q5=jnp.full(n, r.q5, jnp.float32))
     half = p.replace(target=jnp.asarray(targets.HALF_INDEX)[p.target])
     turned = half.replace(size=jax.vmap(targets.turned_size)(p.size, half.target))
-    sim = lambda P, plans: batched(lambda q, a, b, c: simulate_params(env, q, a, b, c))(P, *plans)
 
     @jax.jit
     def run(pol):
-        chained = jax.vmap(lambda x: plan_chained(pol, env, x))(p)
-        first = jax.vmap(lambda x: plan_params(pol, env, x))(half)
-        second = jax.vmap(lambda x: plan_params(pol, env, x))(turned)
-        return sim(p, chained), sim(half, first), sim(turned, second)
+        return (plan_and_simulate(pol, env, p, p, chained=True),
+                plan_and_simulate(pol, env, half, half),
+                plan_and_simulate(pol, env, turned, turned))
 
     oc, o1, o2 = jax.device_get(run(r.policy))
     k = o1.q.shape[1] - 1 + RETURN_STEPS  # the knot where the second half starts

@@ -1,7 +1,8 @@
 """The shipped bank, end to end on a CPU: its evaluation is of its routes, each target goes
 to its own policy, and 8 Table I objects of the directions the evaluation counts as solved
-(at least 60% deployment-mode success at the q5 the bank picks) are planned from their models alone (mean actions,
-the planner's own q, qd) and executed open loop in MJX, in the env of the route's policy.
+(at least 60% deployment-mode success at the q5 the bank picks) are planned from their
+models alone (mean actions, the planner's own q, qd) and executed open loop in MJX, in the
+env of the route's policy.
 
 The objects come from ``sample_params`` with PRNGKey(2026), a seed training never uses.
 """
@@ -18,7 +19,6 @@ from dnpr.envs import sample_params
 from dnpr.planning import policies
 from dnpr.planning.api import SHIPPED_POLICY
 from dnpr.planning.simulate import compiled_plan_and_simulate
-from dnpr.robot.objects import q5_bin
 
 N = 8
 BOX = dnpr.ObjectModel((0.1, 0.08, 0.06), 0.2, 0.5, 0.2)
@@ -50,18 +50,10 @@ def test_shipped_half_turn_plans_are_within_ur5e_limits():
 
 
 def _solved_at_chosen_q5(bank) -> dict:
-    """{target: success} of the bank's evaluation in the q5 bin of each route's chosen q5
-    (over all q5 where that bin holds too few runs), for the targets at or over the bar."""
-    result = bank.evaluation
-    edges = result["mean"]["q5_bin_edges"]
-    out = {}
-    for name, v in result["mean"]["per_target"].items():
-        b = int(q5_bin(np.asarray([bank.route(name).q5]), edges)[0])
-        cell = policies.q5_bins(v, edges)[b]
-        rate = cell[2] if cell else v["success"]
-        if rate >= evalfile.BAR_MIN:
-            out[name] = rate
-    return out
+    """{target: success} of the bank's evaluation at each route's chosen q5
+    (``Bank.success_at``), for the targets at or over the bar."""
+    rates = {n: bank.success_at(n, r.q5) for n, r in bank.routes.items()}
+    return {n: v for n, v in rates.items() if v is not None and v >= evalfile.BAR_MIN}
 
 
 def test_shipped_bank_reorients_most_boxes_in_deployment_mode():

@@ -156,13 +156,11 @@ class Bank:
             v = result["mean"]["per_target"].get(name)
             if v is None:
                 continue
-            bins = q5_bins(v, edges)
-            rate, runs, where = ((bins[b][2], bins[b][3], f" with q5 in [{bins[b][0]:.2f}, "
-                                  f"{bins[b][1]:.2f}] rad") if bins[b]
-                                 else (v["success"], v["n"], ""))
+            rate, runs, cell = _rate_in_bin(v, edges, b)
             if rate >= BAR_MIN:
                 continue
-            good = [x for x in bins if x and x[2] >= BAR_MIN]
+            where = f" with q5 in [{cell[0]:.2f}, {cell[1]:.2f}] rad" if cell else ""
+            good = [x for x in q5_bins(v, edges) if x and x[2] >= BAR_MIN]
             hint = (f"; it reaches {good[-1][2]:.0%} with q5 in [{good[-1][0]:.2f}, "
                     f"{good[-1][1]:.2f}] rad (plan(..., q5=...))") if good else ""
             warnings.warn(
@@ -170,6 +168,24 @@ class Bank:
                 f"mode runs{where} ({os.path.basename(result['path'])}){hint}; check the "
                 "plan with dnpr.simulate before executing it", UnsolvedTargetWarning,
                 stacklevel=3)
+
+
+    def success_at(self, target: str, q5: float) -> float | None:
+        """``target``'s success in the evaluation at ``q5`` (its bin where that bin holds
+        enough runs, else over all q5, as ``warn_unsolved`` judges a plan), or None
+        without an evaluation of it."""
+        v = self.evaluation and self.evaluation["mean"]["per_target"].get(target)
+        if not v:
+            return None
+        edges = self.evaluation["mean"]["q5_bin_edges"]
+        return _rate_in_bin(v, edges, int(q5_bin(np.asarray([q5]), edges)[0]))[0]
+
+
+def _rate_in_bin(v: dict, edges: list, b: int) -> tuple:
+    """(success, runs, the bin's (lo, hi, ...) or None) of one target's evaluation ``v`` in
+    q5 bin ``b``, over all q5 where that bin holds too few runs to speak for it."""
+    cell = q5_bins(v, edges)[b]
+    return (cell[2], cell[3], cell) if cell else (v["success"], v["n"], None)
 
 
 def _routes(entries: dict, q5_of) -> dict:
