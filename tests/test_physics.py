@@ -333,3 +333,34 @@ def test_batched_is_vmap_on_any_backend():
     np.testing.assert_allclose(jac, jnp.sin(x), rtol=1e-6)
     with pytest.raises(ValueError, match="in_axes must be 0 or None"):
         physics.batched(f, in_axes=(1, None, 0))(x, 2.0, z)
+
+
+def _physics_reference():
+    """scripts/physics_reference.py, the maker of the stored reference, as a module."""
+    import importlib.util
+    import os
+
+    path = os.path.join(os.path.dirname(__file__), "..", "scripts", "physics_reference.py")
+    spec = importlib.util.spec_from_file_location("physics_reference", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_fixed_plans_keep_their_reference_trajectories():
+    """Two stored plans (tests/data/physics_reference: the shipped bank's pitch-90 and
+    roll-90 for two boxes, with their env) execute as they did when stored: the box within
+    1 mm and 0.5 degrees of its reference at every knot, the outcome the same. The guard of
+    a speed cut (the same physics, faster). The tolerance, from `python
+    scripts/physics_reference.py`: a 1e-4 relative nudge of the plans' accelerations moves
+    the boxes 0.08 mm and 0.06 degrees at most (a 1e-6 nudge, rounding's scale, 5 microns),
+    the smallest physics change tried moves one of them 3.2 mm and 2.5 degrees (solver
+    iterations 6 -> 8; 5 iterations 10-28 mm, contact time constant -10% 5-9 mm)."""
+    ref_tool = _physics_reference()
+    plans, ref = ref_tool.load_plans(), ref_tool.load_reference()
+    got = ref_tool.execute(plans)
+    dpos, drot = ref_tool.deviation(got, ref)
+    assert np.all(dpos < 1e-3), dpos
+    assert np.all(drot < 0.5), drot
+    np.testing.assert_array_equal(got["success"], ref["success"])
+    assert ref["success"].all()  # references of plans that succeed: a catch is in each
