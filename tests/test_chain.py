@@ -189,6 +189,14 @@ def test_plans_of_other_envs_or_lengths_are_simulated_in_groups(bank_dir):
         assert o.box_pos.shape[0] == want.box_pos.shape[-2]
     np.testing.assert_allclose(outs[0].box_pos, dnpr.simulate(a).box_pos, atol=1e-5)
     np.testing.assert_allclose(outs[2].box_pos, alone.box_pos[1], atol=1e-5)
+    # the batched Outcome is a sequence of its runs, as the list is
+    assert len(alone) == 2 and [o.box_pos.shape for o in alone] == [outs[1].box_pos.shape] * 2
+    np.testing.assert_array_equal(alone[-1].box_pos, alone.box_pos[1])
+    assert alone[1:].success.shape == (1,)
+    with pytest.raises(IndexError, match="out of range for 2 runs"):
+        alone[2]
+    with pytest.raises(TypeError, match="one run has no len"):
+        len(outs[0])
 
 
 def test_the_return_home_leaves_a_resting_box_where_it_lies():

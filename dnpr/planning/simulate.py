@@ -37,7 +37,10 @@ class Outcome:
     target: [] int, the index of the target in ``dnpr.TARGETS``; dt: the knots' step [s].
 
     ``repr`` (what ``print`` and a notebook show) is one line: target, success, final error,
-    d_p, dropped, duration, peak joint speed; the arrays are its attributes.
+    d_p, dropped, duration, peak joint speed; the arrays are its attributes. A batched
+    Outcome (``simulate`` of plans sharing one env) is a sequence of its runs, as the list
+    ``simulate`` returns for plans of several envs is: ``len``, ``outcome[i]`` and
+    ``for o in outcome`` (the first batch axis).
     """
 
     success: jax.Array
@@ -58,6 +61,22 @@ class Outcome:
             return f"Outcome(traced, success {self.success})"
         return f"Outcome({self.summary()}; arrays {ARRAYS})"
 
+    def __len__(self) -> int:
+        shape = np.shape(self.success)
+        if not shape:
+            raise TypeError("an Outcome of one run has no len(); a batched one (simulate() "
+                            "of several plans) has one per run")
+        return shape[0]
+
+    def __getitem__(self, i):
+        """The run(s) at ``i`` of the first batch axis (an int, a slice, an index array)."""
+        if isinstance(i, (int, np.integer)) and not -len(self) <= i < len(self):
+            raise IndexError(f"Outcome index {i} is out of range for {len(self)} runs")
+        return jax.tree.map(lambda x: x[i], self)
+
+    def __iter__(self):
+        return (self[i] for i in range(len(self)))
+
     def summary(self) -> str:
         """One line: what the execution came to (a batched Outcome: counts and medians)."""
         success, dropped = np.asarray(self.success), np.asarray(self.terminated)
@@ -70,7 +89,7 @@ class Outcome:
             return (f"{success.size} runs {list(success.shape)}: {int(success.sum())} succeeded, "
                     f"{int(dropped.sum())} dropped, median final orientation error "
                     f"{np.nanmedian(err):.1f} deg, median d_p {np.nanmedian(dist):.3f} m, "
-                    f"{duration} each; one run: jax.tree.map(lambda x: x[i], outcome)")
+                    f"{duration} each; one run: outcome[i]")
         speed = np.abs(np.diff(q, axis=0)).max() / self.dt if steps else 0.0
         return (f"{TARGET_LIST[int(self.target)].name}: "
                 f"{'success' if success else 'failure'}, final orientation error "
