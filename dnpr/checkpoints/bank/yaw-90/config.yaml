@@ -1,4 +1,4 @@
-name: gpu
+name: authors
 seed: 0
 num_envs: 8192
 num_updates: 3000
@@ -7,31 +7,31 @@ checkpoint_every: 20
 keep_checkpoints: 2
 checkpoint_env_state: false
 reg_success_scale: true
-reg_scale_min: 0.25
+reg_scale_min: 0.0
 env:
-  base_yaw: -1.5707963267948966
+  base_yaw: 3.141592653589793
   home:
+  - 0.0
+  - -0.7853981633974483
   - 1.5707963267948966
-  - -1.9
-  - 2.0
-  - -0.1
+  - -0.7853981633974483
   - 0.0
   - 0.0
-  targets_frame: world
+  targets_frame: tray
   ctrl_dt: 0.05
   substeps: 6
-  episode_length: 100
+  episode_length: 96
   action_scale: 40.0
   max_jerk_step: 10.0
   hold_kp: 0.0
   hold_kd: 0.0
-  action_delta: 0.0
+  action_delta: 0.2
   solver_iterations: 6
   ls_iterations: 6
   cone: pyramidal
   matmul_precision: highest
   contact_timeconst: 0.02
-  plastic_speed: 0.2
+  plastic_speed: 0.5
   plastic_penetration: 0.002
   kp:
   - 6000.0
@@ -49,7 +49,7 @@ env:
   - 250.0
   gravity_compensation: true
   drop_height: 1.0
-  drop_below: null
+  drop_below: 0.1
   randomization:
     size:
     - 0.05
@@ -57,13 +57,13 @@ env:
     mass:
     - 0.05
     - 0.5
-    mass_distribution: uniform
+    mass_distribution: log_uniform
     friction:
-    - 0.1
+    - 0.2
     - 1.0
     restitution:
     - 0.0
-    - 1.0
+    - 0.5
     q5:
     - 0.0
     - 1.5707963267948966
@@ -77,15 +77,15 @@ env:
     - 0.0
     - 0.0
     target_weights:
-    - 2.0
-    - 2.0
-    - 2.0
-    - 2.0
+    - 0.0
+    - 0.0
+    - 0.0
+    - 0.0
     - 1.0
     - 1.0
     follow_success: 0.0
   reward:
-    variant: paper
+    variant: authors
     signals: batch
     ablate: []
     live: 1.0
@@ -112,7 +112,7 @@ ppo:
   - 256
   - 128
   activation: elu
-  init_log_std: -2.3
+  init_log_std: 0.0
   min_log_std: null
   noise_rho: 0.0
   learning_rate: 0.001
@@ -124,7 +124,7 @@ ppo:
   gae_lambda: 0.95
   clip_eps: 0.2
   value_coef: 2.0
-  entropy_coef: 0.005
+  entropy_coef: 0.0
   bounds_coef: 0.001
   bounds: 1.1
   max_grad_norm: 1.0

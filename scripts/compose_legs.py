@@ -1,0 +1,114 @@
+"""Roll turns composed of the bank's yaw and pitch plans, against the roll routes, on the
+same objects (BUILD_NOTES "Banks").
+
+    python scripts/compose_legs.py --n 64 --ranges authors [--q5 1.37] [--policy BANK]
+
+In the tray frame R_x(-90) = R_z(-90) R_y(-90) R_z(+90) and R_x(180) = R_z(-90) R_y(180)
+R_z(+90), so roll-90 is the legs yaw+90, pitch-90, yaw-90 and roll-180 yaw+90, pitch-90,
+pitch-90, yaw-90 (each leg's rotation applied to the box as the previous one left it;
+the script checks the products against the targets' rotations). Each leg is planned by its
+route from the model alone, for the box relabelled as it then lies (``targets.
+turned_size``), followed by the chained plans' return home (``chain.RETURN_STEPS``), all
+legs at one q5; the whole plan is executed open loop in MJX and judged as the roll target
+(the turn relative to the tray). The roll routes plan the same objects at their own q5.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from dnpr import targets
+from dnpr.envs.physics import sample_params
+from dnpr.planning import policies
+from dnpr.planning.chain import RETURN_STEPS, integrate_steps, return_accelerations
+from dnpr.planning.evaluate import RANGES, with_object_ranges
+from dnpr.planning.planner import plan_params
+from dnpr.planning.simulate import plan_and_simulate, simulate_params
+
+LEGS = {"roll-90": ("yaw+90", "pitch-90", "yaw-90"),
+        "roll-180": ("yaw+90", "pitch-90", "pitch-90", "yaw-90")}
+
+
+def check_legs():
+    """Each composition's product of rotations is its target's."""
+    R = targets.TARGET_ROTATION
+    for goal, legs in LEGS.items():
+        M = np.eye(3)
+        for leg in legs:
+            M = R[targets.TARGETS[leg]] @ M
+        if not np.allclose(M, R[targets.TARGETS[goal]], atol=1e-5):
+            raise AssertionError(f"{legs} is not {goal}")
+
+
+def composed_plan(bank, params, legs):
+    """(qdd, q, qd) of the legs for one object ``params`` (its q5 for every leg)."""
+    parts, size, q, qd, qdd = [], params.size, None, None, None
+    for i, leg in enumerate(legs):
+        r = bank.route(leg)
+        idx = targets.TARGETS[leg]
+        home = r.env.scene.home_q(params.q5)
+        if i:  # back home at rest, as between a chained plan's halves (its last knot,
+            # home at rest up to rounding, is the next leg's first)
+            qdd_r = return_accelerations(q[-1], qd[-1], qdd[-1], home, RETURN_STEPS,
+                                         r.env.cfg.ctrl_dt)
+            q_r, qd_r = integrate_steps(q[-1], qd[-1], qdd_r, r.env.cfg.ctrl_dt)
+            parts.append((qdd_r, q_r[:-1], qd_r[:-1]))
+        qdd, q, qd = plan_params(r.policy, r.env, params.replace(target=jnp.int32(idx),
+                                                                 size=size))
+        parts.append((qdd, q, qd))
+        size = targets.turned_size(size, idx)
+    return tuple(jnp.concatenate([p[k] for p in parts]) for k in range(3))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--policy", default=None, help="bank (default: the shipped one)")
+    ap.add_argument("--n", type=int, default=64, help="objects per roll target")
+    ap.add_argument("--seed", type=int, default=24680)
+    ap.add_argument("--ranges", choices=RANGES, default="authors")
+    ap.add_argument("--q5", type=float, default=None,
+                    help="every leg's q5 (default: the pitch route's)")
+    args = ap.parse_args()
+    check_legs()
+    bank = policies.resolve(args.policy)
+    homes = {tuple(np.asarray(bank.route(t).env.scene.home_q(0.0))) for t in
+             ("yaw+90", "pitch-90", "yaw-90")}
+    if len(homes) != 1:
+        raise SystemExit("the yaw and pitch routes start from different homes")
+    q5 = bank.route("pitch-90").q5 if args.q5 is None else args.q5
+    env_sim = bank.route("pitch-90").env
+    cfg = with_object_ranges(bank.route("roll-90").cfg, args.ranges).env
+    params = jax.vmap(lambda k: sample_params(k, cfg))(
+        jax.random.split(jax.random.PRNGKey(args.seed), args.n))
+    print(f"{args.n} objects ({args.ranges} ranges), legs at q5 {q5:.2f}, roll routes at "
+          f"their own q5; 2-core CPU times include compiling")
+    for goal, legs in LEGS.items():
+        goal_i = targets.TARGETS[goal]
+        obj = params.replace(target=jnp.full(args.n, goal_i, jnp.int32))
+        t = time.time()
+        composed = jax.jit(jax.vmap(lambda p: simulate_params(
+            env_sim, p, *composed_plan(bank, p.replace(q5=jnp.float32(q5)), legs))))
+        a = jax.device_get(composed(obj.replace(q5=jnp.full(args.n, q5, jnp.float32))))
+        t_a = time.time() - t
+        r = bank.route(goal)
+        t = time.time()
+        own = obj.replace(q5=jnp.full(args.n, r.q5, jnp.float32))
+        b = jax.device_get(jax.jit(lambda p: plan_and_simulate(
+            r.policy, r.env, p, p, None, r.chain))(own))
+        t_b = time.time() - t
+        se = lambda s: np.sqrt(s.mean() * (1 - s.mean()) / len(s))
+        sa, sb = np.asarray(a.success, float), np.asarray(b.success, float)
+        print(f"{goal}: composed {' + '.join(legs)} {sa.mean():.3f} +- {se(sa):.3f} "
+              f"({a.q.shape[-2] - 1} steps, {t_a:.0f} s); its route "
+              f"{'(chained) ' if r.chain else ''}{sb.mean():.3f} +- {se(sb):.3f} "
+              f"({t_b:.0f} s); both succeed {np.mean(sa * sb):.3f}, dropped "
+              f"{np.mean(a.terminated):.3f} / {np.mean(b.terminated):.3f}")
+
+
+if __name__ == "__main__":
+    main()
