@@ -25,7 +25,7 @@ import numpy as np
 from dnpr import targets
 from dnpr.envs.physics import sample_params
 from dnpr.planning import policies
-from dnpr.planning.chain import RETURN_STEPS, integrate_steps, return_accelerations
+from dnpr.planning.chain import RETURN_STEPS, return_home
 from dnpr.planning.evaluate import RANGES, with_object_ranges
 from dnpr.planning.planner import plan_params
 from dnpr.planning.simulate import plan_and_simulate, simulate_params
@@ -46,18 +46,15 @@ def check_legs():
 
 
 def composed_plan(bank, params, legs):
-    """(qdd, q, qd) of the legs for one object ``params`` (its q5 for every leg)."""
-    parts, size, q, qd, qdd = [], params.size, None, None, None
-    for i, leg in enumerate(legs):
+    """(qdd, q, qd) of the legs for one object ``params`` (its q5 for every leg), joined
+    by returns home (``chain.return_home``)."""
+    parts, size = [], params.size
+    for leg in legs:
         r = bank.route(leg)
         idx = targets.TARGETS[leg]
-        home = r.env.scene.home_q(params.q5)
-        if i:  # back home at rest, as between a chained plan's halves (its last knot,
-            # home at rest up to rounding, is the next leg's first)
-            qdd_r = return_accelerations(q[-1], qd[-1], qdd[-1], home, RETURN_STEPS,
-                                         r.env.cfg.ctrl_dt)
-            q_r, qd_r = integrate_steps(q[-1], qd[-1], qdd_r, r.env.cfg.ctrl_dt)
-            parts.append((qdd_r, q_r[:-1], qd_r[:-1]))
+        if parts:  # back home at rest from the last leg, as between a chained plan's halves
+            home = r.env.scene.home_q(params.q5)
+            parts.append(return_home(q, qd, qdd, home, RETURN_STEPS, r.env.cfg.ctrl_dt))
         qdd, q, qd = plan_params(r.policy, r.env, params.replace(target=jnp.int32(idx),
                                                                  size=size))
         parts.append((qdd, q, qd))
@@ -92,7 +89,7 @@ def main():
         obj = params.replace(target=jnp.full(args.n, goal_i, jnp.int32))
         t = time.time()
         composed = jax.jit(jax.vmap(lambda p: simulate_params(
-            env_sim, p, *composed_plan(bank, p.replace(q5=jnp.float32(q5)), legs))))
+            env_sim, p, *composed_plan(bank, p, legs))))
         a = jax.device_get(composed(obj.replace(q5=jnp.full(args.n, q5, jnp.float32))))
         t_a = time.time() - t
         r = bank.route(goal)

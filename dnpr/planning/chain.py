@@ -51,6 +51,16 @@ def integrate_steps(q, qd, qdd, dt):
     return jax.lax.scan(body, (q, qd), qdd)[1]
 
 
+def return_home(q, qd, qdd, home, steps: int, dt: float):
+    """The return from a plan (its knots q, qd [T+1, 6] and accelerations qdd [T, 6]) to
+    ``home`` at rest, in the pieces a joined trajectory appends after that plan:
+    (qdd [steps, 6], q [steps - 1, 6], qd [steps - 1, 6]); the return's last knot, home at
+    rest up to rounding, is left for the next plan's first (exactly home, at rest)."""
+    qdd_r = return_accelerations(q[-1], qd[-1], qdd[-1], home, steps, dt)
+    q_r, qd_r = integrate_steps(q[-1], qd[-1], qdd_r, dt)
+    return qdd_r, q_r[:-1], qd_r[:-1]
+
+
 def plan_chained(policy, env, params: ObjectParams, steps: int | None = None,
                  return_steps: int = RETURN_STEPS, key=None):
     """Plan ``params.target`` (a 180-degree one) as half turn, return home, half turn:
@@ -66,15 +76,12 @@ def plan_chained(policy, env, params: ObjectParams, steps: int | None = None,
     k1, k2 = (None, None) if key is None else jax.random.split(key)
     half = params.replace(target=jnp.asarray(targets.HALF_INDEX)[params.target])
     qdd1, q1, qd1 = plan_params(policy, env, half, steps, k1)
-    home = env.scene.home_q(params.q5)
-    qdd_r = return_accelerations(q1[-1], qd1[-1], qdd1[-1], home, return_steps, dt)
-    q_r, qd_r = integrate_steps(q1[-1], qd1[-1], qdd_r, dt)
+    qdd_r, q_r, qd_r = return_home(q1, qd1, qdd1, env.scene.home_q(params.q5),
+                                   return_steps, dt)
     turned = half.replace(size=targets.turned_size(params.size, half.target))
     qdd2, q2, qd2 = plan_params(policy, env, turned, steps, k2)
-    # the return's last knot is home at rest up to rounding: the second plan's first knot
-    # (exactly home, at rest) stands for it
-    return (jnp.concatenate([qdd1, qdd_r, qdd2]), jnp.concatenate([q1, q_r[:-1], q2]),
-            jnp.concatenate([qd1, qd_r[:-1], qd2]))
+    return (jnp.concatenate([qdd1, qdd_r, qdd2]), jnp.concatenate([q1, q_r, q2]),
+            jnp.concatenate([qd1, qd_r, qd2]))
 
 
 def segment_steps(steps: int, return_steps: int = RETURN_STEPS) -> tuple[int, int, int]:
