@@ -18,18 +18,44 @@ CURVES = (  # (columns, legend labels, title) per panel
 
 
 PER_TARGET = "success/"
-SMOOTH = 10
+SMOOTH = 12  # a multiple of the 3 updates a 96-step episode spans at horizon 32: a batch
+# whose envs stand at one step together (after a start or a resume) averages out
 
 
-def running_mean(v: np.ndarray, n: int) -> np.ndarray:
-    """Trailing mean over the last n finite values (an update where no episode of a target
-    ended logs NaN)."""
-    ok = np.isfinite(v)
-    c = np.cumsum(np.where(ok, v, 0.0))
-    k = np.cumsum(ok)
+def running_mean(v: np.ndarray, n: int, weights: np.ndarray | None = None) -> np.ndarray:
+    """Trailing mean over the last n updates' finite values (an update where no episode of
+    a target ended logs NaN), weighted by ``weights`` (e.g. the episodes that ended in each
+    update, so that a window's episode success is its episodes' success)."""
+    w = np.ones_like(v) if weights is None else np.nan_to_num(weights)
+    ok = np.isfinite(v) & (w > 0)
+    c = np.cumsum(np.where(ok, v * w, 0.0))
+    k = np.cumsum(np.where(ok, w, 0.0))
     lag = lambda a: np.concatenate([np.zeros(n), a[:-n]]) if len(a) > n else np.zeros_like(a)
     cnt = k - lag(k)
     return np.where(cnt > 0, (c - lag(c)) / np.maximum(cnt, 1), np.nan)
+
+
+ENV_COLUMNS = ("env/", "episode_", "success/", "length/", "share/")  # what the envs measure
+EPISODE_COLUMNS = ("episode_", "success/", "length/")  # a mean over the episodes that ended
+
+
+def settled(m: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The env's columns with the warm-up updates (``warmup``: the first episode after the
+    envs were started or resumed together, when only early terminations have ended) set to
+    NaN, so that a resumed run's curves carry no dip at the resume."""
+    if "warmup" not in m:
+        return m
+    cold = m["warmup"] > 0
+    return {k: np.where(cold, np.nan, v) if k.startswith(ENV_COLUMNS) else v
+            for k, v in m.items()}
+
+
+def smoothed(m: dict[str, np.ndarray], key: str, n: int) -> np.ndarray:
+    """Column ``key``'s trailing ``n``-update mean: episode statistics weighted by the
+    episodes that ended in each update (an update's ratio is over its own episodes, and
+    after a resume nearly all of them end in one update of three), the rest unweighted."""
+    w = m.get("episodes") if key.startswith(EPISODE_COLUMNS) else None
+    return running_mean(m[key], n, w)
 
 
 def read_metrics(path: str) -> dict[str, np.ndarray]:
@@ -66,12 +92,12 @@ def plot_curves(run_dir_or_csv: str, out: str | None = None) -> str:
     path = run_dir_or_csv
     if os.path.isdir(path):
         path = os.path.join(path, "metrics.csv")
-    m = read_metrics(path)
+    m = settled(read_metrics(path))
     x = m["env_steps"] / 1e6
     panels = list(CURVES)
     per_target = sorted(k for k in m if k.startswith(PER_TARGET))
     if per_target:  # newer runs log episode success per target
-        m.update({k: running_mean(m[k], SMOOTH) for k in per_target})
+        m.update({k: smoothed(m, k, SMOOTH) for k in per_target})
         panels.append((tuple(per_target), tuple(k[len(PER_TARGET):] for k in per_target),
                        f"episode success per target ({SMOOTH}-update mean)"))
     fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.2))
@@ -92,7 +118,10 @@ def plot_curves(run_dir_or_csv: str, out: str | None = None) -> str:
 
 
 FIG3 = (  # the paper's Fig. 3 panels: (column, title)
-    ("episode_success", "success rate"),
+    # the paper's success rate is "averaged across all asynchronous environments" and its
+    # 80% "indicat[es] that successful reorientation is typically achieved within 20% of
+    # the trajectory length": the share of env steps in the success state
+    ("env/is_success", "success rate (steps in success)"),
     ("env/ori_similarity", "rotation cosine similarity"),
     ("env/distance", "relative object position error d_p [m]"),
     ("episode_length", "episode length [steps]"),
@@ -111,13 +140,15 @@ def compare_runs(runs: dict, out: str, smooth: int = SMOOTH) -> list[dict]:
     fig, axes = plt.subplots(1, len(FIG3), figsize=(4 * len(FIG3), 3.2))
     rows = []
     for label, run in runs.items():
-        m = read_metrics(os.path.join(run, "metrics.csv") if os.path.isdir(run) else run)
+        m = settled(read_metrics(os.path.join(run, "metrics.csv") if os.path.isdir(run) else run))
         x = m["env_steps"] / 1e6
         row = {"run": label, "env_steps_M": float(x[-1])}
         for ax, (key, _) in zip(axes, FIG3):
-            v = running_mean(m[key], smooth) if key in m else np.full_like(x, np.nan)
+            v = smoothed(m, key, smooth) if key in m else np.full_like(x, np.nan)
             ax.plot(x, v, lw=1.2, label=label)
             row[key] = float(v[-1])
+        if "episode_success" in m:  # the table also gives the episodes ending in success
+            row["episode_success"] = float(smoothed(m, "episode_success", smooth)[-1])
         rows.append(row)
     for ax, (_, title) in zip(axes, FIG3):
         ax.set_title(f"{title} ({smooth}-update mean)", fontsize=9)

@@ -540,10 +540,11 @@ def test_plan_csv_whose_write_fails_late_is_one_line(stand_ins, monkeypatch, tmp
 def test_plot_curves_compares_runs_in_the_papers_four_panels(tmp_path, capsys):
     """Several runs (a reward and its ablations): Fig. 3's panels, one line each, and the
     table of their end values; refused without --out or with two runs of one label."""
-    header = "update,env_steps,episode_success,env/ori_similarity,env/distance,episode_length\n"
+    header = ("update,env_steps,env/is_success,env/ori_similarity,env/distance,episode_length,"
+              "episode_success,episodes\n")
     for name, s in (("full", 0.8), ("no_live", 0.3)):
         (tmp_path / name).mkdir()
-        rows = "".join(f"{u},{u * 64},{s},{s},0.05,{20 + u}\n" for u in range(1, 13))
+        rows = "".join(f"{u},{u * 64},{s},{s},0.05,{20 + u},{s / 2},10\n" for u in range(1, 13))
         (tmp_path / name / "metrics.csv").write_text(header + rows)
     out = tmp_path / "fig3.png"
     status = cli.main(["plot-curves", f"{tmp_path / 'full'}=proposed",
@@ -552,6 +553,7 @@ def test_plot_curves_compares_runs_in_the_papers_four_panels(tmp_path, capsys):
     assert status == 0 and out.stat().st_size > 10_000
     lines = {x.split()[0]: x.split() for x in printed.splitlines() if x.split()}
     assert lines["proposed"][2] == "0.8" and lines["no"][3] == "0.3", printed
+    assert lines["proposed"][-1] == "0.4", printed  # and the episodes ending in success
     for argv, said in (([str(tmp_path / "full"), str(tmp_path / "no_live")], "--out is needed"),
                        ([f"{tmp_path / 'full'}=a", f"{tmp_path / 'no_live'}=a", "--out",
                          str(tmp_path / "x.png")], "two runs have one label")):

@@ -43,6 +43,10 @@ def test_smoke_training_on_the_real_env(env, tmp_path):
             assert math.isnan(s) or 0.0 <= s <= 1.0, (name, s)
             assert math.isnan(n) == math.isnan(s) and (math.isnan(n) or 1 <= n <= 16), (name, n)
     assert "env/group" not in rows[0]
+    # the first episode after the start and after the resume: the envs start together
+    span = -(-cfg4.env.episode_length // cfg4.ppo.horizon)
+    assert [float(r["warmup"]) for r in rows] == [float(u - s <= span) for u, s in
+                                                  ((1, 0), (2, 0), (3, 2), (4, 2))]
     png = plots.plot_curves(run_dir)
     with open(png, "rb") as f:
         assert f.read(8) == b"\x89PNG\r\n\x1a\n"

@@ -195,6 +195,15 @@ def test_plots_write_pngs(plan, outcome, tmp_path):
     v = np.array([1.0, np.nan, 3.0, 5.0, np.nan, 7.0])
     np.testing.assert_allclose(plots.running_mean(v, 2), [1, 1, 3, 4, 5, 7])
     assert np.isnan(plots.running_mean(np.array([np.nan, 2.0]), 1)[0])
+    # episode statistics: weighted by the episodes that ended, the warm-up after a resume out
+    m = {"update": np.arange(1.0, 7.0), "warmup": np.array([1, 0, 0, 1, 0, 0.0]),
+         "episodes": np.array([5, 10, 30, 2, 90, 10.0]), "lr": np.ones(6),
+         "episode_success": np.array([0, 0.5, 1, 0, 0.9, 0.1]), "env/ori": np.full(6, 0.5)}
+    s = plots.settled(m)
+    assert np.isnan(s["episode_success"][3]) and np.isnan(s["env/ori"][0]) and s["lr"][0] == 1
+    np.testing.assert_allclose(plots.smoothed(s, "episode_success", 3)[[2, 5]],
+                               [(5 + 30) / 40, (81 + 1) / 100])
+    np.testing.assert_allclose(plots.smoothed(s, "env/ori", 3)[-1], 0.5)
 
 
 def test_replay_command_writes_the_replay_of_a_saved_plan(plan, outcome, tmp_path, capsys):

@@ -256,11 +256,11 @@ def plot_curves(argv):
         print(pc(args.runs[0], args.out))
         return EXIT_OK
     rows = compare_runs(runs, args.out)
-    keys = [k for k, _ in FIG3]
+    keys = [k for k, _ in FIG3] + ["episode_success"]
     print(f"{'run':>20} {'env steps [M]':>14} " + " ".join(f"{k.split('/')[-1]:>15}" for k in keys))
     for r in rows:
         print(f"{r['run']:>20} {r['env_steps_M']:>14.1f} "
-              + " ".join(f"{r[k]:>15.4g}" for k in keys))
+              + " ".join(f"{r.get(k, float('nan')):>15.4g}" for k in keys))
     print(args.out)
     return EXIT_OK
 

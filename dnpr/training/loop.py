@@ -83,13 +83,19 @@ def _postfix(row: dict, steps_per_s: float) -> dict:
     return post
 
 
-def _rows(metrics: dict, update: int, n: int, steps_per_update: int, wall_time: float):
-    """A chunk's metrics ([n] each) -> one metrics.csv row per update it ran."""
+def _rows(metrics: dict, update: int, n: int, steps_per_update: int, wall_time: float,
+          warm_from: int):
+    """A chunk's metrics ([n] each) -> one metrics.csv row per update it ran. ``warmup``
+    is 1 for the updates before ``warm_from``: the first episode after the envs were
+    (re)started together, where only early terminations have ended yet, so the episode
+    statistics are censored and every env stands at the same step (``plots`` leaves these
+    rows out of the env's curves)."""
     rows = []
     for i in range(n):
         u = update + i + 1
         row = {k: float(np.asarray(v)[i]) for k, v in metrics.items()}
-        row.update(update=u, env_steps=u * steps_per_update, wall_time=wall_time)
+        row.update(update=u, env_steps=u * steps_per_update, wall_time=wall_time,
+                   warmup=float(u < warm_from))
         rows.append(row)
     return rows
 
@@ -127,6 +133,8 @@ def run(
         log = _CsvLog(os.path.join(run_dir, "metrics.csv"), append=resume is not None)
     mngr = checkpoint_manager(os.path.join(run_dir, "checkpoints"), cfg)
     steps_per_update = cfg.num_envs * cfg.ppo.horizon
+    # the envs restart together (a checkpoint keeps no env state): one episode of warm-up
+    warm_from = update + 1 + -(-cfg.env.episode_length // cfg.ppo.horizon)
     bar = tqdm(total=cfg.num_updates, initial=update, disable=not (progress and is_main),
                unit="upd", dynamic_ncols=True)
     t0, last_row, saved, interrupted = time.time(), {}, None, False
@@ -139,7 +147,7 @@ def run(
                 metrics = jax.device_get(metrics)  # waits for the chunk (replicated)
                 ts, toc = new_ts, time.time()  # only a finished chunk replaces the state
                 rows = _rows(metrics, update, n, steps_per_update,
-                             toc - t0 + (log.wall_offset if log else 0.0))
+                             toc - t0 + (log.wall_offset if log else 0.0), warm_from)
                 if log is not None:
                     log.write(rows)
                 last_row = rows[-1]
