@@ -2,7 +2,7 @@
 the default that ``dnpr.plan`` uses: ``checkpoints/bank``).
 
     python -m dnpr ship RUN_DIR --eval EVAL.json --dest DIR
-    python -m dnpr ship --route TARGET=RUN|chain ... --dest DIR [--eval EVAL.json]
+    python -m dnpr ship --route TARGET=RUN|chain|legs:T1,T2,... --dest DIR [--eval EVAL.json]
 
 RUN_DIR is a training run directory (``policy/``, ``checkpoints/``, ``metrics.csv``) and
 EVAL.json what ``python -m dnpr eval --checkpoint RUN_DIR/policy --json EVAL.json`` wrote
@@ -32,7 +32,7 @@ from dnpr import targets
 from dnpr.agents.policy import fingerprint, load_policy
 from dnpr.config import flatten, from_dict, to_dict
 from dnpr.evalfile import BAR_MEAN, BAR_MIN, eval_file_name, read_eval, write_eval
-from dnpr.planning.policies import BANK_FILE, BANK_FORMAT, fingerprint_routes
+from dnpr.planning.policies import BANK_FILE, BANK_FORMAT, compose, fingerprint_routes
 from dnpr.plots import plot_curves, read_metrics
 from dnpr.training import latest_checkpoint, saved_config
 
@@ -106,7 +106,7 @@ def _check_dest(dest: str, sources=()):
     ``dest`` would delete it; a bank's own member exports are copied before and may be)."""
     problem = dest_problem(dest)
     if problem is None:
-        inside = [r for r in sources if r != "chain" and os.path.realpath(r).startswith(
+        inside = [r for r in sources if not _planned_by_others(r) and os.path.realpath(r).startswith(
             os.path.realpath(dest) + os.sep) and os.path.isdir(os.path.join(r, "checkpoints"))]
         if inside:
             problem = (f"--dest {dest} holds the training run {inside[0]}, which replacing it "
@@ -148,6 +148,14 @@ def _replaced_whole(dest: str):
             shutil.rmtree(old, ignore_errors=True)
 
 
+LEGS_PREFIX = "legs:"
+"""A route source ``legs:yaw+90,pitch-90,...``: the target composed of those targets' plans."""
+
+
+def _planned_by_others(source: str) -> bool:
+    return source == "chain" or source.startswith(LEGS_PREFIX)
+
+
 def _export_of(run: str) -> str:
     """A training run's policy export (RUN/policy), or ``run`` itself where it is one (a
     shipped policy, a bank's member)."""
@@ -158,8 +166,9 @@ def _export_of(run: str) -> str:
 def ship_bank(routes: dict, dest: str, eval_json: str | None = None) -> dict | None:
     """Write a bank (``dnpr.planning.policies``) to ``dest``, replacing it whole: ``routes``
     maps each of the six targets to a training run directory (or a policy export: a
-    shipped policy, another bank's member), or to ``"chain"`` for a
-    180-degree target made as two of its half turn's plans. Each run's export, config,
+    shipped policy, another bank's member), to ``"chain"`` for a 180-degree target made as
+    two of its half turn's plans, or to ``"legs:T1,T2,..."`` for a target composed of
+    those targets' plans (``policies.compose``). Each run's export, config,
     metrics and curves (and the train state an export carries, which training continues)
     go in a subdirectory named after the first target it plans. ``dest`` is a new or empty
     directory, or a policy or bank (``dest_problem``); nothing else is replaced. With
@@ -173,12 +182,14 @@ def ship_bank(routes: dict, dest: str, eval_json: str | None = None) -> dict | N
     runs, entries, files = {}, {}, {}
     for name in targets.TARGETS:
         run = routes[name]
+        if run.startswith(LEGS_PREFIX):
+            continue
         chain = run == "chain"
         if chain:
             if name not in targets.HALF_TURNS:
                 raise ValueError(f"{name}: only {', '.join(targets.HALF_TURNS)} can be chained")
             run = routes[targets.HALF_TURNS[name]]
-            if run == "chain":
+            if _planned_by_others(run):
                 raise ValueError(f"{name}: its half turn {targets.HALF_TURNS[name]} needs a run")
         sub = runs.setdefault(os.path.abspath(run), name)
         policy, cfg = load_policy(_export_of(run))
@@ -186,6 +197,15 @@ def ship_bank(routes: dict, dest: str, eval_json: str | None = None) -> dict | N
             raise ValueError(f"{name}: chaining needs a run with tray-relative targets")
         entries[name] = (policy, cfg, chain)
         files[name] = {"policy": sub, **({"chain": True} if chain else {})}
+    for name in targets.TARGETS:
+        if routes[name].startswith(LEGS_PREFIX):
+            legs = [x.strip() for x in routes[name][len(LEGS_PREFIX):].split(",")]
+            if any(x not in entries for x in legs):
+                raise ValueError(f"{name}: its legs {legs} must be targets planned by a run")
+            entries[name] = compose(name, legs, entries)
+            files[name] = {"legs": legs}
+    entries = {n: entries[n] for n in targets.TARGETS}
+    files = {n: files[n] for n in targets.TARGETS}
     result = None
     if eval_json is not None:
         result = read_eval(eval_json)

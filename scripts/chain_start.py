@@ -34,8 +34,8 @@ def main():
     ap.add_argument("--seed", type=int, default=24680)
     args = ap.parse_args()
     r = policies.resolve(args.bank).route(args.target)
-    if not r.chain:
-        raise SystemExit(f"{args.target} is not chained in this bank")
+    if r.chain is not True:
+        raise SystemExit(f"{args.target} is not chained in this bank (its route: {r.how})")
     env = policies.planning_env(with_object_ranges(r.cfg, args.ranges).env)
     n = args.n
     keys = jax.random.split(jax.random.PRNGKey(args.seed), n)

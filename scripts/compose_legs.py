@@ -6,11 +6,13 @@ same objects (BUILD_NOTES "Banks").
 In the tray frame R_x(-90) = R_z(-90) R_y(-90) R_z(+90) and R_x(180) = R_z(-90) R_y(180)
 R_z(+90), so roll-90 is the legs yaw+90, pitch-90, yaw-90 and roll-180 yaw+90, pitch-90,
 pitch-90, yaw-90 (each leg's rotation applied to the box as the previous one left it;
-the script checks the products against the targets' rotations). Each leg is planned by its
-route from the model alone, for the box relabelled as it then lies (``targets.
-turned_size``), followed by the chained plans' return home (``chain.RETURN_STEPS``), all
+``chain.Legs`` checks the products against the targets' rotations). The legs are planned
+as a bank's composed route plans them (``policies.compose``, ``chain.plan_legs``): each by
+its route from the model alone, for the box relabelled as it then lies (``targets.
+turned_size``), joined by the chained plans' return home (``chain.RETURN_STEPS``), all
 legs at one q5; the whole plan is executed open loop in MJX and judged as the roll target
 (the turn relative to the tray). The roll routes plan the same objects at their own q5.
+Per friction bin too.
 """
 
 from __future__ import annotations
@@ -25,41 +27,11 @@ import numpy as np
 from dnpr import targets
 from dnpr.envs.physics import sample_params
 from dnpr.planning import policies
-from dnpr.planning.chain import RETURN_STEPS, return_home
-from dnpr.planning.evaluate import RANGES, with_object_ranges
-from dnpr.planning.planner import plan_params
-from dnpr.planning.simulate import plan_and_simulate, simulate_params
+from dnpr.planning.evaluate import FRICTION_BIN_EDGES, RANGES, with_object_ranges
+from dnpr.planning.simulate import plan_and_simulate
 
 LEGS = {"roll-90": ("yaw+90", "pitch-90", "yaw-90"),
         "roll-180": ("yaw+90", "pitch-90", "pitch-90", "yaw-90")}
-
-
-def check_legs():
-    """Each composition's product of rotations is its target's."""
-    R = targets.TARGET_ROTATION
-    for goal, legs in LEGS.items():
-        M = np.eye(3)
-        for leg in legs:
-            M = R[targets.TARGETS[leg]] @ M
-        if not np.allclose(M, R[targets.TARGETS[goal]], atol=1e-5):
-            raise AssertionError(f"{legs} is not {goal}")
-
-
-def composed_plan(bank, params, legs):
-    """(qdd, q, qd) of the legs for one object ``params`` (its q5 for every leg), joined
-    by returns home (``chain.return_home``)."""
-    parts, size = [], params.size
-    for leg in legs:
-        r = bank.route(leg)
-        idx = targets.TARGETS[leg]
-        if parts:  # back home at rest from the last leg, as between a chained plan's halves
-            home = r.env.scene.home_q(params.q5)
-            parts.append(return_home(q, qd, qdd, home, RETURN_STEPS, r.env.cfg.ctrl_dt))
-        qdd, q, qd = plan_params(r.policy, r.env, params.replace(target=jnp.int32(idx),
-                                                                 size=size))
-        parts.append((qdd, q, qd))
-        size = targets.turned_size(size, idx)
-    return tuple(jnp.concatenate([p[k] for p in parts]) for k in range(3))
 
 
 def main():
@@ -71,12 +43,8 @@ def main():
     ap.add_argument("--q5", type=float, default=None,
                     help="every leg's q5 (default: the pitch route's)")
     args = ap.parse_args()
-    check_legs()
     bank = policies.resolve(args.policy)
-    homes = {tuple(np.asarray(bank.route(t).env.scene.home_q(0.0))) for t in
-             ("yaw+90", "pitch-90", "yaw-90")}
-    if len(homes) != 1:
-        raise SystemExit("the yaw and pitch routes start from different homes")
+    direct = {n: (r.policy, r.cfg, r.chain) for n, r in bank.routes.items()}
     q5 = bank.route("pitch-90").q5 if args.q5 is None else args.q5
     env_sim = bank.route("pitch-90").env
     cfg = with_object_ranges(bank.route("roll-90").cfg, args.ranges).env
@@ -88,9 +56,13 @@ def main():
         goal_i = targets.TARGETS[goal]
         obj = params.replace(target=jnp.full(args.n, goal_i, jnp.int32))
         t = time.time()
-        composed = jax.jit(jax.vmap(lambda p: simulate_params(
-            env_sim, p, *composed_plan(bank, p, legs))))
-        a = jax.device_get(composed(obj.replace(q5=jnp.full(args.n, q5, jnp.float32))))
+        try:  # the legs' product, their homes and ranges checked as a bank's are
+            leg_policies, _, how = policies.compose(goal, legs, direct)
+        except ValueError as e:
+            raise SystemExit(str(e)) from None
+        composed = jax.jit(lambda pol, p: plan_and_simulate(pol, env_sim, p, p, None, how))
+        a = jax.device_get(composed(leg_policies, obj.replace(q5=jnp.full(args.n, q5,
+                                                                           jnp.float32))))
         t_a = time.time() - t
         r = bank.route(goal)
         t = time.time()
@@ -105,6 +77,12 @@ def main():
               f"{'(chained) ' if r.chain else ''}{sb.mean():.3f} +- {se(sb):.3f} "
               f"({t_b:.0f} s); both succeed {np.mean(sa * sb):.3f}, dropped "
               f"{np.mean(a.terminated):.3f} / {np.mean(b.terminated):.3f}")
+        mu = np.asarray(obj.friction)
+        for lo, hi in zip(FRICTION_BIN_EDGES[:-1], FRICTION_BIN_EDGES[1:]):
+            m = (mu >= lo) & (mu < hi) if hi < FRICTION_BIN_EDGES[-1] else (mu >= lo)
+            if m.any():
+                print(f"  friction [{lo:.1f}, {hi:.1f}): composed {sa[m].mean():.3f}, route "
+                      f"{sb[m].mean():.3f} ({m.sum()} objects)")
 
 
 if __name__ == "__main__":

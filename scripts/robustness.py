@@ -59,7 +59,7 @@ def main():
             row[label] = float(np.mean(np.asarray(jax.device_get(run(r.policy, model,
                                                                      true).success))))
         out[name] = row
-        print(f"{name:>10} q5 {r.q5:.2f}{' chained' if r.chain else '':8} "
+        print(f"{name:>10} q5 {r.q5:.2f} {'' if r.how == 'directly' else r.how:8} "
               + "  ".join(f"{k} {v:.3f}" for k, v in row.items()), flush=True)
     print(f"{args.n} objects per target, seed {args.seed}, {jax.devices()[0].device_kind}, "
           f"{time.perf_counter() - t0:.1f} s")

@@ -83,7 +83,7 @@ def run(policy=None, n: int = 10, seed: int = 4242) -> dict:
             compiled_plan_and_simulate(r.env, r.chain)(r.policy, plan_model, true).success))
         for j, o in enumerate(names):
             out[o][i] = int(ok[j * n:(j + 1) * n].sum())
-        print(f"{name:>10} q5 {r.q5:.2f}{' chained' if r.chain else '':8} "
+        print(f"{name:>10} q5 {r.q5:.2f} {'' if r.how == 'directly' else r.how:8} "
               + "  ".join(f"{o} {out[o][i]}" for o in names), flush=True)
     return out
 

@@ -165,6 +165,61 @@ def test_plan_dispatches_and_chains_a_half_turn_twice(bank_dir):
     assert y.segments is None and y.qdd.shape == (STEPS, 6)
 
 
+ROLL_LEGS = ["yaw+90", "pitch-90", "pitch-90", "yaw-90"]
+
+
+def test_a_target_composed_of_other_targets_plans(bank_dir, tmp_path):
+    """roll-180 as yaw+90, pitch-90, pitch-90, yaw-90 (dnpr ship --route roll-180=legs:...):
+    each leg its own route's plan for the box as the legs before it left it, joined by
+    returns home at rest; the plan carries seven segments; the bank's fingerprint tells it
+    from the chained one; a bank file whose legs do not compose, or lean on a chained or
+    composed target, is refused."""
+    from dnpr.shipping import ship_bank
+
+    dest = tmp_path / "composed"
+    ship_bank({**_routes(bank_dir), "roll-180": "legs:" + ",".join(ROLL_LEGS)}, str(dest))
+    assert json.loads((dest / "bank.json").read_text())["targets"]["roll-180"] == {
+        "legs": ROLL_LEGS}
+    bank = policies.load_bank(str(dest))
+    r = bank.route("roll-180")
+    assert isinstance(r.chain, chain.Legs) and r.chain.names == tuple(ROLL_LEGS)
+    assert [id(p) for p in r.policy] == [id(bank.route(n).policy) for n in ROLL_LEGS]
+    assert bank.fingerprint != policies.load_bank(bank_dir).fingerprint
+    p = dnpr.plan(BOX, "roll-180", policy=bank, steps=STEPS)
+    R = chain.RETURN_STEPS
+    assert p.segments == (STEPS, R) * 3 + (STEPS,) and p.target == "roll-180"
+    size = np.array(BOX.size)
+    for k, leg in enumerate(ROLL_LEGS):  # each leg: its route's plan of the box as it lies
+        route = bank.route(leg)
+        box = dnpr.ObjectModel(tuple(size), BOX.mass, BOX.friction, BOX.restitution)
+        want = dnpr.plan(box, leg, policy=bank, q5=p.q5, steps=STEPS)
+        start = k * (STEPS + R)
+        np.testing.assert_allclose(p.qdd[start:start + STEPS], want.qdd, atol=1e-5)
+        np.testing.assert_allclose(p.q[start], np.asarray(route.env.scene.home_q(p.q5)),
+                                   atol=1e-5)
+        np.testing.assert_allclose(p.qd[start], 0.0, atol=1e-5)
+        size = targets.turned_size(size, targets.TARGETS[leg], np)
+    _, q_f, qd_f, _ = control.resample_trajectory(p.q[0], p.qd[0], p.qdd, p.dt, 20)
+    np.testing.assert_allclose(q_f, p.q, atol=2e-4)
+    good = json.loads((dest / "bank.json").read_text())["targets"]
+    roll_composed = {"roll-90": {"legs": ["yaw+90", "pitch-90", "yaw-90"]}}
+    for i, (edit, what) in enumerate([
+            ({"roll-180": {"legs": ["yaw+90", "pitch-90", "yaw-90"]}}, "do not compose"),
+            ({"roll-180": {"legs": ["yaw+90", "pitch-180", "yaw-90"]}}, "90-degree"),
+            ({**roll_composed, "roll-180": {"legs": ["roll-90", "roll-90"]}},
+             "roll-90 is not planned directly")]):
+        d = tmp_path / f"bad{i}"
+        d.mkdir()
+        for sub in ("pitch-90", "roll-90", "yaw-90"):
+            (d / sub).symlink_to(dest / sub)
+        data = {**good, **edit}
+        (d / "bank.json").write_text(json.dumps({"format": "dnpr-bank-1", "targets": data}))
+        with pytest.raises(policies.BankError, match=what):
+            policies.load_bank(str(d))
+    with pytest.raises(ValueError, match="do not compose"):
+        ship_bank({**_routes(bank_dir), "pitch-180": "legs:pitch-90,yaw-90"}, str(tmp_path / "x"))
+
+
 def test_chained_plan_file_and_servoj_round_trip(bank_dir, tmp_path):
     p = dnpr.plan(BOX, "roll-180", policy=bank_dir, steps=STEPS)
     back = dnpr.Plan.load(p.save(str(tmp_path / "chain.npz")))

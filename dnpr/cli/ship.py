@@ -20,9 +20,11 @@ def main(argv=None):
     ap.add_argument("--eval", default=None,
                     help="dnpr eval --json output for RUN_DIR/policy (or for the bank as "
                          "--route writes it; then optional)")
-    ap.add_argument("--route", action="append", default=[], metavar="TARGET=RUN|chain",
-                    help="write a bank instead: one per target, the run that plans it, or "
-                         "'chain' for a 180-degree target made as two of its half turn's plans")
+    ap.add_argument("--route", action="append", default=[], metavar="TARGET=RUN|chain|legs:...",
+                    help="write a bank instead: one per target, the run that plans it, "
+                         "'chain' for a 180-degree target made as two of its half turn's "
+                         "plans, or 'legs:T1,T2,...' for one composed of those targets' "
+                         "plans (e.g. roll-180=legs:yaw+90,pitch-90,pitch-90,yaw-90)")
     ap.add_argument("--dest", default=SHIPPED_POLICY,
                     help="the directory to write: a new one, or a dnpr policy or bank to "
                          "replace (anything else is refused). Default: the package's own "
@@ -41,7 +43,7 @@ def main(argv=None):
             ap.error("give RUN_DIR or --route, not both")
         bad = [r for r in args.route if "=" not in r]
         if bad:
-            ap.error(f"--route {bad[0]}: expected TARGET=RUN or TARGET=chain")
+            ap.error(f"--route {bad[0]}: expected TARGET=RUN, TARGET=chain or TARGET=legs:T1,T2,...")
         if args.eval is not None and not os.path.exists(args.eval):
             ap.error(f"--eval {args.eval}: no such file")
         pairs = [r.split("=", 1) for r in args.route]

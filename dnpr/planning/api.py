@@ -85,14 +85,12 @@ def plan(object, target, policy=None, q5: float | None = None,
     for idx in groups.values():
         r = routes[idx[0]]
         T = horizon(r.env, steps, allow_extrapolation)
-        for chained in (False, True):
-            sel = [i for i in idx if routes[i].chain == chained]
-            if not sel:
-                continue
+        for how in dict.fromkeys(routes[i].chain for i in idx):
+            sel = [i for i in idx if routes[i].chain == how]
             sub = jax.tree.map(lambda a: a[np.asarray(sel)], params)
-            fn = compiled_chain_planner(r.env, T) if chained else compiled_planner(r.env, T, True)
+            fn = compiled_chain_planner(r.env, T, how) if how else compiled_planner(r.env, T, True)
             qdd, q, qd = jax.device_get(fn(r.policy, sub))
-            seg = chain.segment_steps(T) if chained else None
+            seg = chain.segment_steps(T, how)
             for j, i in enumerate(sel):
                 plans[i] = Plan(np.asarray(qdd[j]), np.asarray(q[j]), np.asarray(qd[j]),
                                 objects[i], targets.TARGET_LIST[ids[i]].name, float(params.q5[i]),
@@ -101,10 +99,11 @@ def plan(object, target, policy=None, q5: float | None = None,
 
 
 @functools.lru_cache(maxsize=8)
-def compiled_chain_planner(env, steps: int):
-    """One jitted, batched ``chain.plan_chained`` per (env, horizon of each turn)."""
-    return jax.jit(jax.vmap(lambda policy, p: chain.plan_chained(policy, env, p, steps),
-                            in_axes=(None, 0)))
+def compiled_chain_planner(env, steps: int, how=True):
+    """One jitted, batched ``chain.plan_chained`` (or composed ``chain.Legs``) per (env,
+    horizon of each turn, how)."""
+    one = chain.planner(how)
+    return jax.jit(jax.vmap(lambda policy, p: one(policy, env, p, steps), in_axes=(None, 0)))
 
 
 @functools.lru_cache(maxsize=8)

@@ -1,7 +1,8 @@
 """A 180-degree turn as two 90-degree ones (paper, Results, after Table IV): plan the half
 turn, bring the arm back home slowly, then plan the half turn again for the same box
 relabelled as it then lies (its extents permuted by the first turn), all in one trajectory
-that is simulated and exported as one.
+that is simulated and exported as one. ``Legs`` generalizes it: a target made of other
+targets' plans, each by its own policy (roll as yaw, pitch, yaw), joined the same way.
 
 The return is the smoothest one in eq. (1)'s own terms: constant accelerations over
 ``RETURN_STEPS`` 50 ms steps that end exactly at the home pose at rest, minimizing the sum
@@ -12,8 +13,11 @@ second plan starts with none). Pure JAX: jit, vmap and jvp go through it as thro
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from dnpr import control, targets
 from dnpr.envs.physics import ObjectParams
@@ -61,6 +65,53 @@ def return_home(q, qd, qdd, home, steps: int, dt: float):
     return qdd_r, q_r[:-1], qd_r[:-1]
 
 
+@dataclasses.dataclass(frozen=True)
+class Legs:
+    """How a composed target is planned: the targets of its legs (names of
+    ``targets.TARGETS``, in the order executed) and the env each leg's policy plans in. Each
+    leg's rotation applies to the box as the previous one left it (tray frame), so their
+    product is the target's rotation (``check``)."""
+
+    names: tuple[str, ...]
+    envs: tuple = ()
+
+    @property
+    def indices(self) -> tuple[int, ...]:
+        return tuple(targets.TARGETS[n] for n in self.names)
+
+    def check(self, target: str) -> None:
+        """ValueError unless the legs compose to ``target``'s rotation and each leg is a
+        90-degree one (a composed or chained leg is not a plan of one policy)."""
+        bad = [n for n in self.names if n not in targets.TARGETS or n in targets.HALF_TURNS]
+        if bad or len(self.names) < 2:
+            raise ValueError(f"{target}: legs must be two or more of the 90-degree targets "
+                             f"{[n for n in targets.TARGETS if n not in targets.HALF_TURNS]}, "
+                             f"got {list(self.names)}")
+        R = np.eye(3)
+        for i in self.indices:
+            R = targets.TARGET_ROTATION[i] @ R
+        if not np.allclose(R, targets.TARGET_ROTATION[targets.TARGETS[target]], atol=1e-5):
+            raise ValueError(f"{target}: the legs {' + '.join(self.names)} do not compose to "
+                             f"its rotation")
+
+
+def _joined(legs, params: ObjectParams, steps, return_steps: int, key):
+    """Plan each leg (policy, env, target index) for the box as the legs before it left it
+    (``targets.turned_size``), with a return home between legs (``return_home``; every
+    leg's home at ``params.q5``) -> (qdd, q, qd) of the whole, as ``plan_params``."""
+    keys = [None] * len(legs) if key is None else list(jax.random.split(key, len(legs)))
+    parts, size = [], params.size
+    for (policy, env, target), k in zip(legs, keys):
+        if parts:
+            q, qd, qdd = parts[-1][1], parts[-1][2], parts[-1][0]
+            parts.append(return_home(q, qd, qdd, env.scene.home_q(params.q5), return_steps,
+                                     env.cfg.ctrl_dt))
+        parts.append(plan_params(policy, env, params.replace(target=target, size=size),
+                                 steps, k))
+        size = targets.turned_size(size, target)
+    return tuple(jnp.concatenate([p[i] for p in parts]) for i in range(3))
+
+
 def plan_chained(policy, env, params: ObjectParams, steps: int | None = None,
                  return_steps: int = RETURN_STEPS, key=None):
     """Plan ``params.target`` (a 180-degree one) as half turn, return home, half turn:
@@ -72,18 +123,32 @@ def plan_chained(policy, env, params: ObjectParams, steps: int | None = None,
     if not env.scene.tray_frames:
         raise ValueError("a chained plan needs tray-relative targets (env.targets_frame: "
                          "tray): the second turn starts from the box as it lies on the tray")
-    dt = env.cfg.ctrl_dt
-    k1, k2 = (None, None) if key is None else jax.random.split(key)
-    half = params.replace(target=jnp.asarray(targets.HALF_INDEX)[params.target])
-    qdd1, q1, qd1 = plan_params(policy, env, half, steps, k1)
-    qdd_r, q_r, qd_r = return_home(q1, qd1, qdd1, env.scene.home_q(params.q5),
-                                   return_steps, dt)
-    turned = half.replace(size=targets.turned_size(params.size, half.target))
-    qdd2, q2, qd2 = plan_params(policy, env, turned, steps, k2)
-    return (jnp.concatenate([qdd1, qdd_r, qdd2]), jnp.concatenate([q1, q_r, q2]),
-            jnp.concatenate([qd1, qd_r, qd2]))
+    half = jnp.asarray(targets.HALF_INDEX)[params.target]
+    return _joined([(policy, env, half)] * 2, params, steps, return_steps, key)
 
 
-def segment_steps(steps: int, return_steps: int = RETURN_STEPS) -> tuple[int, int, int]:
-    """The lengths, in 50 ms steps, of a chained plan's three parts."""
-    return (steps, return_steps, steps)
+def plan_legs(policies, legs: Legs, params: ObjectParams, steps: int | None = None,
+              return_steps: int = RETURN_STEPS, key=None):
+    """Plan a composed target: ``legs`` (a ``Legs``), each by its policy in ``policies``
+    (one per leg) in its env, joined by returns home, in the form of ``plan_params``. The
+    q5 of ``params`` is every leg's (each at its own route's q5, the wrist turning the tray
+    to the next home between legs, did worse: BUILD_NOTES "Banks")."""
+    return _joined([(p, env, jnp.int32(i)) for p, env, i in
+                    zip(policies, legs.envs, legs.indices)], params, steps, return_steps, key)
+
+
+def planner(how):
+    """The planner of a route that plans directly (``how`` False), as two half turns (True)
+    or as ``Legs``: a function (policy, env, params, steps=None, key=None) -> (qdd, q, qd),
+    where a composed route's policy is the tuple of its legs' policies."""
+    if isinstance(how, Legs):
+        return lambda policy, env, p, steps=None, key=None: plan_legs(policy, how, p, steps,
+                                                                      key=key)
+    return plan_chained if how else plan_params
+
+
+def segment_steps(steps: int, how=True, return_steps: int = RETURN_STEPS):
+    """The lengths, in 50 ms steps, of a chained plan's three parts (turn, return, turn),
+    or of a composed one's legs and returns; None for a plan of one piece."""
+    n = len(how.names) if isinstance(how, Legs) else 2 if how else 1
+    return None if n == 1 else tuple([steps, return_steps] * (n - 1) + [steps])

@@ -22,6 +22,7 @@ from dnpr import console, targets
 from dnpr.envs import sample_params
 from dnpr.planning import policies
 from dnpr.robot.objects import q5_bin
+from dnpr.planning.chain import Legs
 from dnpr.planning.simulate import plan_and_simulate
 from dnpr.config import RandomizationConfig, load_config, packaged_config
 
@@ -87,7 +88,9 @@ def evaluate(policy, train_cfg=None, n: int = 4096, seed: int = 12345, batch: in
                     restitution=np.asarray(params.restitution),
                     friction=np.asarray(params.friction))
     return {"n": int(n), "seed": int(seed), "mode": "sampled" if sampled else "mean",
-            "q5": q5, "chained": [n_ for n_, r in bank.routes.items() if r.chain], **res}
+            "q5": q5, "chained": [n_ for n_, r in bank.routes.items() if r.chain is True],
+            "composed": {n_: list(r.chain.names) for n_, r in bank.routes.items()
+                         if isinstance(r.chain, Legs)}, **res}
 
 
 @functools.lru_cache(maxsize=16)

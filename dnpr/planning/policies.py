@@ -3,11 +3,13 @@ envs they plan and are simulated in.
 
 A *policy export* (``dnpr.agents.policy``) plans every target itself. A *bank* is a
 directory with ``bank.json`` naming, per target, the export (a subdirectory) that plans it
-and whether it does so directly or as two half turns (``dnpr.planning.chain``)::
+and whether it does so directly or as two half turns, or the other targets whose plans
+compose it (``legs``, each planned by its own route; ``dnpr.planning.chain``)::
 
     {"format": "dnpr-bank-1",
      "targets": {"pitch-90": {"policy": "pitch-90"},
-                 "pitch-180": {"policy": "pitch-90", "chain": true}, ...}}
+                 "pitch-180": {"policy": "pitch-90", "chain": true},
+                 "roll-180": {"legs": ["yaw+90", "pitch-90", "pitch-90", "yaw-90"]}, ...}}
 
 Either may hold one deployment-mode evaluation (``eval_*.json``, ``dnpr eval --json``) of
 exactly its arrays: the planner then warns for a target it mostly fails, and picks the
@@ -34,6 +36,7 @@ from dnpr.agents.policy import load_policy as read_export
 from dnpr.config import RandomizationConfig, TrainConfig, uniform_targets
 from dnpr.envs import make
 from dnpr.envs.reorient import ReorientEnv
+from dnpr.planning.chain import Legs
 from dnpr.evalfile import BAR_MIN, LEGACY_POLICY, SHIPPED_POLICY, check_eval, shipped_eval
 from dnpr.robot.objects import q5_bin
 
@@ -63,8 +66,10 @@ def planning_env(env_cfg):
 @dataclasses.dataclass(frozen=True, eq=False)
 class Route:
     """How one target is planned: ``policy`` (a ``Policy``), its training config ``cfg``,
-    ``env`` (``planning_env`` of it), ``chain`` (two half turns, ``dnpr.planning.chain``)
-    and ``q5``, the initial wrist-2 angle used when the caller gives none."""
+    ``env`` (``planning_env`` of it), ``chain`` (False: directly; True: two half turns; a
+    ``chain.Legs``: composed of other targets' plans, ``policy`` then the tuple of the
+    legs' policies and ``cfg`` the legs' common ranges, ``compose``) and ``q5``, the
+    initial wrist-2 angle used when the caller gives none."""
 
     target: str
     policy: Policy
@@ -72,6 +77,13 @@ class Route:
     env: ReorientEnv
     chain: bool
     q5: float
+
+    @property
+    def how(self) -> str:
+        """How this route plans, in words: 'directly', 'chained', or its legs."""
+        if isinstance(self.chain, Legs):
+            return " + ".join(self.chain.names)
+        return "chained" if self.chain else "directly"
 
 
 def fallback_q5(target: str, q5_range) -> float:
@@ -201,8 +213,40 @@ def _q5_range(cfg):
 
 def fingerprint_routes(entries: dict) -> str:
     """One fingerprint of a bank: its targets' policies' arrays and how each plans."""
-    text = json.dumps({n: [fingerprint(p), bool(c)] for n, (p, _, c) in sorted(entries.items())})
+    how = lambda p, c: ([[fingerprint(x) for x in p], list(c.names)] if isinstance(c, Legs)
+                        else [fingerprint(p), bool(c)])
+    text = json.dumps({n: how(p, c) for n, (p, _, c) in sorted(entries.items())})
     return "bank-" + hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def compose(target: str, names, entries: dict):
+    """The entry (policies, cfg, ``chain.Legs``) of ``target`` composed of the targets
+    ``names``, from ``entries`` {target: (policy, cfg, chain)} that plan each leg directly.
+    Its cfg is the first leg's with each object range and the q5 range narrowed to what
+    every leg was trained on (what the planning API then checks); the legs must start
+    from one home. ValueError naming what does not fit."""
+    legs = Legs(tuple(names))
+    legs.check(target)
+    direct = [entries[n] for n in legs.names]
+    if any(c for _, _, c in direct):
+        raise ValueError(f"{target}: each leg must be planned directly, not chained or composed")
+    cfgs = [cfg for _, cfg, _ in direct]
+    if any(c is None or c.env.targets_frame != "tray" for c in cfgs):
+        raise ValueError(f"{target}: composing needs legs with tray-relative targets")
+    envs = tuple(planning_env(c.env) for c in cfgs)
+    homes = {tuple(np.round(np.asarray(e.scene.home_q(q5)), 6)) for e in envs for q5 in (0.0, 1.0)}
+    if len(homes) != 2:
+        raise ValueError(f"{target}: its legs' policies start from different home poses")
+    r = [c.env.randomization for c in cfgs]
+    narrow = {k: (max(getattr(x, k)[0] for x in r), min(getattr(x, k)[1] for x in r))
+              for k in ("size", "mass", "friction", "restitution", "q5")}
+    empty = [k for k, (lo, hi) in narrow.items() if lo > hi]
+    if empty:
+        raise ValueError(f"{target}: its legs were trained on {empty[0]} ranges that do not "
+                         "overlap")
+    env = dataclasses.replace(cfgs[0].env, randomization=dataclasses.replace(r[0], **narrow))
+    cfg = dataclasses.replace(cfgs[0], env=env)
+    return tuple(p for p, _, _ in direct), cfg, Legs(legs.names, envs)
 
 
 def _single(entries: dict):
@@ -265,7 +309,8 @@ def _read_export_at(path: str, stamp: tuple):
 
 
 def read_bank_file(path: str) -> dict:
-    """``bank.json`` of the bank in ``path`` -> {target: (export dir, chain)}, checked."""
+    """``bank.json`` of the bank in ``path`` -> {target: (export dir, chain)}, checked; a
+    composed target's is (None, its legs' names)."""
     file = os.path.join(path, BANK_FILE)
     try:
         with open(file) as f:
@@ -279,6 +324,19 @@ def read_bank_file(path: str) -> dict:
         raise BankError(f"{file}: 'targets' must name the six targets {list(targets.TARGETS)}")
     out = {}
     for name, e in entries.items():
+        if isinstance(e, dict) and "legs" in e:
+            legs = e["legs"]
+            if not (isinstance(legs, list) and all(isinstance(x, str) for x in legs)):
+                raise BankError(f"{file}: {name}'s 'legs' must be a list of target names")
+            try:
+                Legs(tuple(legs)).check(name)
+            except ValueError as err:
+                raise BankError(f"{file}: {err}") from None
+            bad = [x for x in legs if "legs" in entries[x] or entries[x].get("chain")]
+            if bad:
+                raise BankError(f"{file}: {name}'s leg {bad[0]} is not planned directly")
+            out[name] = (None, tuple(legs))
+            continue
         sub = e.get("policy") if isinstance(e, dict) else None
         if not isinstance(sub, str) or not os.path.isdir(os.path.join(path, sub)):
             raise BankError(f"{file}: {name}'s 'policy' must name a policy export directory "
@@ -310,7 +368,14 @@ def load_bank(path: str, with_evaluation: bool = True) -> Bank:
 def _load_bank(path: str, with_evaluation: bool, stamp: tuple) -> Bank:
     if os.path.exists(os.path.join(path, BANK_FILE)):
         where = read_bank_file(path)
-        entries = {n: (*_read_export(d), c) for n, (d, c) in where.items()}
+        entries = {n: (*_read_export(d), c) for n, (d, c) in where.items() if d is not None}
+        for n, (d, legs) in where.items():
+            if d is None:
+                try:
+                    entries[n] = compose(n, legs, entries)
+                except ValueError as e:
+                    raise BankError(f"{os.path.join(path, BANK_FILE)}: {e}") from None
+        entries = {n: entries[n] for n in targets.TARGETS}
     else:
         policy, cfg = _read_export(path)
         entries = {n: (policy, cfg, False) for n in targets.TARGETS}

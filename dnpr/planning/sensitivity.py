@@ -28,8 +28,7 @@ import numpy as np
 from dnpr import console, targets
 from dnpr.envs.physics import ObjectParams, batched
 from dnpr.robot.objects import ObjectModel, check_inputs
-from dnpr.planning.chain import plan_chained
-from dnpr.planning.planner import plan_params
+from dnpr.planning.chain import planner as _planner
 from dnpr.planning.simulate import simulate_params
 from dnpr.planning.api import horizon
 from dnpr.planning.policies import resolve
@@ -41,9 +40,6 @@ def _with_theta(p: ObjectParams, theta) -> ObjectParams:
     return p.replace(mass=theta[0], friction=theta[1])
 
 
-def _planner(chained: bool):
-    """``plan_params``, or ``chain.plan_chained`` for a target planned as two half turns."""
-    return plan_chained if chained else plan_params
 
 
 def replanning_score(policy, env, planned: ObjectParams, true: ObjectParams, theta, steps=None,

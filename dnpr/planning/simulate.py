@@ -16,8 +16,7 @@ from flax import struct
 from dnpr.envs import rewards
 from dnpr.envs.physics import ObjectParams, batched, physics_precision
 from dnpr.envs.reorient import ReorientEnv
-from dnpr.planning.chain import plan_chained
-from dnpr.planning.planner import plan_params
+from dnpr.planning.chain import planner
 from dnpr.targets import TARGET_LIST, TARGET_ROTATION
 
 REST_SPEED = 0.25  # m/s: box speed relative to the tray below which it counts as resting
@@ -172,9 +171,10 @@ def plan_and_simulate(policy, env: ReorientEnv, model: ObjectParams, true: Objec
     """Batched deployment mode: plan for ``model`` [B], execute each plan on ``true`` [B].
 
     ``keys`` [B]: sample the policy's actions instead of taking its mean. ``chained``: plan
-    each (180-degree) target as two half turns (``dnpr.planning.chain``).
+    each (180-degree) target as two half turns, or as the ``chain.Legs`` it names (then
+    ``policy`` is the legs' policies; ``dnpr.planning.chain``).
     """
-    one = plan_chained if chained else plan_params
+    one = planner(chained)
     if keys is None:
         qdd, q, qd = jax.vmap(lambda p: one(policy, env, p))(model)
     else:
