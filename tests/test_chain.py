@@ -188,6 +188,7 @@ def test_a_target_composed_of_other_targets_plans(bank_dir, tmp_path):
     p = dnpr.plan(BOX, "roll-180", policy=bank, steps=STEPS)
     R = chain.RETURN_STEPS
     assert p.segments == (STEPS, R) * 3 + (STEPS,) and p.target == "roll-180"
+    assert "as 4 turns joined by returns home" in p.summary()
     size = np.array(BOX.size)
     for k, leg in enumerate(ROLL_LEGS):  # each leg: its route's plan of the box as it lies
         route = bank.route(leg)

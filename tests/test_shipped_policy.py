@@ -30,11 +30,14 @@ def test_shipped_evaluation_is_of_the_shipped_routes():
     assert bank.evaluation is not None and bank.evaluation["path"] == result["path"]
     assert result["policy"]["fingerprint"] == bank.fingerprint, result["path"]
     assert _solved_at_chosen_q5(bank), f"{result['path']}: no direction reaches 60% at its q5"
-    # every 180-degree target the bank chains is planned by its half turn's policy
+    # every 180-degree target the bank chains is planned by its half turn's policy, and
+    # one it composes by its legs' routes' policies
     for name, half in targets.HALF_TURNS.items():
         r = bank.route(name)
-        if r.chain:
+        if r.chain is True:
             assert r.policy is bank.route(half).policy
+        elif r.chain:
+            assert [id(p) for p in r.policy] == [id(bank.route(n).policy) for n in r.chain.names]
     # q5 of each route: within its policy's trained range
     for r in bank.routes.values():
         lo, hi = r.cfg.env.randomization.q5

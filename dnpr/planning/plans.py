@@ -24,7 +24,8 @@ class Plan(KnotTrajectory):
     ``env``: the EnvConfig of the policy that made it (its home pose, frames and physics),
     which ``simulate`` executes it in; None: the shipped policy's. ``segments``: for a
     180-degree plan made as two half turns, the steps of (first turn, return home, second
-    turn); None for a plan of one piece.
+    turn); for one composed of other targets' plans, of each turn and each return between
+    them; None for a plan of one piece.
     """
 
     qdd: np.ndarray
@@ -140,8 +141,11 @@ class Plan(KnotTrajectory):
 
     def summary(self) -> str:
         peak_qd = np.abs(self.qd).max(0)
-        parts = ("" if self.segments is None else " as two half turns ("
-                 + " + ".join(map(str, self.segments)) + " steps: turn, return home, turn)")
+        turns = (len(self.segments) + 1) // 2 if self.segments else 1
+        steps = "" if self.segments is None else " + ".join(map(str, self.segments))
+        parts = ("" if turns == 1 else f" as two half turns ({steps} steps: turn, return "
+                 "home, turn)" if turns == 2 else f" as {turns} turns joined by returns home "
+                 f"({steps} steps)")
         return (f"plan for {self.target}: {self.qdd.shape[0]} steps x {self.dt * 1000:.0f} ms = "
                 f"{self.duration:.2f} s{parts}; object size {self.object.size} m, mass "
                 f"{self.object.mass} kg, mu {self.object.friction}, e {self.object.restitution}; "
