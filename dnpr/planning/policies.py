@@ -227,9 +227,11 @@ def compose(target: str, names, entries: dict):
     from one home. ValueError naming what does not fit."""
     legs = Legs(tuple(names))
     legs.check(target)
+    bad = [n for n in legs.names if n not in entries or entries[n][2]]
+    if bad:
+        raise ValueError(f"{target}: its leg {bad[0]} is not planned directly (each leg must "
+                         "be one policy's plan, not chained or composed)")
     direct = [entries[n] for n in legs.names]
-    if any(c for _, _, c in direct):
-        raise ValueError(f"{target}: each leg must be planned directly, not chained or composed")
     cfgs = [cfg for _, cfg, _ in direct]
     if any(c is None or c.env.targets_frame != "tray" for c in cfgs):
         raise ValueError(f"{target}: composing needs legs with tray-relative targets")
@@ -332,9 +334,6 @@ def read_bank_file(path: str) -> dict:
                 Legs(tuple(legs)).check(name)
             except ValueError as err:
                 raise BankError(f"{file}: {err}") from None
-            bad = [x for x in legs if "legs" in entries[x] or entries[x].get("chain")]
-            if bad:
-                raise BankError(f"{file}: {name}'s leg {bad[0]} is not planned directly")
             out[name] = (None, tuple(legs))
             continue
         sub = e.get("policy") if isinstance(e, dict) else None
