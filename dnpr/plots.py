@@ -52,9 +52,14 @@ def settled(m: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
 
 def smoothed(m: dict[str, np.ndarray], key: str, n: int) -> np.ndarray:
     """Column ``key``'s trailing ``n``-update mean: episode statistics weighted by the
-    episodes that ended in each update (an update's ratio is over its own episodes, and
-    after a resume nearly all of them end in one update of three), the rest unweighted."""
+    episodes that ended in each update (a target's by its own: ``share/``), since an
+    update's ratio is over its own episodes and after a resume nearly all of them end in
+    one update of three; the rest unweighted."""
     w = m.get("episodes") if key.startswith(EPISODE_COLUMNS) else None
+    per_target = key.startswith(("success/", "length/"))
+    share = m.get("share/" + key.split("/", 1)[1]) if per_target else None
+    if w is not None and share is not None:  # a target's own episodes
+        w = w * np.nan_to_num(share)
     return running_mean(m[key], n, w)
 
 

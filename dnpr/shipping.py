@@ -106,8 +106,9 @@ def _check_dest(dest: str, sources=()):
     ``dest`` would delete it; a bank's own member exports are copied before and may be)."""
     problem = dest_problem(dest)
     if problem is None:
-        inside = [r for r in sources if not _planned_by_others(r) and os.path.realpath(r).startswith(
-            os.path.realpath(dest) + os.sep) and os.path.isdir(os.path.join(r, "checkpoints"))]
+        inside = [r for r in sources if not _planned_by_others(r)
+                  and os.path.realpath(r).startswith(os.path.realpath(dest) + os.sep)
+                  and os.path.isdir(os.path.join(r, "checkpoints"))]
         if inside:
             problem = (f"--dest {dest} holds the training run {inside[0]}, which replacing it "
                        "would delete: name another directory")

@@ -43,7 +43,8 @@ def main(argv=None):
             ap.error("give RUN_DIR or --route, not both")
         bad = [r for r in args.route if "=" not in r]
         if bad:
-            ap.error(f"--route {bad[0]}: expected TARGET=RUN, TARGET=chain or TARGET=legs:T1,T2,...")
+            ap.error(f"--route {bad[0]}: expected TARGET=RUN, TARGET=chain or "
+                     "TARGET=legs:T1,T2,...")
         if args.eval is not None and not os.path.exists(args.eval):
             ap.error(f"--eval {args.eval}: no such file")
         pairs = [r.split("=", 1) for r in args.route]
