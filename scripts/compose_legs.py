@@ -29,6 +29,7 @@ from dnpr.envs.physics import sample_params
 from dnpr.planning import policies
 from dnpr.planning.evaluate import FRICTION_BIN_EDGES, RANGES, with_object_ranges
 from dnpr.planning.simulate import plan_and_simulate
+from dnpr.robot.objects import q5_bin
 
 LEGS = {"roll-90": ("yaw+90", "pitch-90", "yaw-90"),
         "roll-180": ("yaw+90", "pitch-90", "pitch-90", "yaw-90")}
@@ -73,16 +74,16 @@ def main():
         se = lambda s: np.sqrt(s.mean() * (1 - s.mean()) / len(s))
         sa, sb = np.asarray(a.success, float), np.asarray(b.success, float)
         print(f"{goal}: composed {' + '.join(legs)} {sa.mean():.3f} +- {se(sa):.3f} "
-              f"({a.q.shape[-2] - 1} steps, {t_a:.0f} s); its route "
-              f"{'(chained) ' if r.chain else ''}{sb.mean():.3f} +- {se(sb):.3f} "
+              f"({a.q.shape[-2] - 1} steps, {t_a:.0f} s); its route ({r.how}) "
+              f"{sb.mean():.3f} +- {se(sb):.3f} "
               f"({t_b:.0f} s); both succeed {np.mean(sa * sb):.3f}, dropped "
               f"{np.mean(a.terminated):.3f} / {np.mean(b.terminated):.3f}")
-        mu = np.asarray(obj.friction)
-        for lo, hi in zip(FRICTION_BIN_EDGES[:-1], FRICTION_BIN_EDGES[1:]):
-            m = (mu >= lo) & (mu < hi) if hi < FRICTION_BIN_EDGES[-1] else (mu >= lo)
+        b_mu, e = q5_bin(np.asarray(obj.friction), FRICTION_BIN_EDGES), FRICTION_BIN_EDGES
+        for i in range(len(e) - 1):  # the evaluation's friction bins
+            m = b_mu == i
             if m.any():
-                print(f"  friction [{lo:.1f}, {hi:.1f}): composed {sa[m].mean():.3f}, route "
-                      f"{sb[m].mean():.3f} ({m.sum()} objects)")
+                print(f"  friction [{e[i]:.1f}, {e[i + 1]:.1f}): composed {sa[m].mean():.3f}, "
+                      f"route {sb[m].mean():.3f} ({m.sum()} objects)")
 
 
 if __name__ == "__main__":

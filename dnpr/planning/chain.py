@@ -103,7 +103,7 @@ def _joined(legs, params: ObjectParams, steps, return_steps: int, key):
     parts, size = [], params.size
     for (policy, env, target), k in zip(legs, keys):
         if parts:
-            q, qd, qdd = parts[-1][1], parts[-1][2], parts[-1][0]
+            qdd, q, qd = parts[-1]
             parts.append(return_home(q, qd, qdd, env.scene.home_q(params.q5), return_steps,
                                      env.cfg.ctrl_dt))
         parts.append(plan_params(policy, env, params.replace(target=target, size=size),

@@ -75,7 +75,7 @@ class Route:
     policy: Policy
     cfg: TrainConfig | None
     env: ReorientEnv
-    chain: bool
+    chain: bool | Legs
     q5: float
 
     @property
