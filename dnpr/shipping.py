@@ -32,7 +32,8 @@ from dnpr import targets
 from dnpr.agents.policy import fingerprint, load_policy
 from dnpr.config import flatten, from_dict, to_dict
 from dnpr.evalfile import BAR_MEAN, BAR_MIN, eval_file_name, read_eval, write_eval
-from dnpr.planning.policies import BANK_FILE, BANK_FORMAT, compose, fingerprint_routes
+from dnpr.planning.policies import (BANK_FILE, BANK_FORMAT, LOW_FRICTION, compose,
+                                    fingerprint_routes)
 from dnpr.plots import plot_curves, read_metrics
 from dnpr.training import latest_checkpoint, saved_config
 
@@ -164,12 +165,43 @@ def _export_of(run: str) -> str:
     return sub if os.path.isfile(os.path.join(sub, "policy.json")) else run
 
 
+LOW_MARK = ":mu<"
+"""A route key ``TARGET:mu<X``: the route of that target's boxes modelled with friction
+under X (``policies.LOW_FRICTION``); its source is a run or ``chain``."""
+
+
+def split_low(routes: dict) -> tuple[dict, dict]:
+    """Route sources {key: source} -> ({target: source}, {target: (threshold, source)} of
+    the ``LOW_MARK`` keys); a bad key or threshold raises ValueError naming it."""
+    main, low = {}, {}
+    for key, source in routes.items():
+        if LOW_MARK not in key:
+            main[key] = source
+            continue
+        name, below = key.split(LOW_MARK, 1)
+        try:
+            b = float(below)
+        except ValueError:
+            b = float("nan")
+        if not 0 < b <= 1:
+            raise ValueError(f"{key}: the friction under which boxes take this route must be "
+                             f"in (0, 1], got {below!r}")
+        if name not in targets.TARGETS:
+            raise ValueError(f"{key}: {name!r} is not a target ({', '.join(targets.TARGETS)})")
+        if source.startswith(LEGS_PREFIX):
+            raise ValueError(f"{key}: a low-friction route is a run or 'chain', not legs")
+        low[name] = (b, source)
+    return main, low
+
+
 def ship_bank(routes: dict, dest: str, eval_json: str | None = None) -> dict | None:
     """Write a bank (``dnpr.planning.policies``) to ``dest``, replacing it whole: ``routes``
     maps each of the six targets to a training run directory (or a policy export: a
     shipped policy, another bank's member), to ``"chain"`` for a 180-degree target made as
     two of its half turn's plans, or to ``"legs:T1,T2,..."`` for a target composed of
-    those targets' plans (``policies.compose``). Each run's export, config,
+    those targets' plans (``policies.compose``); a key ``TARGET:mu<X`` names the route
+    (a run, or ``chain``) of that target's boxes modelled with friction under X. Each run's
+    export, config,
     metrics and curves (and the train state an export carries, which training continues)
     go in a subdirectory named after the first target it plans. ``dest`` is a new or empty
     directory, or a policy or bank (``dest_problem``); nothing else is replaced. With
@@ -177,14 +209,13 @@ def ship_bank(routes: dict, dest: str, eval_json: str | None = None) -> dict | N
     evaluation is checked to be of these routes and shipped beside ``bank.json``; returns
     it (None without one)."""
     _check_dest(dest, list(routes.values()))
+    routes, lows = split_low(routes)
     if set(routes) != set(targets.TARGETS):
         raise ValueError(f"a bank names a route for each of the six targets {list(targets.TARGETS)}"
                          f"; got {sorted(routes)}")
     runs, entries, files = {}, {}, {}
-    for name in targets.TARGETS:
-        run = routes[name]
-        if run.startswith(LEGS_PREFIX):
-            continue
+
+    def direct(name, run):  # (entry, file entry) of a run or chain route
         chain = run == "chain"
         if chain:
             if name not in targets.HALF_TURNS:
@@ -196,8 +227,11 @@ def ship_bank(routes: dict, dest: str, eval_json: str | None = None) -> dict | N
         policy, cfg = load_policy(_export_of(run))
         if chain and cfg.env.targets_frame != "tray":
             raise ValueError(f"{name}: chaining needs a run with tray-relative targets")
-        entries[name] = (policy, cfg, chain)
-        files[name] = {"policy": sub, **({"chain": True} if chain else {})}
+        return (policy, cfg, chain), {"policy": sub, **({"chain": True} if chain else {})}
+
+    for name in targets.TARGETS:
+        if not routes[name].startswith(LEGS_PREFIX):
+            entries[name], files[name] = direct(name, routes[name])
     for name in targets.TARGETS:
         if routes[name].startswith(LEGS_PREFIX):
             legs = [x.strip() for x in routes[name][len(LEGS_PREFIX):].split(",")]
@@ -205,10 +239,15 @@ def ship_bank(routes: dict, dest: str, eval_json: str | None = None) -> dict | N
             files[name] = {"legs": legs}
     entries = {n: entries[n] for n in targets.TARGETS}
     files = {n: files[n] for n in targets.TARGETS}
+    low = {}
+    for name, (below, run) in lows.items():
+        entry, where = direct(name, run)
+        low[name] = (below, entry)
+        files[name] = {**files[name], LOW_FRICTION: {"below": below, **where}}
     result = None
     if eval_json is not None:
         result = read_eval(eval_json)
-        if result["policy"]["fingerprint"] != fingerprint_routes(entries):
+        if result["policy"]["fingerprint"] != fingerprint_routes(entries, low):
             raise ValueError(f"{eval_json} evaluated {result['policy']['fingerprint']}, not "
                              "this bank's routes: evaluate the bank as written")
     with _replaced_whole(dest) as stage:

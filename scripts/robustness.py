@@ -26,7 +26,7 @@ from dnpr import targets
 from dnpr.config import RandomizationConfig
 from dnpr.envs import sample_params
 from dnpr.planning.policies import resolve
-from dnpr.planning.simulate import compiled_plan_and_simulate
+from dnpr.planning.simulate import route_batches, simulate_batches
 
 VARIANTS = {"nominal": ("mass", 1.0, 0.0), "mass -5%": ("mass", 0.95, 0.0),
             "mass +5%": ("mass", 1.05, 0.0), "friction -0.05": ("friction", 1.0, -0.05),
@@ -45,19 +45,20 @@ def main():
     t0 = time.perf_counter()
     out = {}
     for i, name in enumerate(targets.TARGETS):
-        r = bank.route(name)
-        cfg = dataclasses.replace(r.env.cfg, randomization=table1)
+        cfg = dataclasses.replace(bank.route(name).env.cfg, randomization=table1)
         keys = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(args.seed), i), args.n)
         model = jax.vmap(lambda k: sample_params(k, cfg))(keys)
+        routes = bank.routes_for(np.full(args.n, i), model.friction)  # as dnpr.plan's
         model = model.replace(target=jnp.full((args.n,), i, jnp.int32),
-                              q5=jnp.full((args.n,), r.q5, jnp.float32))
-        run = compiled_plan_and_simulate(r.env, r.chain)
+                              q5=jnp.asarray([r.q5 for r in routes], jnp.float32))
+        batches = route_batches(routes, args.n)
         row = {}
         for label, (field, scale, shift) in VARIANTS.items():
             v = getattr(model, field) * scale + shift
             true = model.replace(**{field: jnp.maximum(v, 0.01)})
-            row[label] = float(np.mean(np.asarray(jax.device_get(run(r.policy, model,
-                                                                     true).success))))
+            row[label] = float(np.mean(simulate_batches(batches, model, true,
+                                                        args.n)["success"]))
+        r = bank.route(name)
         out[name] = row
         print(f"{name:>10} q5 {r.q5:.2f} {'' if r.how == 'directly' else r.how:8} "
               + "  ".join(f"{k} {v:.3f}" for k, v in row.items()), flush=True)

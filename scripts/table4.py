@@ -74,7 +74,7 @@ def run(policy=None, n: int = 10, seed: int = 4242) -> dict:
     names = list(OBJECTS)
     out = {o: [0] * targets.NUM_TARGETS for o in names}
     for i, name in enumerate(targets.TARGETS):
-        r = bank.route(name)
+        r = bank.route(name, REAL_CONTACT)  # every model has the paper's friction
         model = jax.vmap(lambda s, m: make_params(s, m, REAL_CONTACT, REAL_CONTACT, r.q5, i))(
             jnp.asarray([OBJECTS[o][0] for o in names]), jnp.asarray([OBJECTS[o][1] for o in names]))
         plan_model = jax.tree.map(lambda a: jnp.repeat(a, n, axis=0), model)

@@ -221,6 +221,55 @@ def test_a_target_composed_of_other_targets_plans(bank_dir, tmp_path):
         ship_bank({**_routes(bank_dir), "pitch-180": "legs:pitch-90,yaw-90"}, str(tmp_path / "x"))
 
 
+def test_a_slippery_box_takes_the_targets_low_friction_route(bank_dir, tmp_path):
+    """roll-180 composed, and chained for boxes modelled under mu 0.3 (dnpr ship --route
+    roll-180:mu<0.3=chain): plan, a mixed list and the route lookup take the route by the
+    model's friction, each at its own q5; the fingerprint tells the bank from the one
+    without; bad thresholds and sources are refused, in the file and in ship."""
+    from dnpr.shipping import ship_bank
+
+    dest = tmp_path / "switched"
+    legs = "legs:" + ",".join(ROLL_LEGS)
+    ship_bank({**_routes(bank_dir), "roll-180": legs, "roll-180:mu<0.3": "chain"}, str(dest))
+    entry = json.loads((dest / "bank.json").read_text())["targets"]["roll-180"]
+    assert entry == {"legs": ROLL_LEGS, "low_friction": {"below": 0.3, "policy": "roll-90",
+                                                         "chain": True}}
+    bank = policies.load_bank(str(dest))
+    assert isinstance(bank.route("roll-180").chain, chain.Legs)
+    assert isinstance(bank.route("roll-180", 0.31).chain, chain.Legs)
+    low = bank.route("roll-180", 0.29)
+    assert low.chain is True and low.policy is bank.route("roll-90").policy
+    assert low.q5 == bank.route("roll-90").q5  # the bottom of roll's range, no evaluation
+    assert bank.single is None and low in bank.every_route
+    slippery = dnpr.ObjectModel(BOX.size, BOX.mass, 0.25, BOX.restitution)
+    plans = dnpr.plan([slippery, BOX], "roll-180", policy=bank, steps=STEPS)
+    R = chain.RETURN_STEPS
+    assert plans[0].segments == (STEPS, R, STEPS) and plans[0].q5 == low.q5
+    assert plans[1].segments == (STEPS, R) * 3 + (STEPS,)
+    chained = dnpr.plan(slippery, "roll-180", policy=bank_dir, steps=STEPS)  # roll-180 chained
+    np.testing.assert_allclose(plans[0].qdd, chained.qdd, atol=1e-6)
+    ship_bank({**_routes(bank_dir), "roll-180": legs}, str(tmp_path / "c"))
+    assert bank.fingerprint != policies.load_bank(str(tmp_path / "c")).fingerprint
+    for key, source, what in [("roll-180:mu<0", "chain", r"in \(0, 1\]"),
+                              ("roll-180:mu<x", "chain", r"in \(0, 1\]"),
+                              ("roll-360:mu<0.3", "chain", "not a target"),
+                              ("roll-180:mu<0.3", legs, "not legs"),
+                              ("roll-90:mu<0.3", "chain", "only pitch-180, roll-180")]:
+        with pytest.raises(ValueError, match=what):
+            ship_bank({**_routes(bank_dir), key: source}, str(tmp_path / "bad"))
+    good = json.loads((dest / "bank.json").read_text())["targets"]
+    for i, (low_entry, what) in enumerate([({"below": 1.5, "policy": "roll-90"}, "in \\(0, 1\\]"),
+                                           ({"below": 0.3, "policy": "nope"}, "policy")]):
+        d = tmp_path / f"badfile{i}"
+        d.mkdir()
+        for sub in ("pitch-90", "roll-90", "yaw-90"):
+            (d / sub).symlink_to(dest / sub)
+        data = {**good, "roll-180": {"legs": ROLL_LEGS, "low_friction": low_entry}}
+        (d / "bank.json").write_text(json.dumps({"format": "dnpr-bank-1", "targets": data}))
+        with pytest.raises(policies.BankError, match=what):
+            policies.load_bank(str(d))
+
+
 def test_chained_plan_file_and_servoj_round_trip(bank_dir, tmp_path):
     p = dnpr.plan(BOX, "roll-180", policy=bank_dir, steps=STEPS)
     back = dnpr.Plan.load(p.save(str(tmp_path / "chain.npz")))

@@ -2,6 +2,7 @@
 progress on stderr, readable results. No test here compiles MJX: the planner and the
 simulator are replaced by stand-ins where a command would reach them."""
 
+import importlib
 import argparse
 import os
 import collections
@@ -281,24 +282,27 @@ def test_train_refuses_a_directory_holding_a_run(tmp_path, capsys):
 
 
 def test_sweep_bar_counts_kinds_in_one_shape(monkeypatch, capsys):
-    """One call per kind of error, each padded to one batch size (one compile), a bar on
-    stderr counting them; the results come out per kind as before."""
+    """One call per kind of error, each route's cases in batches of one size (one compile),
+    a bar on stderr counting the kinds; the results come out per kind as before."""
     import jax.numpy as jnp
 
     from dnpr.planning import sweep as sw
 
+    sim = importlib.import_module("dnpr.planning.simulate")  # the package names a function so
+
     sizes = []
 
-    def fake(env, chained=False):
-        def run(policy, model, true):
+    def fake(env, chained=False, sampled=False):
+        def run(policy, model, true, keys=None):
             sizes.append(model.mass.shape[0])
             return _Success(jnp.asarray(model.mass > 0))
         return run
 
-    monkeypatch.setattr(sw, "compiled_plan_and_simulate", fake)
+    monkeypatch.setattr(sim, "compiled_plan_and_simulate", fake)
     errors = {"mass": [-0.5, 0.0, 0.5], "com": [0.0], "placement": [-0.01, 0.01]}
     res = sw.sweep([BOX], ["yaw-90", "yaw+90"], errors=errors, progress=True)
-    assert sizes == [6, 6, 6]
+    # the yaws share one route: 6, 2 and 4 cases in batches of 3 (the most errors per kind)
+    assert sizes == [3] * 5
     assert {k: v["success"].tolist() for k, v in res.items()} == {
         "mass": [1.0, 1.0, 1.0], "com": [1.0], "placement": [1.0, 1.0]}
     assert "3/3" in capsys.readouterr().err
@@ -333,7 +337,8 @@ def test_fig4_draws_one_line_per_direction(tmp_path, monkeypatch):
 
 class _Success:
     def __init__(self, success):
-        self.success = success
+        self.success = self.terminated = success
+        self.ori_error = self.distance = success.astype(float)
 
 
 @pytest.mark.parametrize("quiet", [False, True])
@@ -347,11 +352,15 @@ def test_eval_bar_counts_batches(quiet, monkeypatch, capsys):
         out = collections.namedtuple("Out", "success terminated ori_error distance")
         return out(model.mass > 0, zero > 0, zero, zero)
 
-    monkeypatch.setattr(ev, "plan_and_simulate", fake)
-    ev._run.cache_clear()  # its jitted functions call plan_and_simulate when traced
+    sim = importlib.import_module("dnpr.planning.simulate")  # the package names a function so
+    monkeypatch.setattr(sim, "plan_and_simulate", fake)
+    sim.compiled_plan_and_simulate.cache_clear()  # its jitted functions trace plan_and_simulate
     console.set_quiet(quiet)
     policy, cfg = dnpr.load_policy(LEGACY_POLICY)
-    res = ev.evaluate(policy, cfg, n=5, seed=0, batch=2, progress=True)
+    try:
+        res = ev.evaluate(policy, cfg, n=5, seed=0, batch=2, progress=True)
+    finally:  # no later test is served the fake's traces
+        sim.compiled_plan_and_simulate.cache_clear()
     assert res["n"] == 5 and res["success_mean_over_targets"] == 1.0
     assert ("3/3" in capsys.readouterr().err) != quiet
 

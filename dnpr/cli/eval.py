@@ -81,7 +81,7 @@ def _bank(ap, args):
                  "its arrays to choose q5 from (evaluate it with --q5 drawn first)")
 
     own = {tuple(getattr(r.cfg.env.randomization, f) for f in OBJECT_RANGES)
-           for r in bank.routes.values()}
+           for r in bank.every_route}
     if args.ranges is None:
         args.ranges = "policy" if len(own) == 1 else "table1"
     ranged = [kv for kv in args.set if kv.split("=", 1)[0].rsplit(".", 1)[-1] in OBJECT_RANGES
@@ -91,7 +91,7 @@ def _bank(ap, args):
                  "give --ranges policy to draw from the ranges --set gives")
     elif args.ranges == "policy" and len(own) > 1:
         ap.error("--ranges policy: this bank's routes trained on different object ranges "
-                 f"(e.g. q5 {sorted({r.cfg.env.randomization.q5 for r in bank.routes.values()})}"
+                 f"(e.g. q5 {sorted({r.cfg.env.randomization.q5 for r in bank.every_route})}"
                  f"): draw every target's objects from one set, --ranges {'|'.join(RANGES)}")
 
     def edit(cfg):

@@ -24,7 +24,9 @@ def main(argv=None):
                     help="write a bank instead: one per target, the run that plans it, "
                          "'chain' for a 180-degree target made as two of its half turn's "
                          "plans, or 'legs:T1,T2,...' for one composed of those targets' "
-                         "plans (e.g. roll-180=legs:yaw+90,pitch-90,pitch-90,yaw-90)")
+                         "plans (e.g. roll-180=legs:yaw+90,pitch-90,pitch-90,yaw-90); "
+                         "TARGET:mu<X=RUN|chain: the route of that target's boxes modelled "
+                         "with friction under X (e.g. roll-180:mu<0.3=chain)")
     ap.add_argument("--dest", default=SHIPPED_POLICY,
                     help="the directory to write: a new one, or a dnpr policy or bank to "
                          "replace (anything else is refused). Default: the package's own "

@@ -50,7 +50,8 @@ def plan(object, target, policy=None, q5: float | None = None,
     ``target``: a name of ``dnpr.TARGETS`` (or index), or one per object. ``policy``: a
     policy from ``load_policy``, a policy export or bank directory; None means the shipped
     one (a bank: each target is planned by its own policy, a 180-degree one possibly as two
-    half turns with a return home between them, ``dnpr.planning.chain``). The plan carries
+    half turns with a return home between them, ``dnpr.planning.chain``, or by another
+    route for a box modelled under its low-friction threshold). The plan carries
     the env it was made for (``Plan.env``), which ``simulate`` executes it in.
 
     ``q5``, the initial wrist-2 angle (one or one per object): None picks, per target, the
@@ -71,7 +72,7 @@ def plan(object, target, policy=None, q5: float | None = None,
         raise ValueError(f"got {len(objects)} objects but {len(tgts)} targets")
     ids = [targets.target_index(t) for t in tgts]
     bank = resolve(policy)
-    routes = [bank.route(i) for i in ids]
+    routes = [bank.route(i, o.friction) for i, o in zip(ids, objects)]  # by the model's friction
     params = stack_params(objects, ids, [r.q5 for r in routes] if q5 is None else q5)
     groups: dict = {}
     for i, r in enumerate(routes):

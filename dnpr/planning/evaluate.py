@@ -11,7 +11,6 @@ box resting on the tray (planning/simulate.py).
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 
 import chex
@@ -23,7 +22,7 @@ from dnpr.envs import sample_params
 from dnpr.planning import policies
 from dnpr.robot.objects import q5_bin
 from dnpr.planning.chain import Legs
-from dnpr.planning.simulate import plan_and_simulate
+from dnpr.planning.simulate import route_batches, simulate_batches
 from dnpr.config import RandomizationConfig, load_config, packaged_config
 
 
@@ -62,27 +61,15 @@ def evaluate(policy, train_cfg=None, n: int = 4096, seed: int = 12345, batch: in
     if only:
         ids = np.array([targets.target_index(t) for t in only], np.int32)
         params = params.replace(target=ids[np.arange(n) % len(ids)])
+    routes = bank.routes_for(params.target, params.friction)  # each object's, as dnpr.plan's
     if q5 == "chosen":
-        chosen = np.array([bank.route(i).q5 for i in range(targets.NUM_TARGETS)], np.float32)
-        params = params.replace(q5=chosen[np.asarray(params.target)])
-    groups: dict = {}  # (policy, chained) -> the routes' target indices
-    for i in range(targets.NUM_TARGETS):
-        r = bank.route(i)
-        groups.setdefault((id(r.policy), r.chain), (r, []))[1].append(i)
-    cols = [np.zeros(n, bool), np.zeros(n, bool), np.zeros(n), np.zeros(n)]
-    chunks = [(r, idx[j:j + batch]) for r, ids in groups.values()
-              for idx in [np.flatnonzero(np.isin(params.target, ids))]
-              for j in range(0, len(idx), batch)]
+        params = params.replace(q5=np.array([r.q5 for r in routes], np.float32))
+    batches = route_batches(routes, batch)
     what = "sampled" if sampled else "mean-action"
-    with console.bar(len(chunks), f"{what} plans (each route's first batch compiles)", "batch",
+    with console.bar(len(batches), f"{what} plans (each route's first batch compiles)", "batch",
                      progress) as bar:
-        for r, idx in chunks:
-            pad = np.concatenate([idx, np.repeat(idx[:1], batch - len(idx))])
-            sub = jax.tree.map(lambda a: a[pad], params)
-            out = jax.device_get(_run(r.env, r.chain, sampled)(r.policy, sub, keys[pad]))
-            for c, v in zip(cols, (out.success, out.terminated, out.ori_error, out.distance)):
-                c[idx] = np.asarray(v)[:len(idx)]
-            bar.update(1)
+        out = simulate_batches(batches, params, params, batch, keys if sampled else None, bar)
+    cols = [out[k] for k in ("success", "terminated", "ori_error", "distance")]
     res = summarize(np.asarray(params.target), *cols, np.asarray(params.q5),
                     q5_range=env0.cfg.randomization.q5,
                     restitution=np.asarray(params.restitution),
@@ -90,14 +77,9 @@ def evaluate(policy, train_cfg=None, n: int = 4096, seed: int = 12345, batch: in
     return {"n": int(n), "seed": int(seed), "mode": "sampled" if sampled else "mean",
             "q5": q5, "chained": [n_ for n_, r in bank.routes.items() if r.chain is True],
             "composed": {n_: list(r.chain.names) for n_, r in bank.routes.items()
-                         if isinstance(r.chain, Legs)}, **res}
-
-
-@functools.lru_cache(maxsize=16)
-def _run(env, chained: bool, sampled: bool):
-    """plan_and_simulate of one route, jitted (keys used only when ``sampled``)."""
-    return jax.jit(lambda policy, params, keys: plan_and_simulate(
-        policy, env, params, params, keys if sampled else None, chained))
+                         if isinstance(r.chain, Legs)},
+            **({"low_friction": {n_: {"below": b, "how": r.how} for n_, (b, r) in
+                                 bank.low.items()}} if bank.low else {}), **res}
 
 
 OBJECT_RANGES = ("size", "mass", "mass_distribution", "friction", "restitution", "q5")

@@ -11,6 +11,12 @@ compose it (``legs``, each planned by its own route; ``dnpr.planning.chain``)::
                  "pitch-180": {"policy": "pitch-90", "chain": true},
                  "roll-180": {"legs": ["yaw+90", "pitch-90", "pitch-90", "yaw-90"]}, ...}}
 
+A target may also name a route for boxes modelled as slippery (``low_friction``: friction
+under ``below``), which plans those objects instead (``Bank.route(target, friction)``)::
+
+    "roll-180": {"legs": [...], "low_friction": {"below": 0.3, "policy": "roll-90",
+                                                 "chain": true}}
+
 Either may hold one deployment-mode evaluation (``eval_*.json``, ``dnpr eval --json``) of
 exactly its arrays: the planner then warns for a target it mostly fails, and picks the
 initial wrist angle q5 a target does best at when the caller names none (``Route.q5``).
@@ -120,38 +126,61 @@ def q5_bins(v: dict, edges: list) -> list[tuple | None]:
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Bank:
-    """Target name -> ``Route``; ``evaluation``: the deployment-mode evaluation of exactly
-    these routes, or None; ``path``: the directory it was read from, or None."""
+    """Target name -> ``Route``; ``low``: target name -> (friction threshold, ``Route``)
+    for a target whose boxes modelled under that friction are planned by another route;
+    ``evaluation``: the deployment-mode evaluation of exactly these routes, or None;
+    ``path``: the directory it was read from, or None."""
 
     routes: dict
     evaluation: dict | None = None
     path: str | None = None
+    low: dict = dataclasses.field(default_factory=dict)
 
-    def route(self, target) -> Route:
-        return self.routes[targets.TARGET_LIST[targets.target_index(target)].name]
+    def route(self, target, friction=None) -> Route:
+        """The route that plans ``target`` (a name or index) for a box modelled with
+        ``friction`` (None: the target's main route, whatever the box)."""
+        name = targets.TARGET_LIST[targets.target_index(target)].name
+        low = self.low.get(name)
+        if low is not None and friction is not None and float(friction) < low[0]:
+            return low[1]
+        return self.routes[name]
+
+    def routes_for(self, ids, friction) -> list:
+        """The route of each object: target indices [n] and modelled frictions [n]."""
+        return [self.route(int(i), f) for i, f in zip(np.asarray(ids), np.asarray(friction))]
+
+    @property
+    def every_route(self) -> list:
+        """Every route of the bank: the targets' main ones, then their low-friction ones."""
+        return list(self.routes.values()) + [r for _, r in self.low.values()]
 
     @property
     def single(self):
         """The one (Policy, env) that plans every target directly, or None for a bank of
         several policies or with chained targets."""
-        one = _single(self._entries())
+        one = None if self.low else _single(self._entries())
         return None if one is None else (one, next(iter(self.routes.values())).env)
 
     def _entries(self) -> dict:
         return {n: (r.policy, r.cfg, r.chain) for n, r in self.routes.items()}
 
+    def _low_entries(self) -> dict:
+        return {n: (b, (r.policy, r.cfg, r.chain)) for n, (b, r) in self.low.items()}
+
     @property
     def fingerprint(self) -> str:
         """What an evaluation of this bank records: the one policy's array fingerprint, or
         ``fingerprint_routes`` of a bank of several (or with chained targets)."""
-        return _fingerprint(self._entries())
+        return _fingerprint(self._entries(), self._low_entries())
 
     def with_cfgs(self, edit) -> "Bank":
         """This bank with each route's train config replaced by ``edit(cfg)`` (e.g. other
         object ranges for an evaluation), its env with it; the evaluation is dropped."""
         entries = {n: (p, edit(cfg), c) for n, (p, cfg, c) in self._entries().items()}
         q5 = {n: r.q5 for n, r in self.routes.items()}
-        return Bank(_routes(entries, lambda n, c: q5[n]), None, self.path)
+        low = {n: (b, _route(n, (r.policy, edit(r.cfg), r.chain), r.q5))
+               for n, (b, r) in self.low.items()}
+        return Bank(_routes(entries, lambda n, c: q5[n]), None, self.path, low)
 
     def warn_unsolved(self, ids, q5s) -> None:
         """Warn for each (target index, q5) whose success in the evaluation is under the
@@ -200,23 +229,30 @@ def _rate_in_bin(v: dict, edges: list, b: int) -> tuple:
     return (cell[2], cell[3], cell) if cell else (v["success"], v["n"], None)
 
 
+def _route(name: str, entry: tuple, q5: float) -> Route:
+    p, cfg, chain = entry
+    return Route(name, p, cfg, planning_env(cfg.env if cfg is not None else None), chain, q5)
+
+
 def _routes(entries: dict, q5_of) -> dict:
     """{target: (policy, cfg, chain)} -> {target: Route}, q5 from ``q5_of(target, cfg)``."""
-    return {name: Route(name, p, cfg, planning_env(cfg.env if cfg is not None else None),
-                        chain, q5_of(name, cfg))
-            for name, (p, cfg, chain) in entries.items()}
+    return {name: _route(name, e, q5_of(name, e[1])) for name, e in entries.items()}
 
 
 def _q5_range(cfg):
     return (cfg.env.randomization if cfg is not None else RandomizationConfig()).q5
 
 
-def fingerprint_routes(entries: dict) -> str:
-    """One fingerprint of a bank: its targets' policies' arrays and how each plans."""
+def fingerprint_routes(entries: dict, low: dict | None = None) -> str:
+    """One fingerprint of a bank: its targets' policies' arrays and how each plans
+    (``low``: {target: (friction threshold, entry)} of its low-friction routes)."""
     how = lambda p, c: ([[fingerprint(x) for x in p], list(c.names)] if isinstance(c, Legs)
                         else [fingerprint(p), bool(c)])
-    text = json.dumps({n: how(p, c) for n, (p, _, c) in sorted(entries.items())})
-    return "bank-" + hashlib.sha256(text.encode()).hexdigest()[:16]
+    data = {n: how(p, c) for n, (p, _, c) in sorted(entries.items())}
+    if low:  # a bank without any keeps the fingerprint it had before they existed
+        data = {"routes": data, "low_friction": {n: [b, how(p, c)] for n, (b, (p, _, c))
+                                                 in sorted(low.items())}}
+    return "bank-" + hashlib.sha256(json.dumps(data).encode()).hexdigest()[:16]
 
 
 def compose(target: str, names, entries: dict):
@@ -259,11 +295,11 @@ def _single(entries: dict):
         else next(iter(policies.values()))
 
 
-def _fingerprint(entries: dict) -> str:
+def _fingerprint(entries: dict, low: dict | None = None) -> str:
     """What an evaluation of these routes records: the one policy's array fingerprint, or
-    ``fingerprint_routes`` of several (or with chained targets)."""
-    one = _single(entries)
-    return fingerprint(one) if one is not None else fingerprint_routes(entries)
+    ``fingerprint_routes`` of several (or with chained targets, or low-friction routes)."""
+    one = None if low else _single(entries)
+    return fingerprint(one) if one is not None else fingerprint_routes(entries, low)
 
 
 def _evaluation_of(path: str, fp: str):
@@ -310,9 +346,14 @@ def _read_export_at(path: str, stamp: tuple):
     return read_export(path)
 
 
-def read_bank_file(path: str) -> dict:
-    """``bank.json`` of the bank in ``path`` -> {target: (export dir, chain)}, checked; a
-    composed target's is (None, its legs' names)."""
+LOW_FRICTION = "low_friction"
+"""The key of a bank entry's route for boxes modelled under a friction threshold."""
+
+
+def read_bank_file(path: str) -> tuple[dict, dict]:
+    """``bank.json`` of the bank in ``path`` -> ({target: (export dir, chain)}, {target:
+    (friction threshold, export dir, chain)} of the low-friction routes), checked; a
+    composed target's entry is (None, its legs' names)."""
     file = os.path.join(path, BANK_FILE)
     try:
         with open(file) as f:
@@ -336,16 +377,35 @@ def read_bank_file(path: str) -> dict:
                 raise BankError(f"{file}: {err}") from None
             out[name] = (None, tuple(legs))
             continue
-        sub = e.get("policy") if isinstance(e, dict) else None
-        if not isinstance(sub, str) or not os.path.isdir(os.path.join(path, sub)):
-            raise BankError(f"{file}: {name}'s 'policy' must name a policy export directory "
-                            f"beside it, got {sub!r}")
-        chain = bool(e.get("chain", False))
-        if chain and name not in targets.HALF_TURNS:
-            raise BankError(f"{file}: {name} has no half turn to chain (only "
-                            f"{', '.join(targets.HALF_TURNS)} do)")
-        out[name] = (os.path.join(path, sub), chain)
-    return out
+        out[name] = _direct_entry(file, path, name, e, "")
+    low = {}
+    for name, e in entries.items():
+        if isinstance(e, dict) and LOW_FRICTION in e:
+            low[name] = _low_entry(file, path, name, e[LOW_FRICTION])
+    return out, low
+
+
+def _low_entry(file: str, path: str, name: str, e) -> tuple:
+    """One target's checked ``low_friction`` entry -> (threshold, export dir, chain)."""
+    below = e.get("below") if isinstance(e, dict) else None
+    if isinstance(below, bool) or not isinstance(below, (int, float)) or not 0 < below <= 1:
+        raise BankError(f"{file}: {name}'s '{LOW_FRICTION}' needs 'below', a friction in "
+                        f"(0, 1], got {below!r}")
+    return (float(below), *_direct_entry(file, path, name, e, f"'{LOW_FRICTION}' "))
+
+
+def _direct_entry(file: str, path: str, name: str, e, what: str) -> tuple:
+    """A checked entry naming a policy export beside the file (and whether it chains)
+    -> (export dir, chain); ``what`` names the entry in messages after the target."""
+    sub = e.get("policy") if isinstance(e, dict) else None
+    if not isinstance(sub, str) or not os.path.isdir(os.path.join(path, sub)):
+        raise BankError(f"{file}: {name}'s {what}'policy' must name a policy export directory "
+                        f"beside it, got {sub!r}")
+    chain = bool(e.get("chain", False))
+    if chain and name not in targets.HALF_TURNS:
+        raise BankError(f"{file}: {name} has no half turn to chain (only "
+                        f"{', '.join(targets.HALF_TURNS)} do)")
+    return os.path.join(path, sub), chain
 
 
 def load_bank(path: str, with_evaluation: bool = True) -> Bank:
@@ -366,7 +426,7 @@ def load_bank(path: str, with_evaluation: bool = True) -> Bank:
 @functools.lru_cache(maxsize=8)
 def _load_bank(path: str, with_evaluation: bool, stamp: tuple) -> Bank:
     if os.path.exists(os.path.join(path, BANK_FILE)):
-        where = read_bank_file(path)
+        where, low_where = read_bank_file(path)
         entries = {n: (*_read_export(d), c) for n, (d, c) in where.items() if d is not None}
         for n, (d, legs) in where.items():
             if d is None:
@@ -375,12 +435,15 @@ def _load_bank(path: str, with_evaluation: bool, stamp: tuple) -> Bank:
                 except ValueError as e:
                     raise BankError(f"{os.path.join(path, BANK_FILE)}: {e}") from None
         entries = {n: entries[n] for n in targets.TARGETS}
+        low = {n: (b, (*_read_export(d), c)) for n, (b, d, c) in low_where.items()}
     else:
         policy, cfg = _read_export(path)
-        entries = {n: (policy, cfg, False) for n in targets.TARGETS}
-    evaluation = _evaluation_of(path, _fingerprint(entries)) if with_evaluation else None
+        entries, low = {n: (policy, cfg, False) for n in targets.TARGETS}, {}
+    evaluation = _evaluation_of(path, _fingerprint(entries, low)) if with_evaluation else None
     q5_of = lambda n, cfg: best_q5(evaluation, n, _q5_range(cfg))
-    return Bank(_routes(entries, q5_of), evaluation, path)
+    # a low-friction route's q5: the evaluation's best bin inside its own trained q5 range
+    low = {n: (b, _route(n, e, q5_of(n, e[1]))) for n, (b, e) in low.items()}
+    return Bank(_routes(entries, q5_of), evaluation, path, low)
 
 
 def clear_caches() -> None:

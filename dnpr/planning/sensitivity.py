@@ -157,7 +157,8 @@ def sensitivity(object, target, policy=None, q5: float | None = None, method: st
         raise ValueError(f"scale must be one or two (mass, friction) positive stds, got {scale!r}")
     if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
         raise ValueError(f"samples must be a positive whole number of pairs, got {samples!r}")
-    route = resolve(policy).route(target)  # a 180-degree route may chain two half turns
+    # a 180-degree route may chain two half turns; a slippery box may have a route of its own
+    route = resolve(policy).route(target, object.friction)
     policy, env, chained = route.policy, route.env, route.chain
     q5 = route.q5 if q5 is None else q5
     check_inputs([object], q5, env.cfg.randomization, allow_extrapolation)

@@ -182,9 +182,46 @@ def plan_and_simulate(policy, env: ReorientEnv, model: ObjectParams, true: Objec
     return batched(lambda p, a, b, c: simulate_params(env, p, a, b, c))(true, qdd, q, qd)
 
 
-@functools.lru_cache(maxsize=8)
-def compiled_plan_and_simulate(env: ReorientEnv, chained: bool = False):
-    """One jitted ``plan_and_simulate`` (mean actions) per env and planner; jit caches per
-    batch shape."""
-    return jax.jit(lambda policy, model, true: plan_and_simulate(policy, env, model, true,
-                                                                 chained=chained))
+@functools.lru_cache(maxsize=16)
+def compiled_plan_and_simulate(env: ReorientEnv, chained: bool = False, sampled: bool = False):
+    """One jitted ``plan_and_simulate`` per env, planner and action mode: (policy, model,
+    true, keys=None) -> Outcome, mean actions unless ``sampled`` (then ``keys`` [B] draw
+    them); jit caches per batch shape."""
+    return jax.jit(lambda policy, model, true, keys=None: plan_and_simulate(
+        policy, env, model, true, keys if sampled else None, chained))
+
+
+RESULTS = ("success", "terminated", "ori_error", "distance")
+"""The per-run results ``simulate_batches`` keeps (an evaluation's and a sweep's)."""
+
+
+def route_batches(routes, batch: int) -> list:
+    """[(route, indices [<= batch])]: the objects (positions in ``routes``, one route per
+    object, as a bank's ``routes_for`` gives) of each route (one per policy and planner)
+    in batches of at most ``batch``, in order."""
+    groups: dict = {}
+    for j, r in enumerate(routes):
+        groups.setdefault((id(r.policy), r.chain), (r, []))[1].append(j)
+    return [(r, np.asarray(idx[j:j + batch])) for r, idx in groups.values()
+            for j in range(0, len(idx), batch)]
+
+
+def simulate_batches(batches, model: ObjectParams, true: ObjectParams, batch: int,
+                     keys=None, bar=None) -> dict:
+    """Deployment mode over ``route_batches``: each batch's objects planned by their route
+    for ``model`` [n] and executed on ``true`` [n], padded to ``batch`` (one compile per
+    route); ``keys`` [n] sample the actions (None: the mean); ``bar`` (a progress bar) is
+    advanced per batch. -> {``RESULTS`` field: numpy [n]}."""
+    n = np.shape(model.target)[0]
+    out = {k: np.zeros(n, bool if k in ("success", "terminated") else float) for k in RESULTS}
+    for r, idx in batches:
+        pad = np.concatenate([idx, np.repeat(idx[:1], batch - len(idx))])
+        sub = lambda tree: jax.tree.map(lambda a: jnp.asarray(a)[pad], tree)
+        run = compiled_plan_and_simulate(r.env, r.chain, keys is not None)
+        res = jax.device_get(run(r.policy, sub(model), sub(true),
+                                 None if keys is None else sub(keys)))
+        for k in RESULTS:
+            out[k][idx] = np.asarray(getattr(res, k))[:len(idx)]
+        if bar is not None:
+            bar.update(1)
+    return out

@@ -20,7 +20,7 @@ import numpy as np
 
 from dnpr import console, targets
 from dnpr.robot.objects import TRAY_HALF, ObjectModel, as_list, check_inputs
-from dnpr.planning.simulate import compiled_plan_and_simulate
+from dnpr.planning.simulate import route_batches, simulate_batches
 from dnpr.planning.policies import resolve
 
 DEFAULT_ERRORS = {
@@ -110,7 +110,8 @@ def sweep(objects, target_names, policy=None, errors: dict | None = None, q5=Non
     """Success rate per error value per kind, over ``objects`` x ``target_names``.
 
     Each target is planned by its own route of ``policy`` (a bank: its policy, a 180-degree
-    one possibly as two half turns), at ``q5`` or, None, the q5 ``dnpr.plan`` picks for it.
+    one possibly as two half turns; the route ``dnpr.plan`` takes for each modelled box, by
+    its friction), at ``q5`` or, None, the q5 ``dnpr.plan`` picks for it.
     Ground truths outside the trained ranges are refused unless ``allow_extrapolation``
     (then warned about), as in ``dnpr.plan``; the modelled values a sweep derives from them
     may leave those ranges, which is what it measures.
@@ -124,35 +125,30 @@ def sweep(objects, target_names, policy=None, errors: dict | None = None, q5=Non
     if not target_names:
         raise ValueError(f"sweep() needs at least one target; valid: {', '.join(targets.TARGETS)}")
     bank = resolve(policy)
-    routes = [bank.route(name) for name in target_names]
-    for r in dict.fromkeys(routes):
-        check_inputs(objects, r.q5 if q5 is None else q5, r.env.cfg.randomization,
+    truths = [(obj, name) for name in target_names for obj in objects]
+    for r in dict.fromkeys(bank.route(name, obj.friction) for obj, name in truths):
+        mine = [obj for obj, name in truths if bank.route(name, obj.friction) is r]
+        check_inputs(mine, r.q5 if q5 is None else q5, r.env.cfg.randomization,
                      allow_extrapolation)
     errors = _check_errors(default_errors(objects) if errors is None else errors, objects)
     cat = lambda xs: jax.tree.map(lambda *a: jnp.concatenate(a), *xs)
-    groups: dict = {}  # one batch per (policy, chained) route, all its targets together
-    for name, r in zip(target_names, routes):
-        groups.setdefault((id(r.policy), r.chain), (r, []))[1].append(name)
-    size = max(len(errs) for errs in errors.values()) * len(objects) * max(
-        len(names) for _, names in groups.values())
-    pad = lambda tree: jax.tree.map(lambda a: jnp.concatenate(
-        [a, jnp.repeat(a[-1:], size - a.shape[0], 0)]), tree)  # one shape, one compile
+    chunk = max(len(errs) for errs in errors.values()) * len(objects)  # one shape per route
     total = {kind: np.zeros(len(errs)) for kind, errs in errors.items()}
-    with console.bar(len(errors) * len(groups), "sweep (each route's first kind compiles)",
-                     "kind", progress) as bar:
-        for r, names in groups.values():
-            run = compiled_plan_and_simulate(r.env, r.chain)
-            for kind, errs in errors.items():
-                cases = [_cases(obj.to_params(targets.target_index(name),
-                                              r.q5 if q5 is None else q5), kind, errs)
-                         for obj in objects for name in names]
-                model, true = cat([m for m, _ in cases]), cat([t for _, t in cases])
-                n = len(errs) * len(objects) * len(names)
-                success = np.asarray(jax.device_get(run(r.policy, pad(model), pad(true)).success),
-                                     float)[:n]
-                total[kind] += success.reshape(-1, len(errs)).sum(0)
-                bar.set_postfix(kind=kind)
-                bar.update(1)
+    with console.bar(len(errors), "sweep (each route's first batch compiles)", "kind",
+                     progress) as bar:
+        for kind, errs in errors.items():
+            cases = [_cases(obj.to_params(targets.target_index(name), 0.0), kind, errs)
+                     for obj, name in truths]
+            model, true = cat([m for m, _ in cases]), cat([t for _, t in cases])
+            # each case planned by the route dnpr.plan takes for its model (its friction)
+            routes = bank.routes_for(model.target, model.friction)
+            q = jnp.asarray([r.q5 if q5 is None else q5 for r in routes], jnp.float32)
+            out = simulate_batches(route_batches(routes, chunk), model.replace(q5=q),
+                                   true.replace(q5=q), chunk)
+            np.add.at(total[kind], np.tile(np.arange(len(errs)), len(truths)),
+                      out["success"].astype(float))
+            bar.set_postfix(kind=kind)
+            bar.update(1)
     count = len(objects) * len(target_names)
     return {kind: {"errors": np.asarray(errs), "success": total[kind] / count}
             for kind, errs in errors.items()}
