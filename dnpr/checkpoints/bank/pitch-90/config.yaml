@@ -59,7 +59,7 @@ env:
     - 0.5
     mass_distribution: uniform
     friction:
-    - 0.2
+    - 0.1
     - 1.0
     restitution:
     - 0.0

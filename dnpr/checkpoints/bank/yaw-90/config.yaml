@@ -59,11 +59,11 @@ env:
     - 0.5
     mass_distribution: log_uniform
     friction:
-    - 0.2
+    - 0.1
     - 1.0
     restitution:
     - 0.0
-    - 0.5
+    - 1.0
     q5:
     - 0.0
     - 1.5707963267948966
