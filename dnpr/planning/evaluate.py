@@ -22,7 +22,7 @@ from dnpr.envs import sample_params
 from dnpr.planning import policies
 from dnpr.robot.objects import q5_bin
 from dnpr.planning.chain import Legs
-from dnpr.planning.simulate import route_batches, simulate_batches
+from dnpr.planning.simulate import RESULTS, route_batches, simulate_batches
 from dnpr.config import RandomizationConfig, load_config, packaged_config
 
 
@@ -69,7 +69,7 @@ def evaluate(policy, train_cfg=None, n: int = 4096, seed: int = 12345, batch: in
     with console.bar(len(batches), f"{what} plans (each route's first batch compiles)", "batch",
                      progress) as bar:
         out = simulate_batches(batches, params, params, batch, keys if sampled else None, bar)
-    cols = [out[k] for k in ("success", "terminated", "ori_error", "distance")]
+    cols = [out[k] for k in RESULTS]  # success, terminated, ori_error, distance
     res = summarize(np.asarray(params.target), *cols, np.asarray(params.q5),
                     q5_range=env0.cfg.randomization.q5,
                     restitution=np.asarray(params.restitution),
