@@ -33,7 +33,7 @@ from dnpr.agents.policy import fingerprint, load_policy
 from dnpr.config import flatten, from_dict, to_dict
 from dnpr.evalfile import BAR_MEAN, BAR_MIN, eval_file_name, read_eval, write_eval
 from dnpr.planning.policies import (BANK_FILE, BANK_FORMAT, LOW_FRICTION, compose,
-                                    fingerprint_routes)
+                                    fingerprint_routes, low_legs)
 from dnpr.plots import plot_curves, read_metrics
 from dnpr.training import latest_checkpoint, saved_config
 
@@ -167,7 +167,17 @@ def _export_of(run: str) -> str:
 
 LOW_MARK = ":mu<"
 """A route key ``TARGET:mu<X``: the route of that target's boxes modelled with friction
-under X (``policies.LOW_FRICTION``); its source is a run or ``chain``."""
+under X (``policies.LOW_FRICTION``); its source is a run, ``chain`` or ``legs:...``, whose
+half turn or legs then take their own low-friction routes where they have them."""
+
+
+LOW_SUB = "-low-friction"
+"""The suffix of the subdirectory of a run that only plans boxes of low-friction routes."""
+
+
+def _legs(source: str) -> list[str]:
+    """The targets a ``legs:T1,T2,...`` source names."""
+    return [x.strip() for x in source[len(LEGS_PREFIX):].split(",")]
 
 
 def split_low(routes: dict) -> tuple[dict, dict]:
@@ -188,8 +198,6 @@ def split_low(routes: dict) -> tuple[dict, dict]:
                              f"in (0, 1], got {below!r}")
         if name not in targets.TARGETS:
             raise ValueError(f"{key}: {name!r} is not a target ({', '.join(targets.TARGETS)})")
-        if source.startswith(LEGS_PREFIX):
-            raise ValueError(f"{key}: a low-friction route is a run or 'chain', not legs")
         low[name] = (b, source)
     return main, low
 
@@ -200,7 +208,9 @@ def ship_bank(routes: dict, dest: str, eval_json: str | None = None) -> dict | N
     shipped policy, another bank's member), to ``"chain"`` for a 180-degree target made as
     two of its half turn's plans, or to ``"legs:T1,T2,..."`` for a target composed of
     those targets' plans (``policies.compose``); a key ``TARGET:mu<X`` names the route
-    (a run, or ``chain``) of that target's boxes modelled with friction under X. Each run's
+    (a run, ``chain`` or legs) of that target's boxes modelled with friction under X (a
+    chained or composed one plans its half turn or legs by their own low-friction routes
+    where they have them, with the same threshold: ``policies.low_legs``). Each run's
     export, config,
     metrics and curves (and the train state an export carries, which training continues)
     go in a subdirectory named after the first target it plans. ``dest`` is a new or empty
@@ -215,15 +225,15 @@ def ship_bank(routes: dict, dest: str, eval_json: str | None = None) -> dict | N
                          f"; got {sorted(routes)}")
     runs, entries, files = {}, {}, {}
 
-    def direct(name, run):  # (entry, file entry) of a run or chain route
-        chain = run == "chain"
+    def direct(name, run, half=None, sub=None):  # (entry, file entry) of a run or chain
+        chain = run == "chain"  # route; half: the half turn's run (default its main route)
         if chain:
             if name not in targets.HALF_TURNS:
                 raise ValueError(f"{name}: only {', '.join(targets.HALF_TURNS)} can be chained")
-            run = routes[targets.HALF_TURNS[name]]
+            run = half or routes[targets.HALF_TURNS[name]]
             if _planned_by_others(run):
                 raise ValueError(f"{name}: its half turn {targets.HALF_TURNS[name]} needs a run")
-        sub = runs.setdefault(os.path.abspath(run), name)
+        sub = runs.setdefault(os.path.abspath(run), sub or name)
         policy, cfg = load_policy(_export_of(run))
         if chain and cfg.env.targets_frame != "tray":
             raise ValueError(f"{name}: chaining needs a run with tray-relative targets")
@@ -234,14 +244,23 @@ def ship_bank(routes: dict, dest: str, eval_json: str | None = None) -> dict | N
             entries[name], files[name] = direct(name, routes[name])
     for name in targets.TARGETS:
         if routes[name].startswith(LEGS_PREFIX):
-            legs = [x.strip() for x in routes[name][len(LEGS_PREFIX):].split(",")]
+            legs = _legs(routes[name])
             entries[name] = compose(name, legs, entries)  # each leg planned by a run
             files[name] = {"legs": legs}
     entries = {n: entries[n] for n in targets.TARGETS}
     files = {n: files[n] for n in targets.TARGETS}
-    low = {}
-    for name, (below, run) in lows.items():
-        entry, where = direct(name, run)
+    low = {}  # runs first, then the chains and legs that plan by them
+    for name, (below, run) in sorted(lows.items(), key=lambda x: _planned_by_others(x[1][1])):
+        if run.startswith(LEGS_PREFIX):
+            legs = _legs(run)
+            entry = compose(name, legs, low_legs(name, below, legs, entries, low))
+            where = {"legs": legs}
+        else:
+            half = targets.HALF_TURNS.get(name) if run == "chain" else None
+            if half in low:
+                low_legs(name, below, [half], entries, low)  # one threshold for both
+            entry, where = direct(name, run, half=lows[half][1] if half in low else None,
+                                  sub=f"{name}{LOW_SUB}")
         low[name] = (below, entry)
         files[name] = {**files[name], LOW_FRICTION: {"below": below, **where}}
     result = None

@@ -14,7 +14,7 @@ import dnpr
 from dnpr import control, targets
 from dnpr.agents import normalization as norm
 from dnpr.agents.networks import make_networks
-from dnpr.agents.policy import PolicyLoadError, make_policy, save_policy
+from dnpr.agents.policy import make_policy, save_policy
 from dnpr.config import PPOConfig, TrainConfig
 from dnpr.envs.reorient import ReorientEnv
 from dnpr.planning import chain, policies
@@ -253,7 +253,6 @@ def test_a_slippery_box_takes_the_targets_low_friction_route(bank_dir, tmp_path)
     for key, source, what in [("roll-180:mu<0", "chain", r"in \(0, 1\]"),
                               ("roll-180:mu<x", "chain", r"in \(0, 1\]"),
                               ("roll-360:mu<0.3", "chain", "not a target"),
-                              ("roll-180:mu<0.3", legs, "not legs"),
                               ("roll-90:mu<0.3", "chain", "only pitch-180, roll-180")]:
         with pytest.raises(ValueError, match=what):
             ship_bank({**_routes(bank_dir), key: source}, str(tmp_path / "bad"))
@@ -268,6 +267,57 @@ def test_a_slippery_box_takes_the_targets_low_friction_route(bank_dir, tmp_path)
         (d / "bank.json").write_text(json.dumps({"format": "dnpr-bank-1", "targets": data}))
         with pytest.raises(policies.BankError, match=what):
             policies.load_bank(str(d))
+
+
+def test_chained_and_composed_low_friction_routes_plan_their_legs_by_the_legs_own(
+        bank_dir, tmp_path):
+    """A slippery pitch-90 specialist (pitch-90:mu<0.3=RUN): pitch-180's low route 'chain'
+    chains it and roll-180's low legs plan their pitch legs by it, so a slippery box's plans
+    equal those of a bank where it is the main pitch-90; a leg switching at another threshold
+    is refused, in ship and in the file."""
+    from dnpr.shipping import ship_bank
+
+    low_run = str(tmp_path / "pl")
+    save_policy(low_run, *_policy(7))
+    legs = "legs:" + ",".join(ROLL_LEGS)
+    lows = {"pitch-90:mu<0.3": low_run, "pitch-180:mu<0.3": "chain", "roll-180:mu<0.3": legs}
+    dest = tmp_path / "low"
+    ship_bank({**_routes(bank_dir), "roll-180": legs, **lows}, str(dest))
+    entry = {n: e.get("low_friction") for n, e in
+             json.loads((dest / "bank.json").read_text())["targets"].items()}
+    sub = "pitch-90-low-friction"
+    assert entry["pitch-90"] == {"below": 0.3, "policy": sub}
+    assert entry["pitch-180"] == {"below": 0.3, "policy": sub, "chain": True}
+    assert entry["roll-180"] == {"below": 0.3, "legs": ROLL_LEGS}
+    assert entry["roll-90"] is None
+    bank = policies.load_bank(str(dest))
+    lo, main = bank.route("pitch-90", 0.2).policy, bank.route("pitch-90").policy
+    assert lo is not main and bank.route("pitch-180", 0.2).policy is lo
+    yaw = bank.route("yaw-90").policy
+    assert [id(p) for p in bank.route("roll-180", 0.2).policy] == [id(yaw), id(lo), id(lo), id(yaw)]
+    assert [id(p) for p in bank.route("roll-180", 0.5).policy] == [id(yaw), id(main), id(main),
+                                                                   id(yaw)]
+    other = tmp_path / "other"  # the slippery specialist as everyone's pitch-90
+    ship_bank({**_routes(bank_dir), "pitch-90": low_run, "roll-180": legs}, str(other))
+    slippery = dnpr.ObjectModel(BOX.size, BOX.mass, 0.2, BOX.restitution)
+    for target in ("pitch-180", "roll-180"):
+        got = dnpr.plan([slippery, BOX], target, policy=str(dest), steps=STEPS)
+        want = dnpr.plan(slippery, target, policy=str(other), steps=STEPS)
+        np.testing.assert_allclose(got[0].qdd, want.qdd, atol=1e-6)
+        assert not np.allclose(got[1].qdd, want.qdd, atol=1e-6)  # BOX takes the main route
+    for bad in ({"pitch-90:mu<0.4": low_run, "pitch-180:mu<0.3": "chain"},
+                {"pitch-90:mu<0.3": low_run, "roll-180:mu<0.4": legs}):
+        with pytest.raises(ValueError, match="one threshold"):
+            ship_bank({**_routes(bank_dir), "roll-180": legs, **bad}, str(tmp_path / "bad"))
+    data = json.loads((dest / "bank.json").read_text())
+    data["targets"]["roll-180"]["low_friction"]["below"] = 0.4
+    d = tmp_path / "badfile"
+    d.mkdir()
+    for s in ("pitch-90", "roll-90", "yaw-90", sub):
+        (d / s).symlink_to(dest / s)
+    (d / "bank.json").write_text(json.dumps(data))
+    with pytest.raises(policies.BankError, match="one threshold"):
+        policies.load_bank(str(d))
 
 
 def test_chained_plan_file_and_servoj_round_trip(bank_dir, tmp_path):

@@ -25,8 +25,9 @@ def main(argv=None):
                          "'chain' for a 180-degree target made as two of its half turn's "
                          "plans, or 'legs:T1,T2,...' for one composed of those targets' "
                          "plans (e.g. roll-180=legs:yaw+90,pitch-90,pitch-90,yaw-90); "
-                         "TARGET:mu<X=RUN|chain: the route of that target's boxes modelled "
-                         "with friction under X (e.g. roll-180:mu<0.3=chain)")
+                         "TARGET:mu<X=RUN|chain|legs:...: the route of that target's boxes "
+                         "modelled with friction under X (e.g. roll-180:mu<0.3=chain), its "
+                         "half turn or legs by their own such routes where they have one")
     ap.add_argument("--dest", default=SHIPPED_POLICY,
                     help="the directory to write: a new one, or a dnpr policy or bank to "
                          "replace (anything else is refused). Default: the package's own "

@@ -17,6 +17,17 @@ under ``below``), which plans those objects instead (``Bank.route(target, fricti
     "roll-180": {"legs": [...], "low_friction": {"below": 0.3, "policy": "roll-90",
                                                  "chain": true}}
 
+A low-friction route may itself chain or compose: its half turn, or each of its legs, is
+then planned as that target plans the same slippery box (by the leg's own low-friction
+route where it has one, with the same threshold: ``low_legs``)::
+
+    "pitch-90": {"policy": "pitch-90", "low_friction": {"below": 0.3,
+                                                          "policy": "pitch-90-low-friction"}},
+    "pitch-180": {"policy": "pitch-90", "chain": true,
+                  "low_friction": {"below": 0.3, "policy": "pitch-90-low-friction",
+                                   "chain": true}},
+    "roll-180": {"legs": [...], "low_friction": {"below": 0.3, "legs": [...]}}
+
 Either may hold one deployment-mode evaluation (``eval_*.json``, ``dnpr eval --json``) of
 exactly its arrays: the planner then warns for a target it mostly fails, and picks the
 initial wrist angle q5 a target does best at when the caller names none (``Route.q5``).
@@ -287,6 +298,25 @@ def compose(target: str, names, entries: dict):
     return tuple(p for p, _, _ in direct), cfg, Legs(legs.names, envs)
 
 
+def low_legs(target: str, below: float, names, entries: dict, low: dict) -> dict:
+    """The entries {target: (policy, cfg, chain)} that plan the legs (or the half turn)
+    ``names`` of ``target``'s low-friction route under ``below``: each leg's own
+    low-friction route from ``low`` {target: (threshold, entry)} where it has one, else its
+    main route from ``entries``. A leg whose own route switches at another threshold would
+    plan some of the route's boxes by its main route: ValueError naming it."""
+    out = {}
+    for n in names:
+        if n in low:
+            if not np.isclose(low[n][0], below):
+                raise ValueError(f"{target}: its low-friction route (friction under {below:g}) "
+                                 f"has the leg {n}, whose own switches under {low[n][0]:g}: give "
+                                 "both one threshold")
+            out[n] = low[n][1]
+        else:
+            out[n] = entries[n]
+    return out
+
+
 def _single(entries: dict):
     """The one policy of {target: (policy, cfg, chain)} that plans every target directly,
     or None."""
@@ -353,7 +383,8 @@ LOW_FRICTION = "low_friction"
 def read_bank_file(path: str) -> tuple[dict, dict]:
     """``bank.json`` of the bank in ``path`` -> ({target: (export dir, chain)}, {target:
     (friction threshold, export dir, chain)} of the low-friction routes), checked; a
-    composed target's entry is (None, its legs' names)."""
+    composed target's entry is (None, its legs' names), (threshold, None, legs) for a
+    composed low-friction route."""
     file = os.path.join(path, BANK_FILE)
     try:
         with open(file) as f:
@@ -368,14 +399,7 @@ def read_bank_file(path: str) -> tuple[dict, dict]:
     out = {}
     for name, e in entries.items():
         if isinstance(e, dict) and "legs" in e:
-            legs = e["legs"]
-            if not (isinstance(legs, list) and all(isinstance(x, str) for x in legs)):
-                raise BankError(f"{file}: {name}'s 'legs' must be a list of target names")
-            try:
-                Legs(tuple(legs)).check(name)
-            except ValueError as err:
-                raise BankError(f"{file}: {err}") from None
-            out[name] = (None, tuple(legs))
+            out[name] = (None, _legs_entry(file, name, e["legs"], ""))
             continue
         out[name] = _direct_entry(file, path, name, e, "")
     low = {}
@@ -386,12 +410,26 @@ def read_bank_file(path: str) -> tuple[dict, dict]:
 
 
 def _low_entry(file: str, path: str, name: str, e) -> tuple:
-    """One target's checked ``low_friction`` entry -> (threshold, export dir, chain)."""
+    """One target's checked ``low_friction`` entry -> (threshold, export dir, chain), or
+    (threshold, None, its legs' names) for a composed one."""
     below = e.get("below") if isinstance(e, dict) else None
     if isinstance(below, bool) or not isinstance(below, (int, float)) or not 0 < below <= 1:
         raise BankError(f"{file}: {name}'s '{LOW_FRICTION}' needs 'below', a friction in "
                         f"(0, 1], got {below!r}")
+    if "legs" in e:
+        return (float(below), None, _legs_entry(file, name, e["legs"], f"'{LOW_FRICTION}' "))
     return (float(below), *_direct_entry(file, path, name, e, f"'{LOW_FRICTION}' "))
+
+
+def _legs_entry(file: str, name: str, legs, what: str) -> tuple:
+    """A checked 'legs' list (``what`` names the entry after the target) -> its names."""
+    if not (isinstance(legs, list) and all(isinstance(x, str) for x in legs)):
+        raise BankError(f"{file}: {name}'s {what}'legs' must be a list of target names")
+    try:
+        Legs(tuple(legs)).check(name)
+    except ValueError as err:
+        raise BankError(f"{file}: {err}") from None
+    return tuple(legs)
 
 
 def _direct_entry(file: str, path: str, name: str, e, what: str) -> tuple:
@@ -435,7 +473,14 @@ def _load_bank(path: str, with_evaluation: bool, stamp: tuple) -> Bank:
                 except ValueError as e:
                     raise BankError(f"{os.path.join(path, BANK_FILE)}: {e}") from None
         entries = {n: entries[n] for n in targets.TARGETS}
-        low = {n: (b, (*_read_export(d), c)) for n, (b, d, c) in low_where.items()}
+        low = {n: (b, (*_read_export(d), c)) for n, (b, d, c) in low_where.items()
+               if d is not None}
+        for n, (b, d, legs) in low_where.items():
+            if d is None:
+                try:
+                    low[n] = (b, compose(n, legs, low_legs(n, b, legs, entries, low)))
+                except ValueError as e:
+                    raise BankError(f"{os.path.join(path, BANK_FILE)}: {e}") from None
     else:
         policy, cfg = _read_export(path)
         entries, low = {n: (policy, cfg, False) for n in targets.TARGETS}, {}
