@@ -320,6 +320,52 @@ def test_chained_and_composed_low_friction_routes_plan_their_legs_by_the_legs_ow
         policies.load_bank(str(d))
 
 
+def test_a_low_friction_route_takes_its_q5_from_the_boxes_it_planned(bank_dir, tmp_path,
+                                                                      monkeypatch):
+    """The evaluation of a bank with a low-friction route keeps that route's boxes apart
+    (``LOW_PER_TARGET``), and the route's q5 is their best bin: here slippery boxes succeed
+    only at high q5, the rest only at low q5 (a stand-in for the physics: what is tested
+    is the bookkeeping)."""
+    import collections
+    import importlib
+
+    import jax.numpy as jnp
+
+    from dnpr.evalfile import write_eval
+    from dnpr.planning import evaluate as ev
+    from dnpr.shipping import ship_bank
+
+    dest = tmp_path / "lowq5"
+    ship_bank({**_routes(bank_dir), "yaw-90:mu<0.3": f"{bank_dir}/yaw"}, str(dest))
+
+    def fake(policy, env, model, true, keys=None, chained=False):
+        out = collections.namedtuple("Out", "success terminated ori_error distance")
+        zero = jnp.zeros_like(model.mass)
+        ok = jnp.where(model.friction < 0.3, model.q5 > 1.2, model.q5 < 0.35)
+        return out(ok, zero > 0, zero, zero)
+
+    sim = importlib.import_module("dnpr.planning.simulate")
+    monkeypatch.setattr(sim, "plan_and_simulate", fake)
+    sim.compiled_plan_and_simulate.cache_clear()
+    try:
+        res = ev.evaluate(str(dest), n=512, seed=0, batch=256, only=["yaw-90"])
+    finally:  # no later test is served the fake's traces
+        sim.compiled_plan_and_simulate.cache_clear()
+    low = res[ev.LOW_PER_TARGET]
+    assert set(low) == {"yaw-90"} and 60 < low["yaw-90"]["n"] < 170  # ~22% under 0.3
+    assert low["yaw-90"]["success_by_q5"][-1] == 1.0 and low["yaw-90"]["success_by_q5"][0] == 0
+    bank = policies.load_bank(str(dest))
+    write_eval(str(dest / "eval_cpu_n512_seed0.json"),
+               {"policy": {"fingerprint": bank.fingerprint, "device": "cpu"}, "mean": res})
+    bank = policies.load_bank(str(dest))
+    edges = res["q5_bin_edges"]
+    assert bank.route("yaw-90").q5 == pytest.approx(0.5 * (edges[0] + edges[1]))
+    assert bank.route("yaw-90", 0.2).q5 == pytest.approx(0.5 * (edges[3] + edges[4]))
+    few = {**res, ev.LOW_PER_TARGET: {"yaw-90": {**low["yaw-90"], "n_by_q5": [9] * 4}}}
+    assert policies.best_q5({"mean": few}, "yaw-90", (0, math.pi / 2), low=True) == \
+        bank.route("yaw-90").q5  # too few slippery runs in every bin: all the boxes speak
+
+
 def test_chained_plan_file_and_servoj_round_trip(bank_dir, tmp_path):
     p = dnpr.plan(BOX, "roll-180", policy=bank_dir, steps=STEPS)
     back = dnpr.Plan.load(p.save(str(tmp_path / "chain.npz")))

@@ -111,14 +111,23 @@ def fallback_q5(target: str, q5_range) -> float:
     return float(q5_range[1] if target.startswith("pitch") else q5_range[0])
 
 
-def best_q5(evaluation: dict | None, target: str, q5_range) -> float:
+LOW_PER_TARGET = "per_target_low_friction"
+"""The key of an evaluation's per-target results over only the boxes that its bank's
+low-friction routes planned (``evaluate``): each low route's q5 is chosen from them."""
+
+
+def best_q5(evaluation: dict | None, target: str, q5_range, low: bool = False) -> float:
     """The centre of the q5 bin where ``target`` succeeded most often in ``evaluation``
     (bins of at least ``Q5_BIN_MIN_RUNS`` runs whose centre lies in the policy's trained
     ``q5_range``, which a specialist may have narrowed; the lower bin on a tie), else
-    ``fallback_q5``."""
+    ``fallback_q5``. ``low``: for the target's low-friction route, from the boxes it
+    planned (``LOW_PER_TARGET``) where the evaluation has them, else from all."""
     if evaluation is not None:
         edges = evaluation["mean"]["q5_bin_edges"]
         v = evaluation["mean"]["per_target"].get(target)
+        lows = evaluation["mean"].get(LOW_PER_TARGET, {}) if low else {}
+        if lows.get(target) and any(c >= Q5_BIN_MIN_RUNS for c in lows[target]["n_by_q5"]):
+            v = lows[target]
         inside = lambda b: q5_range[0] <= 0.5 * (b[0] + b[1]) <= q5_range[1]
         bins = [b for b in q5_bins(v, edges) if b is not None and inside(b)] if v else []
         if bins and max(b[2] for b in bins) > 0:
@@ -486,8 +495,10 @@ def _load_bank(path: str, with_evaluation: bool, stamp: tuple) -> Bank:
         entries, low = {n: (policy, cfg, False) for n in targets.TARGETS}, {}
     evaluation = _evaluation_of(path, _fingerprint(entries, low)) if with_evaluation else None
     q5_of = lambda n, cfg: best_q5(evaluation, n, _q5_range(cfg))
-    # a low-friction route's q5: the evaluation's best bin inside its own trained q5 range
-    low = {n: (b, _route(n, e, q5_of(n, e[1]))) for n, (b, e) in low.items()}
+    # a low-friction route's q5: the best bin of the boxes it planned, inside its own
+    # trained q5 range
+    low = {n: (b, _route(n, e, best_q5(evaluation, n, _q5_range(e[1]), low=True)))
+           for n, (b, e) in low.items()}
     return Bank(_routes(entries, q5_of), evaluation, path, low)
 
 
