@@ -351,7 +351,7 @@ def test_a_low_friction_route_takes_its_q5_from_the_boxes_it_planned(bank_dir, t
         res = ev.evaluate(str(dest), n=512, seed=0, batch=256, only=["yaw-90"])
     finally:  # no later test is served the fake's traces
         sim.compiled_plan_and_simulate.cache_clear()
-    low = res[ev.LOW_PER_TARGET]
+    low = res[policies.LOW_PER_TARGET]
     assert set(low) == {"yaw-90"} and 60 < low["yaw-90"]["n"] < 170  # ~22% under 0.3
     assert low["yaw-90"]["success_by_q5"][-1] == 1.0 and low["yaw-90"]["success_by_q5"][0] == 0
     bank = policies.load_bank(str(dest))
@@ -361,7 +361,7 @@ def test_a_low_friction_route_takes_its_q5_from_the_boxes_it_planned(bank_dir, t
     edges = res["q5_bin_edges"]
     assert bank.route("yaw-90").q5 == pytest.approx(0.5 * (edges[0] + edges[1]))
     assert bank.route("yaw-90", 0.2).q5 == pytest.approx(0.5 * (edges[3] + edges[4]))
-    few = {**res, ev.LOW_PER_TARGET: {"yaw-90": {**low["yaw-90"], "n_by_q5": [9] * 4}}}
+    few = {**res, policies.LOW_PER_TARGET: {"yaw-90": {**low["yaw-90"], "n_by_q5": [9] * 4}}}
     assert policies.best_q5({"mean": few}, "yaw-90", (0, math.pi / 2), low=True) == \
         bank.route("yaw-90").q5  # too few slippery runs in every bin: all the boxes speak
 

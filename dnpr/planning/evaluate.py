@@ -70,24 +70,21 @@ def evaluate(policy, train_cfg=None, n: int = 4096, seed: int = 12345, batch: in
                      progress) as bar:
         out = simulate_batches(batches, params, params, batch, keys if sampled else None, bar)
     cols = [out[k] for k in RESULTS]  # success, terminated, ori_error, distance
-    per_run = dict(q5_range=env0.cfg.randomization.q5)
-    res = summarize(np.asarray(params.target), *cols, np.asarray(params.q5), **per_run,
+    q5_range = env0.cfg.randomization.q5
+    res = summarize(np.asarray(params.target), *cols, np.asarray(params.q5), q5_range=q5_range,
                     restitution=np.asarray(params.restitution),
                     friction=np.asarray(params.friction))
     low = np.array([r is not bank.routes[r.target] for r in routes])
     if low.any():  # the boxes the low-friction routes planned: their own q5 choice reads it
         sub = summarize(*(np.asarray(x)[low] for x in (params.target, *cols, params.q5)),
-                        **per_run)["per_target"]
-        res[LOW_PER_TARGET] = {n_: sub[n_] for n_ in bank.low}
+                        q5_range=q5_range)["per_target"]
+        res[policies.LOW_PER_TARGET] = {n_: sub[n_] for n_ in bank.low}
     return {"n": int(n), "seed": int(seed), "mode": "sampled" if sampled else "mean",
             "q5": q5, "chained": [n_ for n_, r in bank.routes.items() if r.chain is True],
             "composed": {n_: list(r.chain.names) for n_, r in bank.routes.items()
                          if isinstance(r.chain, Legs)},
             **({"low_friction": {n_: {"below": b, "how": r.how} for n_, (b, r) in
                                  bank.low.items()}} if bank.low else {}), **res}
-
-
-LOW_PER_TARGET = policies.LOW_PER_TARGET
 
 
 OBJECT_RANGES = ("size", "mass", "mass_distribution", "friction", "restitution", "q5")
