@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# The GPU jobs, on the lent offline device machine (carry .whl, and .device_in where a job
-# unpacks runs from it): one entry point, one subcommand per job. BUILD_NOTES.md records
+# The GPU jobs, on the lent offline device machine (carry .whl, slimmed by
+# scripts/slim_wheels.py, and .device_in where a job unpacks runs or train states from it):
+# one entry point, one subcommand per job. BUILD_NOTES.md records
 # each call as it ran.
 #
 #   scripts/device.sh train SECONDS [--bench] [--resume | --from DIR] [train overrides ...]

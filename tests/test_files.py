@@ -93,3 +93,45 @@ def test_shipped_policies_are_package_data_and_every_file_read_is_listed():
                                            g.count("/") for g in globs)]
     assert not unlisted, unlisted
     assert not [g for g in globs if "train_state" in g]
+
+
+def _load_script(name):
+    import importlib.util
+    path = os.path.join(os.path.dirname(__file__), os.pardir, "scripts", f"{name}.py")
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_slim_wheels_drops_the_mjx_test_data_and_its_record_lines_only(tmp_path):
+    """scripts/slim_wheels.py: the rewritten mjx wheel keeps every other file byte for byte,
+    its RECORD loses the test data's lines alone, the rendering wheels move aside, and a
+    second run changes nothing."""
+    import zipfile
+    slim = _load_script("slim_wheels")
+    whl = tmp_path / ".whl"
+    whl.mkdir()
+    mjx = whl / "mujoco_mjx-9.9-py3-none-any.whl"
+    keep = {"mujoco/mjx/__init__.py": b"x = 1\n", "mujoco/mjx/_src/io.py": b"y = 2\n"}
+    record = "".join(f"{n},sha256=abc,6\n" for n in [*keep, "mujoco/mjx/test_data/a.stl"])
+    with zipfile.ZipFile(mjx, "w") as z:
+        for name, data in keep.items():
+            z.writestr(name, data)
+        z.writestr("mujoco/mjx/test_data/a.stl", b"\0" * 10000)
+        z.writestr("mujoco_mjx-9.9.dist-info/RECORD", record + "mujoco_mjx-9.9.dist-info/RECORD,,\n")
+    (whl / "glfw-1-py3-none-any.whl").write_bytes(b"g")
+    (whl / "trimesh-1-py3-none-any.whl").write_bytes(b"t")
+    assert slim.main(["--dir", str(whl)]) == 0
+    with zipfile.ZipFile(mjx) as z:
+        names = set(z.namelist())
+        assert names == {*keep, "mujoco_mjx-9.9.dist-info/RECORD"}
+        assert all(z.read(n) == d for n, d in keep.items())
+        rec = z.read("mujoco_mjx-9.9.dist-info/RECORD").decode()
+    assert "test_data" not in rec and all(n in rec for n in keep)
+    assert sorted(os.listdir(whl)) == ["mujoco_mjx-9.9-py3-none-any.whl",
+                                       "trimesh-1-py3-none-any.whl"]
+    assert os.listdir(tmp_path / ".whl_gui") == ["glfw-1-py3-none-any.whl"]
+    before = mjx.read_bytes()
+    assert slim.main(["--dir", str(whl)]) == 0 and mjx.read_bytes() == before
+    assert slim.main(["--dir", str(tmp_path / "none")]) == 2
