@@ -5,7 +5,8 @@
 
 For n objects of the ranges at the route's q5, in deployment mode (mean actions, open
 loop): the chained plan executed whole, its first half alone, and a fresh half turn of the
-box as the second half plans it (relabelled, centred, aligned). Prints the three success
+box as the second half plans it (relabelled, centred, aligned). ``--ranges real`` takes
+the route a box modelled at mu 0.25 takes (a bank's low-friction route, if it has one). Prints the three success
 rates, the chain's rate where both halves succeed alone, and the box's start of the second
 half on the tray (yaw about the normal, offset along the tray's x and y) split by the
 chain's outcome.
@@ -21,7 +22,7 @@ from dnpr import targets
 from dnpr.envs.physics import sample_params
 from dnpr.planning import policies
 from dnpr.planning.chain import RETURN_STEPS
-from dnpr.planning.evaluate import RANGES, with_object_ranges
+from dnpr.planning.evaluate import RANGES, REAL_CONTACT, with_object_ranges
 from dnpr.planning.simulate import plan_and_simulate
 
 
@@ -33,7 +34,9 @@ def main():
     ap.add_argument("--ranges", default="authors", choices=RANGES)
     ap.add_argument("--seed", type=int, default=24680)
     args = ap.parse_args()
-    r = policies.resolve(args.bank).route(args.target)
+    # the real contact's boxes are all modelled at mu 0.25: the route dnpr.plan takes for them
+    mu = REAL_CONTACT if args.ranges == "real" else None
+    r = policies.resolve(args.bank).route(args.target, mu)
     if r.chain is not True:
         raise SystemExit(f"{args.target} is not chained in this bank (its route: {r.how})")
     env = policies.planning_env(with_object_ranges(r.cfg, args.ranges).env)
