@@ -6,10 +6,10 @@
 For n objects of the ranges at the route's q5, in deployment mode (mean actions, open
 loop): the chained plan executed whole, its first half alone, and a fresh half turn of the
 box as the second half plans it (relabelled, centred, aligned). ``--ranges real`` takes
-the route a box modelled at mu 0.25 takes (a bank's low-friction route, if it has one). Prints the three success
-rates, the chain's rate where both halves succeed alone, and the box's start of the second
-half on the tray (yaw about the normal, offset along the tray's x and y) split by the
-chain's outcome.
+the route a box modelled at mu 0.25 takes (a bank's low-friction route, if it has one).
+Prints the three success rates, the chain's rate where both halves succeed alone, and the
+box's start of the second half on the tray (yaw about the normal, offset along the tray's
+x and y) split by the chain's outcome.
 """
 
 import argparse

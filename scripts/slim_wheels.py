@@ -3,7 +3,7 @@
     python scripts/slim_wheels.py [--dir .whl]
 
 A device call carries the tracked tree, the wheels and what it names, 64 MiB in all
-(BUILD_NOTES "Device calls"). Of the wheels `../shared/tools/device-wheels.sh` fetches,
+(BUILD_NOTES "Training runs", its opening). Of the wheels `../shared/tools/device-wheels.sh` fetches,
 mujoco_mjx's holds 6.5 MB (compressed) of test meshes and pictures (`mujoco/mjx/test_data/`)
 that nothing imports, and glfw and PyOpenGL serve only on-screen and EGL rendering, which
 training, evaluation and the sweeps never load (MuJoCo imports its renderers inside
