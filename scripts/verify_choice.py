@@ -25,7 +25,6 @@ and on T other boxes drawn around it (the truth, never seen by a choice). Printe
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import sys
@@ -39,10 +38,9 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from table4 import draw_true  # noqa: E402  (the user's measurement error, one place)
 
 from dnpr import targets  # noqa: E402
-from dnpr.config import RandomizationConfig  # noqa: E402
 from dnpr.envs import sample_params  # noqa: E402
-from dnpr.planning.evaluate import REAL_CONTACT  # noqa: E402
-from dnpr.planning.policies import resolve  # noqa: E402
+from dnpr.planning.evaluate import REAL_CONTACT, with_object_ranges  # noqa: E402
+from dnpr.planning.policies import planning_env, resolve  # noqa: E402
 from dnpr.planning.simulate import compiled_plan_and_simulate  # noqa: E402
 
 
@@ -79,13 +77,11 @@ def main(argv=None) -> int:
     i = targets.TARGETS[args.target]
     cands = candidates(bank, args.target)
     key = jax.random.PRNGKey(args.seed)
-    cfg = bank.route(args.target).env.cfg
-    table1 = dataclasses.replace(cfg, randomization=RandomizationConfig())
-    model = jax.vmap(lambda k: sample_params(k, table1))(
+    # the real contact's objects as `dnpr eval --ranges real` draws them (mu = e = 0.25)
+    env_cfg = planning_env(with_object_ranges(bank.route(args.target).cfg, "real").env).cfg
+    model = jax.vmap(lambda k: sample_params(k, env_cfg))(
         jax.random.split(jax.random.fold_in(key, 0), args.n))
-    model = model.replace(friction=jnp.full((args.n,), REAL_CONTACT),
-                          restitution=jnp.full((args.n,), REAL_CONTACT),
-                          target=jnp.full((args.n,), i, jnp.int32))
+    model = model.replace(target=jnp.full((args.n,), i, jnp.int32))
     k_draw = args.ensemble + args.truths
     rep = jax.tree.map(lambda a: jnp.repeat(a, 1 + k_draw, axis=0), model)
     drawn = draw_true(jax.random.fold_in(key, 1), rep)
