@@ -12,8 +12,8 @@ code they define:
 - ``dnpr.planning.simulate.REST_SPEED``: when an executed plan's box counts as resting;
 - ``dnpr.planning.chain.RETURN_STEPS``: the return home between two half turns;
 - ``dnpr.planning.policies.Q5_BIN_MIN_RUNS``: when an evaluation's q5 bin speaks for a plan;
-- ``dnpr.evalfile.BAR_MEAN``, ``BAR_MIN``: the shipping bar a report states, and the rate
-  under which ``dnpr.plan`` warns.
+- ``dnpr.evalfile.BARS``, ``BAR_MIN``: the shipping bars per object ranges a report
+  states, and the rate under which ``dnpr.plan`` warns.
 
 ``load_config(path, overrides)`` reads YAML, applies ``key=value`` overrides with dotted
 names (``ppo.learning_rate=3e-4``) and rejects unknown keys and inconsistent values with a

@@ -26,9 +26,33 @@ LEGACY_POLICY = os.path.join(_CHECKPOINTS, "reorient")
 """The earlier one-network policy (the legacy conventions), kept with its train state; the
 bank's yaw member is a copy of its export."""
 
-BAR_MEAN, BAR_MIN = 0.85, 0.60
-"""Issue 4's bar: deployment-mode success averaged over the six directions, and the least
-any one direction may have."""
+BAR_MIN = 0.60
+"""The deployment-mode success under which ``dnpr.plan`` warns that its evaluation has not
+solved a target at the plan's q5 (``UnsolvedTargetWarning``)."""
+
+BARS = {"authors": (0.90, 0.75), "real": (0.85, 0.60), "table1": (0.70, None)}
+"""The shipping bars per object ranges (``dnpr eval --ranges``), each (least average over
+the six directions, least any one direction may have, or None): deployment mode at the q5
+``dnpr.plan`` picks (``--q5 chosen``). The authors' code's ranges are where the paper
+earned its ">80%"; 'real' is its real boxes' contact (mu = e = 0.25); Table I's whole
+ranges bounce and slip (BUILD_NOTES "Evaluation and shipping")."""
+
+
+def bar_verdict(result: dict) -> str:
+    """What a ``dnpr eval`` result says against its ranges' bar, in words: the bar and
+    'met' / 'NOT met', or why no bar applies (drawn q5, a subset of targets, other ranges)."""
+    about, mean = result["policy"], result["mean"]
+    ranges = about.get("object_ranges")
+    if ranges not in BARS:
+        return f"no shipping bar for the {ranges} ranges (bars: {', '.join(BARS)})"
+    if mean.get("q5") != "chosen" or about.get("targets") != "all":
+        return (f"no shipping bar: the {ranges} bar is of the six directions at the chosen "
+                "q5 (--q5 chosen)")
+    avg, least = BARS[ranges]
+    per = [v["success"] for v in mean["per_target"].values()]
+    ok = mean["success_mean_over_targets"] >= avg and (least is None or min(per) >= least)
+    rule = f">= {avg} on average" + ("" if least is None else f", none < {least}")
+    return f"the {ranges} ranges' bar, {rule}: {'met' if ok else 'NOT met'}"
 
 
 def check_eval(result, path: str) -> dict:

@@ -6,7 +6,7 @@ the default that ``dnpr.plan`` uses: ``checkpoints/bank``).
 
 RUN_DIR is a training run directory (``policy/``, ``checkpoints/``, ``metrics.csv``) and
 EVAL.json what ``python -m dnpr eval --checkpoint RUN_DIR/policy --json EVAL.json`` wrote
-for it (issue 4: ``--n 4096`` on the GPU). Before anything is written it checks that the
+for it (``--n 4096`` on the GPU). Before anything is written it checks that the
 evaluation is of this run's arrays (their fingerprint), that the latest checkpoint is the
 update the policy was exported at, and that its config is the policy's. The destination
 then holds, replaced as a whole (a half-shipped directory is never left behind):
@@ -31,7 +31,7 @@ import yaml
 from dnpr import targets
 from dnpr.agents.policy import fingerprint, load_policy
 from dnpr.config import flatten, from_dict, to_dict
-from dnpr.evalfile import BAR_MEAN, BAR_MIN, eval_file_name, read_eval, write_eval
+from dnpr.evalfile import bar_verdict, eval_file_name, read_eval, write_eval
 from dnpr.planning.policies import (BANK_FILE, BANK_FORMAT, LOW_FRICTION, compose,
                                     fingerprint_routes, low_legs)
 from dnpr.plots import plot_curves, read_metrics
@@ -295,8 +295,6 @@ def ship_bank(routes: dict, dest: str, eval_json: str | None = None) -> dict | N
 def report(result: dict) -> str:
     per = {n: v["success"] for n, v in result["mean"]["per_target"].items()}
     mean = result["mean"]["success_mean_over_targets"]
-    ok = mean >= BAR_MEAN and min(per.values()) >= BAR_MIN
     lines = [f"{n:>10} {s:6.3f}" for n, s in per.items()]
-    lines.append(f"{'average':>10} {mean:6.3f}  (issue 4's bar: >= {BAR_MEAN} on average, none "
-                 f"< {BAR_MIN}: {'met' if ok else 'NOT met'})")
+    lines.append(f"{'average':>10} {mean:6.3f}  ({bar_verdict(result)})")
     return "\n".join(lines)

@@ -515,6 +515,35 @@ def test_eval_of_a_bank_draws_from_table1_unless_its_routes_share_ranges(monkeyp
     assert status == 2 and "--ranges table1 replaces the object ranges" in err, err
 
 
+def test_eval_prints_its_table_and_its_ranges_bar_and_writes_what_it_printed(
+        monkeypatch, capsys, tmp_path):
+    """`dnpr eval`'s report, its evaluation stood in by the shipped bank's committed
+    real-contact one (no physics): the per-target table, the real ranges' bar judged as
+    the JSON beside the bank has it, and the JSON it writes carrying the same rates."""
+    import json
+
+    from dnpr import evalfile
+    from dnpr.cli import eval as cli_eval
+
+    (path,) = [p for p in os.listdir(SHIPPED) if p.startswith("chosen_q5_real_eval_")]
+    committed = evalfile.read_eval(os.path.join(SHIPPED, path))
+    monkeypatch.setattr(cli_eval, "evaluate", lambda *a, **k: committed["mean"])
+    out_json = tmp_path / "e.json"
+    argv = ["eval", "--n", "4096", "--mean-only", "--ranges", "real", "--q5", "chosen",
+            "--json", str(out_json)]
+    assert cli.main(argv) == 0
+    text = capsys.readouterr().out
+    assert "4096 objects (real ranges)" in text
+    verdict = evalfile.bar_verdict(committed)
+    assert f"mean actions against {verdict}" in text and "real ranges' bar" in verdict
+    roll = committed["mean"]["per_target"]["roll-180"]["success"]
+    assert "roll-180" in text and f"{roll:.3f}" in text
+    back = json.loads(out_json.read_text())
+    assert back["policy"]["object_ranges"] == "real" and back["policy"]["targets"] == "all"
+    assert back["mean"]["success_mean_over_targets"] == pytest.approx(
+        committed["mean"]["success_mean_over_targets"])
+
+
 def test_a_policy_path_that_names_the_wrong_thing_says_which_is_meant(tmp_path):
     """A bank's bank.json, a policy's policy.json or a training run's directory given where
     a policy or bank directory belongs: the message names the directory meant."""

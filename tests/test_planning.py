@@ -581,3 +581,34 @@ def test_a_box_the_tray_only_carries_round_is_no_yaw(shipped):
                      env=shipped[1].env)
     err = viewer.orientation_error(out, "yaw+90", plan)
     np.testing.assert_allclose(err[-1], out.ori_error, atol=1e-3)
+
+
+def test_bar_verdict_judges_each_ranges_bar_and_only_where_one_applies():
+    """The shipping report and ``dnpr eval`` state the bar of the evaluation's own object
+    ranges (evalfile.BARS), at the chosen q5 over the six directions, and no bar elsewhere."""
+    import copy
+
+    from dnpr import evalfile
+    from dnpr.targets import TARGETS
+
+    def result(ranges, rates, q5="chosen", targets_="all"):
+        per = {n: {"success": r} for n, r in zip(TARGETS, rates)}
+        return {"policy": {"object_ranges": ranges, "targets": targets_},
+                "mean": {"q5": q5, "per_target": per,
+                         "success_mean_over_targets": float(np.mean(rates))}}
+
+    good = [0.95, 0.95, 0.95, 0.80, 0.95, 0.95]
+    assert evalfile.bar_verdict(result("authors", good)).endswith(": met")
+    one_low = copy.deepcopy(good)
+    one_low[3] = 0.70  # average still 0.925, one direction under 0.75
+    assert evalfile.bar_verdict(result("authors", one_low)).endswith("NOT met")
+    # Table I's bar has no per-direction floor; real's needs 0.85 on average
+    assert evalfile.bar_verdict(result("table1", [0.9] * 5 + [0.3])).endswith(": met")
+    assert evalfile.bar_verdict(result("real", one_low)).endswith(": met")
+    assert evalfile.bar_verdict(result("real", [0.95] * 5 + [0.55])).endswith("NOT met")
+    assert evalfile.bar_verdict(result("real", [0.8] * 6)).endswith("NOT met")
+    assert "no shipping bar" in evalfile.bar_verdict(result("authors", good, q5="drawn"))
+    assert "no shipping bar" in evalfile.bar_verdict(result("authors", good,
+                                                            targets_=["roll-90"]))
+    assert "no shipping bar for the policy ranges" in evalfile.bar_verdict(
+        result("policy", good))

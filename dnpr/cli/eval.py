@@ -108,8 +108,10 @@ def _bank(ap, args):
         ap.error(f"--set: {e}")
 
 
-def _report(args, cfg, mean, smp, seconds: float) -> None:
-    """The evaluation's tables: per target, then per q5, restitution and friction bin."""
+def _report(args, cfg, result, seconds: float) -> None:
+    """The evaluation's tables: per target, its ranges' shipping bar, then per q5,
+    restitution and friction bin."""
+    mean, smp = result["mean"], result.get("sampled")
     col = lambda x: f"{'-':>17}" if x is None else f"{x:>17.3f}"  # sampled: not run -> "-"
     smp_rate = {} if smp is None else {n: v["success"] for n, v in smp["per_target"].items()}
     print(f"deployment-mode evaluation: {args.n} objects ({args.ranges} ranges), seed {args.seed}, "
@@ -122,6 +124,7 @@ def _report(args, cfg, mean, smp, seconds: float) -> None:
               f"{a['drops']:>7.3f}")
     print(f"{'average':>10} {args.n:>6} {mean['success_mean_over_targets']:>14.3f} "
           f"{col(smp and smp['success_mean_over_targets'])} {mean['drop_rate']:>7.3f}")
+    print(f"mean actions against {evalfile.bar_verdict(result)}")
     for split, unit in (("q5", " rad"), ("restitution", ""), ("friction", "")):
         edges = np.round(mean[f"{split}_bin_edges"], 2).tolist()
         print(f"mean-action success by {split} bin, edges {edges}{unit}:")
@@ -145,15 +148,15 @@ def main(argv=None) -> int:
                                    progress=True, q5=args.q5, only=args.targets)
     mean = run(False)
     smp = None if args.mean_only else run(True)
-    _report(args, cfg, mean, smp, time.perf_counter() - t0)
+    # which arrays were evaluated, on what: `dnpr ship` and the planner check the
+    # fingerprint against the arrays beside the shipped copy of the JSON
+    about = {"checkpoint": args.checkpoint or "shipped", "fingerprint": fp,
+             "device": jax.devices()[0].device_kind,
+             "physics_matmul_precision": cfg.env.matmul_precision,
+             "object_ranges": args.ranges, "targets": args.targets or "all",
+             "overrides": args.set}
+    out = {"policy": about, "mean": mean, **({"sampled": smp} if smp is not None else {})}
+    _report(args, cfg, out, time.perf_counter() - t0)
     if args.json:
-        # which arrays were evaluated, on what: `dnpr ship` and the planner check the
-        # fingerprint against the arrays beside the shipped copy of this file
-        about = {"checkpoint": args.checkpoint or "shipped", "fingerprint": fp,
-                 "device": jax.devices()[0].device_kind,
-                 "physics_matmul_precision": cfg.env.matmul_precision,
-                 "object_ranges": args.ranges, "targets": args.targets or "all",
-                 "overrides": args.set}
-        out = {"policy": about, "mean": mean, **({"sampled": smp} if smp is not None else {})}
         evalfile.write_eval(args.json, out)  # strict JSON: a rate of no runs is null, not NaN
     return console.EXIT_OK
