@@ -370,6 +370,13 @@ class EnvConfig(_Section):
     """Joint PD damping [Nm s/rad] (the authors' IsaacLab draft: 250)."""
     gravity_compensation: bool = True
     """Compensate arm gravity in the actuators, as the UR controller does."""
+    observe_start: bool = _spec(False, resumable=True)
+    """Append the box's start on the tray to the actor's observation (``ReorientEnv``:
+    placement x, y and start yaw, scaled by ``START_OBS_SCALE``), so one policy can plan
+    for a box that does not start centred and aligned, as the second half of a chained
+    180 does (False: the paper's 29-d observation, every shipped policy). A run may turn
+    it on when it continues (``dnpr.training.checkpoints``: the first layers widen with
+    zero weights, so the policy acts as before until it learns to use the start)."""
     drop_height: float = _spec(1.0, positive)
     """Early termination when |z_EE - z_O| exceeds this [m]."""
     drop_below: float | None = _spec(None, optional(positive))
@@ -559,7 +566,8 @@ def _nested_set(data: dict, keys: Sequence[str], value: Any) -> None:
 def resumable_fields(cls=None, prefix: str = "") -> tuple[str, ...]:
     """The dotted paths of the fields declared ``resumable`` (``_spec``'s field metadata):
     what a resumed run may change (no array of the saved state depends on them: loss,
-    exploration, curriculum and logging settings, the object and q5 ranges)."""
+    exploration, curriculum and logging settings, the object and q5 ranges; and
+    ``env.observe_start``, turned on, whose arrays the restore widens)."""
     cls = cls or TrainConfig
     out = []
     for f in dataclasses.fields(cls):

@@ -400,40 +400,6 @@ def test_plans_of_other_envs_or_lengths_are_simulated_in_groups(bank_dir):
         len(outs[0])
 
 
-def test_the_return_home_leaves_a_resting_box_where_it_lies():
-    """Out from home to a tilted, turned pose and back by two ``RETURN_STEPS`` returns,
-    simulated in MJX with a low-friction box (mu 0.3): it stays put on the tray (4.6 mm of
-    creep and 0.1 degrees on this CPU; under 1 cm and 2 degrees asserted), so the second
-    half turn starts from where the first left it."""
-    from dnpr.config import EnvConfig
-
-    env_cfg = EnvConfig()
-    env = policies.planning_env(env_cfg)
-    q5 = 1.2
-    home = env.scene.home_q(q5)
-    # panned, yawed by q5, tilted by the lifting joints (6 degrees) and by q6 (the flange,
-    # the tray's own x: 6 degrees), about as far as the half-turn plans end from home
-    away = home + jnp.array([0.3, -0.1, 0.1, 0.1, -0.2, 0.1])
-    n, dt = chain.RETURN_STEPS, env_cfg.ctrl_dt
-    out = chain.return_accelerations(home, jnp.zeros(6), jnp.zeros(6), away, n, dt)
-    back = chain.return_accelerations(away, jnp.zeros(6), jnp.zeros(6), home, n, dt)
-    qdd = jnp.concatenate([out, back])
-    q, qd = chain.integrate_steps(home, jnp.zeros(6), qdd, dt)
-    p = dnpr.Plan(np.asarray(qdd), np.concatenate([home[None], q]),
-                  np.concatenate([np.zeros((1, 6)), qd]),
-                  dnpr.ObjectModel((0.1, 0.08, 0.06), 0.3, 0.3, 0.5), "pitch-90", q5, dt, env_cfg)
-    assert p.limit_violations() == []
-    o = dnpr.simulate(p)
-    rel = lambda k: np.asarray(o.tray_rot[k]).T @ np.asarray(o.box_pos[k] - o.tray_pos[k])
-    print(f"box moved {1000 * np.linalg.norm(rel(-1) - rel(0)):.2f} mm on the tray")
-    assert np.linalg.norm(rel(-1) - rel(0)) < 0.01
-    R0 = o.tray_rot[0].T @ o.box_rot[0]
-    R1 = o.tray_rot[-1].T @ o.box_rot[-1]
-    angle = np.degrees(np.arccos(np.clip((np.trace(R0.T @ R1) - 1) / 2, -1, 1)))
-    print(f"and turned {angle:.2f} degrees")
-    assert angle < 2.0 and not o.terminated
-
-
 def test_ship_bank_writes_routes_and_ships_only_an_evaluation_of_them(bank_dir, tmp_path):
     """dnpr ship --route: each target's run (or export) in a subdirectory, bank.json saying
     which plans what, the evaluation beside it only if it is of exactly these routes."""
@@ -594,3 +560,86 @@ def test_a_failed_swap_puts_the_old_bank_back(bank_dir, tmp_path, monkeypatch):
         shipping.ship_bank(_routes(bank_dir), str(bank))
     monkeypatch.undo()
     assert _tree(bank) == kept and sorted(p.name for p in tmp_path.iterdir()) == ["bank"]
+
+
+def test_the_return_home_leaves_a_resting_box_where_it_lies_and_is_read_there():
+    """Out from home to a tilted, turned pose and back by two ``RETURN_STEPS`` returns,
+    executed in MJX with a low-friction box (mu 0.3) started 2 cm / -1 cm off centre and
+    turned 0.2 rad: it stays put on the tray (under 1 cm and 2 degrees asserted), so the
+    second half turn starts from where the first left it, and ``start_on_tray`` reads it
+    there. Relabelled by a yaw target's quarter turn the box lies 0.2 - pi/2 from aligned;
+    by the opposite quarter turn 0.2 + pi/2, which is the same box (half a turn about its
+    normal is itself), read as 0.2 - pi/2 again."""
+    from dnpr.config import EnvConfig
+    from dnpr.envs import physics
+
+    env_cfg = EnvConfig(observe_start=True)
+    env = policies.planning_env(env_cfg)
+    q5 = 1.2
+    home = env.scene.home_q(q5)
+    # panned, yawed by q5, tilted by the lifting joints (6 degrees) and by q6 (the flange,
+    # the tray's own x: 6 degrees), about as far as the half-turn plans end from home
+    away = home + jnp.array([0.3, -0.1, 0.1, 0.1, -0.2, 0.1])
+    n, dt = chain.RETURN_STEPS, env_cfg.ctrl_dt
+    out = chain.return_accelerations(home, jnp.zeros(6), jnp.zeros(6), away, n, dt)
+    back = chain.return_accelerations(away, jnp.zeros(6), jnp.zeros(6), home, n, dt)
+    qdd = jnp.concatenate([out, back])
+    q, qd = chain.integrate_steps(home, jnp.zeros(6), qdd, dt)
+    q, qd = jnp.concatenate([home[None], q]), jnp.concatenate([jnp.zeros((1, 6)), qd])
+    plan = dnpr.Plan(np.asarray(qdd), np.asarray(q), np.asarray(qd),
+                     dnpr.ObjectModel((0.1, 0.08, 0.06), 0.3, 0.3, 0.5), "pitch-90", q5, dt,
+                     env_cfg)
+    assert plan.limit_violations() == []
+    p = physics.make_params((0.1, 0.08, 0.06), 0.3, 0.3, 0.5, q5=q5,
+                            placement=(0.02, -0.01)).replace(yaw=jnp.asarray(0.2))
+    read = jax.jit(lambda turned: chain.start_on_tray(env, p, turned, qdd, q, qd))
+    placement, yaw = read(jnp.eye(3))
+    print(f"box moved {1000 * np.linalg.norm(placement - jnp.array([0.02, -0.01])):.2f} mm "
+          f"and turned {np.degrees(yaw - 0.2):.2f} degrees on the tray")
+    np.testing.assert_allclose(placement, [0.02, -0.01], atol=0.01)
+    np.testing.assert_allclose(yaw, 0.2, atol=math.radians(2))
+    quarter = jnp.asarray(targets.TARGET_ROTATION)[targets.TARGETS["yaw+90"]]
+    for turned in (quarter, quarter.T):
+        placement2, yaw2 = read(turned)
+        np.testing.assert_allclose(placement2, placement, atol=1e-6)
+        np.testing.assert_allclose(yaw2, yaw - math.pi / 2, atol=1e-5)
+
+
+def test_a_policy_observing_the_start_plans_the_second_half_from_where_the_first_left_it(
+        bank_dir, tmp_path):
+    """A bank whose roll policy observes the start (``EnvConfig.observe_start``), its first
+    layer the paper policy's widened: with zero weights on the start (as a continued run
+    begins) roll-180 is the paper policy's plan; with (large) weights on it the first half,
+    from the box aligned, is still the same and the second, from where the first half and
+    the return leave the box in MJX (``chain.start_on_tray``), is not."""
+    import dataclasses
+    import shutil
+    from dnpr.envs.reorient import ACTOR_OBS, START_OBS
+
+    old, cfg = _policy(1)  # the bank's roll policy
+    wide_cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, observe_start=True))
+
+    def widened(rows):
+        p = jax.tree.map(lambda x: x, old.actor_params)
+        k = p["params"]["MLP_0"]["Dense_0"]["kernel"]
+        p["params"]["MLP_0"]["Dense_0"]["kernel"] = jnp.concatenate([k, rows], 0)
+        return make_policy(cfg.ppo, 6, p, norm.init(ACTOR_OBS + START_OBS))
+
+    hidden = cfg.ppo.actor_hidden[0]
+    rng = np.random.default_rng(0)
+    plans = []
+    for name, rows in (("zero", np.zeros((START_OBS, hidden))),
+                       ("seeing", 100 * rng.normal(size=(START_OBS, hidden)))):
+        root = tmp_path / name
+        shutil.copytree(bank_dir, root)
+        shutil.rmtree(root / "roll")
+        save_policy(str(root / "roll"), widened(jnp.asarray(rows, jnp.float32)), wide_cfg)
+        plans.append(dnpr.plan(BOX, "roll-180", policy=str(root), steps=STEPS))
+    paper = dnpr.plan(BOX, "roll-180", policy=bank_dir, steps=STEPS)
+    zero, seeing = plans
+    assert zero.env.observe_start and not paper.env.observe_start
+    np.testing.assert_allclose(zero.qdd, paper.qdd, atol=1e-5)
+    np.testing.assert_allclose(seeing.qdd[:STEPS], paper.qdd[:STEPS], atol=1e-5)
+    second = np.abs(seeing.qdd[-STEPS:] - paper.qdd[-STEPS:]).max()
+    print(f"second half differs by up to {second:.2e} rad/s^2")
+    assert second > 1e-2  # the untrained halves leave the box within a millimetre

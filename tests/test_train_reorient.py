@@ -115,3 +115,72 @@ def test_shipped_gpu_checkpoint_restores_on_cpu(tmp_path):
     assert int(ts.update) == int(step) == int(last["update"])
     np.testing.assert_allclose(jax.tree.leaves(ts.params.actor)[0],
                                jax.tree.leaves(policy.actor_params)[0], rtol=1e-6)
+
+
+def test_a_run_continued_observing_the_start_acts_as_before_until_it_learns(tmp_path):
+    """``env.observe_start`` turned on where a run continues (``train --from`` a shipped
+    train state written without it): the first layers, their Adam moments and the
+    observation statistics widen by the start's three entries at index 29, so the widened
+    actor's action is the old one's whatever the start, and the critic's first layer and
+    the learner state are the old ones around the new rows. Turning it off is refused."""
+    from dnpr.agents.policy import make_policy
+    from dnpr.config import ConfigError, from_dict
+    from dnpr.envs import make
+    from dnpr.envs.reorient import ACTOR_OBS, START_OBS
+    from dnpr.evalfile import LEGACY_POLICY
+    from dnpr.training import make_train, restore_checkpoint, saved_config
+
+    os.symlink(os.path.abspath(os.path.join(LEGACY_POLICY, "train_state")),
+               tmp_path / "checkpoints")
+    saved = saved_config(str(tmp_path))
+    old_cfg, new_cfg = from_dict(saved), from_dict(saved, ["env.observe_start=true"])
+    old = restore_checkpoint(str(tmp_path), old_cfg, make_train(old_cfg, make(old_cfg.env)))
+    new_env = make(new_cfg.env)
+    assert new_env.observation_size == {"actor": ACTOR_OBS + START_OBS, "critic": 59 + START_OBS}
+    new = restore_checkpoint(str(tmp_path), new_cfg, make_train(new_cfg, new_env))
+    assert int(new.update) == int(old.update)
+
+    def first_kernel(params):
+        return params["params"]["MLP_0"]["Dense_0"]["kernel"]
+
+    for net in ("actor", "critic"):
+        k_old = first_kernel(getattr(old.params, net))
+        k_new = first_kernel(getattr(new.params, net))
+        assert k_new.shape[0] == k_old.shape[0] + START_OBS
+        np.testing.assert_array_equal(k_new[ACTOR_OBS:ACTOR_OBS + START_OBS], 0.0)
+        np.testing.assert_array_equal(np.delete(k_new, np.s_[ACTOR_OBS:ACTOR_OBS + START_OBS],
+                                                axis=0), k_old)
+    for stats in ("actor_stats", "critic_stats"):
+        o, n = getattr(old, stats), getattr(new, stats)
+        np.testing.assert_array_equal(n.mean[ACTOR_OBS:ACTOR_OBS + START_OBS], 0.0)
+        np.testing.assert_array_equal(n.var[ACTOR_OBS:ACTOR_OBS + START_OBS], 1.0)
+        np.testing.assert_array_equal(np.delete(n.var, np.s_[ACTOR_OBS:ACTOR_OBS + START_OBS]),
+                                      o.var)
+        assert float(n.count) == float(o.count)
+    mu_old, mu_new = (jax.tree.leaves(s.opt_state) for s in (old, new))
+    assert len(mu_old) == len(mu_new)
+    wide = [(a, b) for a, b in zip(mu_old, mu_new) if a.shape != b.shape]
+    assert len(wide) == 4  # Adam's mu and nu of the two first kernels
+    for a, b in wide:
+        np.testing.assert_array_equal(b[ACTOR_OBS:ACTOR_OBS + START_OBS], 0.0)
+        np.testing.assert_array_equal(np.delete(b, np.s_[ACTOR_OBS:ACTOR_OBS + START_OBS],
+                                                axis=0), a)
+    # the widened actor acts as the old one on any start
+    obs = np.random.default_rng(0).normal(size=(5, ACTOR_OBS)).astype(np.float32)
+    start = np.random.default_rng(1).normal(size=(5, START_OBS)).astype(np.float32)
+    def act(ts, cfg, o):
+        return make_policy(cfg.ppo, 6, ts.params.actor, ts.actor_stats).mean_action(o)
+
+    np.testing.assert_allclose(act(new, new_cfg, np.concatenate([obs, start], 1)),
+                               act(old, old_cfg, obs), rtol=1e-5, atol=1e-6)
+    # a run observing the start cannot continue without it
+    from dnpr.training.checkpoints import checkpoint_manager, save_checkpoint
+
+    (tmp_path / "wide").mkdir()
+    mngr = checkpoint_manager(str(tmp_path / "wide" / "checkpoints"), new_cfg)
+    save_checkpoint(mngr, new, new_cfg)
+    mngr.wait_until_finished()
+    mngr.close()
+    with pytest.raises(ConfigError, match="env.observe_start: cannot resume"):
+        restore_checkpoint(str(tmp_path / "wide"), old_cfg,
+                           make_train(old_cfg, make(old_cfg.env)))

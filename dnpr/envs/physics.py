@@ -355,6 +355,25 @@ class Scene:
                                (q_ref, qd_ref))
         return data
 
+    def execute(self, model: mjx.Model, p: ObjectParams, q, qd, qdd):
+        """The arm driven along the knots of a plan (q, qd [T+1, 6], qdd [T, 6]) from the
+        start of ``p`` -> (the last mjx.Data, the poses at every knot: box_pos [T+1, 3],
+        box_rot [T+1, 3, 3], tray_pos, tray_rot, qpos [T+1, 6]). Pure and jittable."""
+        def read(d):
+            # poses of the current qpos: mjx.step leaves the kinematics of the one before
+            # the last integration (1/120 s behind), which the drawn arm (q) would not match
+            d = self.kinematics(model, d)
+            return (*self.box_pose(d), *self.tray_pose(d), d.qpos[:6])
+
+        def body(d, knot):
+            d = self.step(model, d, *knot)
+            return d, read(d)
+
+        data0 = self.initial_data(model, p)
+        knots = (jnp.asarray(q)[:-1], jnp.asarray(qd)[:-1], jnp.asarray(qdd))
+        d_end, traj = jax.lax.scan(body, data0, knots)
+        return d_end, jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), read(data0), traj)
+
     @at_physics_precision
     def substep(self, model: mjx.Model, data: mjx.Data, q_ref, qd_ref) -> mjx.Data:
         """One physics step tracking (q_ref, qd_ref), with the bounce threshold and the

@@ -7,7 +7,9 @@ actor's own q, qd estimates, which are also the PD targets of the simulated arm.
 
 Observations (Table II; rotations as their first two columns):
   actor  [29] = t, a_last(6), target euler(3), size(3), mass, mu_s, mu_k, e, q(6), qd(6)
-  critic [59] = actor, p_EE(3), R_EE(6), v_EE(6), p_O(3), R_O(6), v_O(6)
+         [32] with ``EnvConfig.observe_start``: the box's start appended (placement x, y,
+              start yaw, each over ``START_OBS_SCALE``)
+  critic [59] = actor, p_EE(3), R_EE(6), v_EE(6), p_O(3), R_O(6), v_O(6)  (62 with the start)
 """
 
 from __future__ import annotations
@@ -25,6 +27,12 @@ from dnpr.envs.physics import ObjectParams
 ACTOR_OBS = 29
 CRITIC_OBS = 59
 ACTION_SIZE = 6
+START_OBS = 3
+"""Observation entries ``EnvConfig.observe_start`` appends to the actor's (and so inserts
+into the critic's at index ACTOR_OBS): placement x, y and start yaw."""
+START_OBS_SCALE = (0.05, 0.05, 0.5)
+"""[m, m, rad]: the start's entries are divided by these, so the ranges a chained half
+turn's start spans (a few cm, tens of degrees) observe near unit size."""
 
 
 def rot6(R):
@@ -37,9 +45,12 @@ class ReorientEnv(TrainingEnv):
 
     action_size = ACTION_SIZE
     observation_size = {"actor": ACTOR_OBS, "critic": CRITIC_OBS}
+    """The paper's; an env with ``observe_start`` sets its own, START_OBS wider."""
 
     def __init__(self, cfg: EnvConfig | None = None):
         self.cfg = cfg or EnvConfig()
+        extra = START_OBS if self.cfg.observe_start else 0
+        self.observation_size = {"actor": ACTOR_OBS + extra, "critic": CRITIC_OBS + extra}
         self.scene = physics.get_scene(self.cfg)
         self._q_lo = jnp.asarray(ur5e.JOINT_RANGE[:, 0], jnp.float32)
         self._q_hi = jnp.asarray(ur5e.JOINT_RANGE[:, 1], jnp.float32)
@@ -58,14 +69,20 @@ class ReorientEnv(TrainingEnv):
 
     # ------------------------------------------------------------------ observation
     def actor_obs(self, step, last_action, params: ObjectParams, q, qd):
-        """The 29-d actor observation from the object model and the internal estimates only."""
+        """The 29-d actor observation from the object model and the internal estimates only
+        (32-d with ``observe_start``: the model's start on the tray appended)."""
         t = jnp.asarray(step, jnp.float32)[None] / self.cfg.episode_length
         euler = jnp.asarray(targets.TARGET_EULER)[params.target]
         model = jnp.concatenate(
             [params.size, params.mass[None], params.friction[None], params.friction[None],
              params.restitution[None]]
         )
-        return jnp.concatenate([t, last_action, euler, model, q, qd])
+        parts = [t, last_action, euler, model, q, qd]
+        if self.cfg.observe_start:
+            yaw = jnp.zeros(()) if params.yaw is None else jnp.asarray(params.yaw, jnp.float32)
+            start = jnp.concatenate([jnp.asarray(params.placement, jnp.float32), yaw[None]])
+            parts.append(start / jnp.asarray(START_OBS_SCALE, jnp.float32))
+        return jnp.concatenate(parts)
 
     def _obs(self, data, step, last_action, params, q, qd):
         actor = self.actor_obs(step, last_action, params, q, qd)

@@ -95,20 +95,48 @@ class Legs:
                              f"its rotation")
 
 
+def start_on_tray(env, params: ObjectParams, turned, qdd, q, qd):
+    """Where a plan so far (qdd [T, 6], q, qd [T+1, 6], executed in MJX on the model
+    ``params`` from its start) leaves the box for the next leg: (placement [2] on the
+    tray's x, y [m], yaw [] about its normal [rad] from aligned, in [-pi/2, pi/2)), as
+    ``ObjectParams`` holds a start, the box relabelled by ``turned`` [3, 3] (the product of
+    the legs' rotations so far). Not clipped to the start ranges the policy trained on
+    (those are training's: the planning env draws aligned boxes), which were measured
+    from where half turns leave the box (BUILD_NOTES "Training runs")."""
+    _, (box_pos, box_rot, tray_pos, tray_rot, _) = env.scene.execute(
+        env.model_for(params), params, q, qd, qdd)
+    frame = env.scene.target_frame(tray_rot[-1])
+    on_tray = frame.T @ box_rot[-1]
+    aligned = turned @ env.scene.start_axes(None)  # the relabelled box, aligned
+    delta = on_tray @ aligned.T  # about the normal, for a box lying flat
+    # a box is itself turned half a turn about its normal: the yaw of least magnitude
+    yaw = jnp.mod(jnp.arctan2(delta[1, 0], delta[0, 0]) + 0.5 * jnp.pi, jnp.pi) - 0.5 * jnp.pi
+    return (tray_rot[-1].T @ (box_pos[-1] - tray_pos[-1]))[:2], yaw
+
+
 def _joined(legs, params: ObjectParams, steps, return_steps: int, key):
     """Plan each leg (policy, env, target index) for the box as the legs before it left it
     (``targets.turned_size``), with a return home between legs (``return_home``; every
-    leg's home at ``params.q5``) -> (qdd, q, qd) of the whole, as ``plan_params``."""
+    leg's home at ``params.q5``) -> (qdd, q, qd) of the whole, as ``plan_params``. A leg
+    whose env observes the start (``EnvConfig.observe_start``) plans from where the
+    trajectory so far leaves the box on the model (``start_on_tray``); any other from the
+    start ``params`` gives (the paper's policies know no other)."""
     keys = [None] * len(legs) if key is None else list(jax.random.split(key, len(legs)))
-    parts, size = [], params.size
+    parts, size, turned = [], params.size, jnp.eye(3)
     for (policy, env, target), k in zip(legs, keys):
+        leg = params.replace(target=target, size=size)
         if parts:
             qdd, q, qd = parts[-1]
             parts.append(return_home(q, qd, qdd, env.scene.home_q(params.q5), return_steps,
                                      env.cfg.ctrl_dt))
-        parts.append(plan_params(policy, env, params.replace(target=target, size=size),
-                                 steps, k))
+            if env.cfg.observe_start:
+                so_far = [jnp.concatenate([p[i] for p in parts]) for i in range(3)]
+                knots = (so_far[0], *(jnp.concatenate([x, x[-1:]]) for x in so_far[1:]))
+                placement, yaw = start_on_tray(env, params, turned, *knots)
+                leg = leg.replace(placement=placement, yaw=yaw)
+        parts.append(plan_params(policy, env, leg, steps, k))
         size = targets.turned_size(size, target)
+        turned = jnp.asarray(targets.TARGET_ROTATION)[target] @ turned
     return tuple(jnp.concatenate([p[i] for p in parts]) for i in range(3))
 
 

@@ -123,24 +123,7 @@ def simulate_params(env: ReorientEnv, true: ObjectParams, qdd, q, qd) -> Outcome
 
 def _simulate_params(env: ReorientEnv, true: ObjectParams, qdd, q, qd) -> Outcome:
     scene, rc = env.scene, env.cfg.reward
-    model = env.model_for(true)
-    data0 = scene.initial_data(model, true)
-
-    def read(d):
-        # poses of the current qpos: mjx.step leaves the kinematics of the one before the
-        # last integration (1/120 s behind), which the drawn arm (q) would not match
-        d = scene.kinematics(model, d)
-        p_o, R_o = scene.box_pose(d)
-        p_t, R_t = scene.tray_pose(d)
-        return p_o, R_o, p_t, R_t, d.qpos[:6]
-
-    def body(d, knot):
-        d = scene.step(model, d, *knot)
-        return d, read(d)
-
-    knots = (jnp.asarray(q)[:-1], jnp.asarray(qd)[:-1], jnp.asarray(qdd))
-    d_end, traj = jax.lax.scan(body, data0, knots)
-    traj = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), read(data0), traj)
+    d_end, traj = scene.execute(env.model_for(true), true, q, qd, qdd)
     box_pos, box_rot, tray_pos, tray_rot, q_sim = traj
     goal = turned_on_tray(true.target, box_rot[0], tray_rot[0], tray_rot[-1])
     s = rewards.success_measures(rc, goal, true.size, box_rot[-1], box_pos[-1], tray_pos[-1],

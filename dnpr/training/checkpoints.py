@@ -15,6 +15,7 @@ import orbax.checkpoint as ocp
 
 from dnpr.agents.ppo import TrainState
 from dnpr.envs.base import Signals
+from dnpr.envs.reorient import ACTOR_OBS, START_OBS
 from dnpr.training.builder import TrainFns
 from dnpr.config import ConfigError, TrainConfig, flatten, resumable_fields, to_dict
 
@@ -181,24 +182,98 @@ def restore_checkpoint(run_dir: str, cfg: TrainConfig, fns: TrainFns) -> TrainSt
     """Latest TrainState under ``run_dir/checkpoints``, placed on ``fns``' mesh.
 
     The restore target is the abstract state of *this* process's devices/shardings, so a
-    checkpoint written on a GPU host restores on a CPU (and vice versa)."""
+    checkpoint written on a GPU host restores on a CPU (and vice versa). A run that turns
+    ``env.observe_start`` on continues a checkpoint without it through ``_widened``."""
     mngr, step, directory = _open_latest(run_dir)
+    where = f"{directory}/{step}"
     try:
-        check_resume_config(_restore_config(mngr, step), cfg, f"{directory}/{step}")
+        saved = _restore_config(mngr, step)
+        check_resume_config(saved, cfg, where)
+        widen = _observes_start(saved, cfg, where)
         abstract = _checkpointed(fns.abstract_state, cfg)
-        target = _abstract_saveable(abstract)
-        with _reading(f"{directory}/{step} (its train state)"):
+        stored = _narrowed(abstract) if widen else abstract
+        target = _abstract_saveable(stored)
+        with _reading(f"{where} (its train state)"):
             restored = mngr.restore(
                 step, args=ocp.args.Composite(state=ocp.args.StandardRestore(target))
             )
     finally:
         mngr.close()
-    ts = _from_stored(_from_saveable(restored["state"], abstract))
-    if not cfg.checkpoint_env_state:  # episodes restart from fresh envs (not bit-exact)
+    restored = _from_saveable(restored["state"], stored)
+    ts = _from_stored(_widened(restored, abstract) if widen else restored)
+    if widen or not cfg.checkpoint_env_state:  # episodes restart from fresh envs
         fresh = fns.init(jax.random.PRNGKey(cfg.seed + int(ts.update)))
         ts = ts.replace(env_state=fresh.env_state, episode_length=fresh.episode_length,
                         episode_return=fresh.episode_return)
     return ts
+
+
+# A run continued with ``env.observe_start`` turned on: the checkpoint's arrays that see
+# the actor's observation are START_OBS entries narrower, at index ACTOR_OBS (the actor's
+# observation ends there, the critic's begins with it). They widen with zero weights, zero
+# Adam moments and unit-variance, zero-mean observation statistics, so the policy acts as
+# it did until training moves the new weights; episodes restart from fresh envs.
+
+def _observes_start(saved: dict, cfg: TrainConfig, where: str) -> bool:
+    """Whether restoring ``saved``'s checkpoint into ``cfg`` widens it (observe_start
+    turned on); turning it off, which would drop what the policy learned from, is refused."""
+    before = bool(saved.get("env", {}).get("observe_start", False))
+    if before and not cfg.env.observe_start:
+        raise ConfigError(f"env.observe_start: cannot resume from {where} without it: its "
+                          "policy observes the box's start (train a run without it afresh)")
+    return cfg.env.observe_start and not before
+
+
+def _keys(path) -> list[str]:
+    """A pytree key path as plain names (dict keys, attribute names, indices)."""
+    return [str(getattr(k, "key", getattr(k, "name", getattr(k, "idx", k)))) for k in path]
+
+
+def _start_axis(path, leaf) -> int | None:
+    """The axis of a checkpointed leaf that spans the actor's (or critic's) observation,
+    or None: the first layers' kernels (and their Adam moments), the observation
+    statistics, and an env state's observations (its last axis)."""
+    keys = _keys(path)
+    if keys[0] in ("actor_stats", "critic_stats") and keys[-1] in ("mean", "var"):
+        return 0
+    if keys[0] in ("params", "opt_state") and "Dense_0" in keys and keys[-1] == "kernel":
+        return 0
+    if keys[0] == "env_state" and any("obs" in k for k in keys) and keys[-1] in (
+            "actor", "critic"):
+        return leaf.ndim - 1
+    return None
+
+
+def _narrowed(abstract: dict) -> dict:
+    """The abstract checkpointed state as a run without ``observe_start`` wrote it."""
+    def narrow(path, a):
+        axis = None if a is None else _start_axis(path, a)
+        if axis is None:
+            return a
+        shape = list(a.shape)
+        shape[axis] -= START_OBS
+        return jax.ShapeDtypeStruct(tuple(shape), a.dtype, sharding=a.sharding)
+
+    return jax.tree_util.tree_map_with_path(narrow, abstract, is_leaf=lambda x: x is None)
+
+
+def _widened(stored: dict, abstract: dict) -> dict:
+    """``stored`` (restored into ``_narrowed(abstract)``) with the start's entries added."""
+    def widen(path, x, a):
+        axis = None if x is None else _start_axis(path, x)
+        if axis is None:
+            return x
+        fill = 1.0 if _keys(path)[-1] == "var" else 0.0
+        pad = list(x.shape)
+        pad[axis] = START_OBS
+        wide = jnp.concatenate([jax.lax.slice_in_dim(x, 0, ACTOR_OBS, axis=axis),
+                                jnp.full(pad, fill, x.dtype),
+                                jax.lax.slice_in_dim(x, ACTOR_OBS, x.shape[axis], axis=axis)],
+                               axis=axis)
+        return jax.device_put(wide, a.sharding)
+
+    return jax.tree_util.tree_map_with_path(widen, stored, abstract,
+                                            is_leaf=lambda x: x is None)
 
 
 def _checkpointed(ts, cfg: TrainConfig) -> dict:
