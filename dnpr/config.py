@@ -42,6 +42,7 @@ SignalScope = Literal["batch", "per_target"]
 MatmulPrecision = Literal["highest", "default"]
 TargetsFrame = Literal["tray", "world"]
 Cone = Literal["pyramidal", "elliptic"]
+Arm = Literal["pd", "prescribed"]
 LrSchedule = Literal["adaptive", "fixed", "linear"]
 Activation = Literal["elu", "gelu", "relu", "tanh", "silu"]
 
@@ -370,6 +371,14 @@ class EnvConfig(_Section):
     """Joint PD damping [Nm s/rad] (the authors' IsaacLab draft: 250)."""
     gravity_compensation: bool = True
     """Compensate arm gravity in the actuators, as the UR controller does."""
+    arm: Arm = _spec("pd", resumable=True)
+    """How the tray follows the planned joint trajectory: 'pd' (the arm's six joints
+    simulated, driven by PD toward eq. (1)'s q, qd at every physics step, as the authors'
+    IsaacLab arm; the tray lags by up to ~1 cm) or 'prescribed' (no arm in the physics: the
+    tray is a free body set at every physics step to the pose and twist the planned q, qd
+    give through the UR5e's forward kinematics, as a stiff position-controlled robot
+    tracks, so the scene's tree is the tray and the box; ``dnpr.envs.physics.Scene``).
+    Resumable: a physics setting a policy may be continued on."""
     observe_start: bool = _spec(False, resumable=True)
     """Append the box's start on the tray to the actor's observation (``ReorientEnv``:
     placement x, y and start yaw, scaled by ``START_OBS_SCALE``), so one policy can plan

@@ -35,7 +35,7 @@ CASES = (  # (file, target, ObjectModel arguments)
 TRAJ = ("box_pos", "box_rot", "tray_pos")
 NUDGES = (1e-6, 1e-4)  # relative nudges of qdd: rounding's scale and 100x it
 CHANGES = (("solver_iterations", 5), ("solver_iterations", 8), ("ls_iterations", 4),
-           ("contact_timeconst", 0.018))
+           ("contact_timeconst", 0.018), ("arm", "prescribed"))
 
 
 def load_plans():

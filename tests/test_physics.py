@@ -364,3 +364,65 @@ def test_fixed_plans_keep_their_reference_trajectories():
     assert np.all(drot < 0.5), drot
     np.testing.assert_array_equal(got["success"], ref["success"])
     assert ref["success"].all()  # references of plans that succeed: a catch is in each
+
+
+def test_a_prescribed_tray_is_where_the_planned_joints_put_it():
+    """EnvConfig.arm 'prescribed': the tray's free joint, set from q, qd through the UR5e's
+    forward kinematics, has the pose and the velocity MuJoCo gives the arm's tray at the
+    same joints (each scene read by its own Scene: site pose, tray_velocity)."""
+    import mujoco
+    from mujoco import mjx
+
+    arm, free = get_scene(EnvConfig()), get_scene(EnvConfig(arm="prescribed"))
+    assert (free.mj_model.nv, free.mj_model.nu) == (12, 0)  # the tray's and the box's dofs
+    np.testing.assert_allclose(free.mj_model.body_invweight0[free.tray_body],
+                               arm.mj_model.body_invweight0[arm.tray_body])
+    rng = np.random.default_rng(3)
+    da, df = mujoco.MjData(arm.mj_model), mujoco.MjData(free.mj_model)
+    for _ in range(4):
+        q, qd = rng.uniform(-2.5, 2.5, 6), rng.uniform(-2.0, 2.0, 6)
+        da.qpos[:6], da.qvel[:6] = q, qd
+        mujoco.mj_forward(arm.mj_model, da)
+        p, quat, v, w = (np.asarray(x, float) for x in free.tray_motion(
+            jnp.asarray(q, jnp.float32), jnp.asarray(qd, jnp.float32)))
+        df.qpos[:7], df.qvel[:6] = np.r_[p, quat], np.r_[v, w]
+        mujoco.mj_forward(free.mj_model, df)
+        np.testing.assert_allclose(df.site_xpos[free.tray_site], da.site_xpos[arm.tray_site],
+                                   atol=1e-6)
+        np.testing.assert_allclose(df.site_xmat[free.tray_site], da.site_xmat[arm.tray_site],
+                                   atol=1e-6)
+        np.testing.assert_allclose(free.tray_velocity(mjx.put_data(free.mj_model, df)),
+                                   arm.tray_velocity(mjx.put_data(arm.mj_model, da)),
+                                   atol=2e-5)
+
+
+def test_a_prescribed_tray_follows_the_plan_exactly_and_carries_the_box():
+    """Executed along a gentle 1 s motion (1 rad/s^2 peaks), a prescribed tray is at the
+    forward kinematics of the planned q at every knot (the arm's PD lags by up to ~1 cm at a
+    throw), the joints read back are the plan's, and a box of mu 0.5 rides it within a few
+    mm of its start on the tray, as on the arm (3.1 / 3.9 mm over 2 s at this scale,
+    measured on both)."""
+    cfg = EnvConfig(arm="prescribed")
+    scene = get_scene(cfg)
+    p = make_params((0.1, 0.08, 0.06), 0.2, 0.5, 0.2, q5=1.37)
+    T = 20
+    t = np.arange(T) * cfg.ctrl_dt
+    qdd = (np.sin(2 * np.pi * t / (T * cfg.ctrl_dt))[:, None]
+           * np.array([1.0, 0.3, -0.6, 0.3, 0.2, 0.1])).astype(np.float32)
+    q, qd = [np.asarray(scene.home_q(1.37))], [np.zeros(6, np.float32)]
+    for k in range(T):  # eq. (1)
+        q.append(q[-1] + qd[-1] * cfg.ctrl_dt + 0.5 * qdd[k] * cfg.ctrl_dt ** 2)
+        qd.append(qd[-1] + qdd[k] * cfg.ctrl_dt)
+    q, qd = np.asarray(q, np.float32), np.asarray(qd, np.float32)
+    _, (box_p, _, tray_p, tray_R, joints) = jax.jit(scene.execute)(
+        scene.apply_params(scene.model, p), p, q, qd, qdd)
+    np.testing.assert_array_equal(np.asarray(joints), q)
+    pos0, R0 = ur5e.tray_site_in_flange()
+    for k in range(T + 1):
+        T_fk = ur5e.dh_fk(q[k].astype(float))
+        R = ur5e.base_rotation(cfg.base_yaw)
+        np.testing.assert_allclose(tray_p[k], R @ (T_fk[:3, :3] @ pos0 + T_fk[:3, 3]),
+                                   atol=2e-5)
+        np.testing.assert_allclose(tray_R[k], R @ T_fk[:3, :3] @ R0, atol=2e-5)
+    on_tray = np.einsum("tji,tj->ti", np.asarray(tray_R), np.asarray(box_p - tray_p))
+    assert np.abs(on_tray - on_tray[0]).max() < 5e-3

@@ -8,6 +8,7 @@ env's ``mjx.Model`` differs only in the box/tray fields that ``apply_params`` wr
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import math
 
@@ -23,7 +24,9 @@ from dnpr.config import MATMUL_PRECISIONS, EnvConfig
 from dnpr.envs import ur5e
 
 ARM_DOF = 6
-BOX_QPOS = slice(6, 13)  # box free joint: position (3), quaternion (4)
+BOX_QPOS = slice(6, 13)  # box free joint: position (3), quaternion (4), after the arm's
+TRAY_QPOS = slice(0, 7)  # a prescribed tray's free joint (EnvConfig.arm), then the box's
+TRAY_QVEL = slice(0, 6)
 BOX_QVEL = slice(6, 12)
 BOX_LINEAR = slice(6, 9)  # its centre's linear velocity, in the world frame
 BOX_ANGULAR = slice(9, 12)  # its angular velocity, in the box's own frame
@@ -211,25 +214,37 @@ class Scene:
 
     def __init__(self, cfg: EnvConfig):
         self.cfg = cfg
+        self.prescribed = cfg.arm == "prescribed"
         self.mj_model = mujoco.MjModel.from_xml_string(ur5e.scene_mjcf(cfg))
+        # the arm's scene: the model a prescribed tray's constants and drawing come from
+        self.arm_model = (mujoco.MjModel.from_xml_string(
+            ur5e.scene_mjcf(dataclasses.replace(cfg, arm="pd"))) if self.prescribed
+            else self.mj_model)
+        tray = self.mj_model.body("tray").id
+        if self.prescribed:  # its contacts as soft as the arm's: its inverse weight at the tray
+            self.mj_model.body_invweight0[tray] = self.arm_model.body_invweight0[
+                self.arm_model.body("tray").id]
+        self.box_qpos = slice(7, 14) if self.prescribed else BOX_QPOS
         self.model = mjx.put_model(self.mj_model)
         m = self.mj_model
         self.box_body = m.body("box").id
         self.box_geom = m.geom("box").id
         self.tray_geom = m.geom("tray").id
         self.tray_site = m.site("tray_top").id
-        self.tray_body = m.body("tray").id
+        self.tray_body = tray
+        self.tray_root = int(m.body_rootid[tray])
         self.pair_box_tray = m.pair("box_tray").id  # MuJoCo sorts pairs: look it up
         self.box_dof = np.arange(6, 12)
         if not np.allclose(m.body_iquat[self.box_body], [1, 0, 0, 0]):
             raise AssertionError("the box's principal axes must be its body axes")
         # tray pose at home with q5 = 0, and the wrist-2 axis it turns about as q5 changes
+        m = self.arm_model
         d = mujoco.MjData(m)
         d.qpos[:6] = np.asarray(cfg.home, float)
         d.qpos[4] = 0.0
         mujoco.mj_kinematics(m, d)
-        self.tray_pos0 = np.array(d.site_xpos[self.tray_site])
-        self.tray_rot0 = np.array(d.site_xmat[self.tray_site]).reshape(3, 3)
+        self.tray_pos0 = np.array(d.site_xpos[m.site("tray_top").id])
+        self.tray_rot0 = np.array(d.site_xmat[m.site("tray_top").id]).reshape(3, 3)
         self.wrist2_point = np.array(d.xpos[m.body("link5").id])
         axis = np.array(d.xmat[m.body("link5").id]).reshape(3, 3)[:, 2]
         if abs(abs(axis[2]) - 1) > 1e-9:
@@ -241,8 +256,8 @@ class Scene:
         # the robot base while the frame is the world's ('world')
         self.box_offset = (np.eye(3) if self.tray_frames
                            else ur5e.base_rotation(cfg.base_yaw)).astype(np.float32)
-        self.tray_root = int(m.body_rootid[self.tray_body])
-        self.data0 = mjx.put_data(m, mujoco.MjData(m))
+        self.data0 = mjx.put_data(self.mj_model, mujoco.MjData(self.mj_model))
+        self._base_quat = ur5e.quat_from_matrix(ur5e.base_rotation(cfg.base_yaw))
 
     @at_physics_precision
     def home_tray_pose(self, q5):
@@ -333,10 +348,46 @@ class Scene:
         """Arm at home (q5 from params), box at rest centred on the tray; kinematics done."""
         q = self.home_q(p.q5)
         box_pos, box_quat = self.initial_box_pose(p)
-        qpos = jnp.concatenate([q, box_pos, box_quat])
-        data = self.data0.replace(qpos=qpos, qvel=jnp.zeros(self.mj_model.nv),
-                                  ctrl=self.pd_ctrl(q, jnp.zeros(6)))
+        qvel = jnp.zeros(self.mj_model.nv)
+        if self.prescribed:
+            data = self.prescribe(self.data0.replace(qpos=jnp.concatenate(
+                [jnp.zeros(7), box_pos, box_quat]), qvel=qvel), q, jnp.zeros(6))
+        else:
+            data = self.data0.replace(qpos=jnp.concatenate([q, box_pos, box_quat]), qvel=qvel,
+                                      ctrl=self.pd_ctrl(q, jnp.zeros(6)))
         return self.kinematics(model, data)
+
+    def tray_motion(self, q, qd):
+        """The tray body's pose and twist for joints q, qd [6] through the UR5e's forward
+        kinematics (its frame is the flange's, ``ur5e.dh_fk`` turned by the base): position
+        [3], quaternion [4] (w, x, y, z), linear velocity [3] (world) and angular velocity
+        [3] (the tray's own frame): a free joint's qpos and qvel. Traceable."""
+        def pose(q):
+            T = ur5e.dh_fk(q, jnp)
+            R = jnp.asarray(ur5e.base_rotation(self.cfg.base_yaw), T.dtype)
+            return R @ T[:3, 3], R @ T[:3, :3]
+
+        (p, R), (dp, dR) = jax.jvp(pose, (q,), (qd,))
+        w = R.T @ dR  # skew: the angular velocity in the tray's frame
+        quat = jnp.asarray(self._base_quat, jnp.float32)
+        for i in range(6):
+            quat = _quat_mul(_quat_mul(quat, _quat_axis(q[i], 2)),
+                             _quat_axis(jnp.asarray(ur5e.DH_ALPHA[i], jnp.float32), 0))
+        return p, quat, dp, jnp.stack([w[2, 1], w[0, 2], w[1, 0]])
+
+    def prescribe(self, data: mjx.Data, q, qd) -> mjx.Data:
+        """A prescribed tray (``EnvConfig.arm``) set to where the joints q put it, moving as
+        the joints' velocity qd moves it (its twist at q + qd h / 2, the middle of a
+        physics step h, so the free joint's integration lands on the plan's pose)."""
+        p, quat, _, _ = self.tray_motion(q, qd)
+        _, _, v, w = self.tray_motion(q + 0.5 * self.mj_model.opt.timestep * qd, qd)
+        return data.replace(qpos=data.qpos.at[TRAY_QPOS].set(jnp.concatenate([p, quat])),
+                            qvel=data.qvel.at[TRAY_QVEL].set(jnp.concatenate([v, w])))
+
+    def joints(self, data: mjx.Data, q):
+        """The arm's joint angles [6] in ``data``, whose planned angles are q: the simulated
+        joints, or for a prescribed tray the plan's own."""
+        return jnp.asarray(q) if self.prescribed else data.qpos[:ARM_DOF]
 
     @at_physics_precision
     def kinematics(self, model: mjx.Model, data: mjx.Data) -> mjx.Data:
@@ -348,39 +399,56 @@ class Scene:
         return pd_ctrl(q_ref, qd_ref, self.cfg.kp, self.cfg.kd)
 
     def step(self, model: mjx.Model, data: mjx.Data, q, qd, qdd) -> mjx.Data:
-        """One 50 ms control step: eq. (1) targets at every physics sub-tick, PD, mjx.step."""
-        q_ref, qd_ref = control.upsample(q, qd, qdd, self.cfg.ctrl_dt, self.cfg.substeps)
-
+        """One 50 ms control step from the joints' q, qd with eq. (1)'s qdd: at every
+        physics sub-tick the PD targets (or a prescribed tray's motion), mjx.step."""
         data, _ = jax.lax.scan(lambda d, ref: (self.substep(model, d, *ref), None), data,
-                               (q_ref, qd_ref))
+                               self.ticks(q, qd, qdd))
         return data
+
+    def ticks(self, q, qd, qdd):
+        """What ``substep`` follows at each of the step's sub-ticks [substeps, 6] each: the
+        PD targets at the sub-tick's end (``control.upsample``), or for a prescribed tray
+        the joints at its start and their mean velocity over it (which the free joint
+        integrates to the end: the knots' tray is the plan's to O(h^2) of the forward
+        kinematics' curvature, a few microns)."""
+        n, dt = self.cfg.substeps, self.cfg.ctrl_dt
+        if not self.prescribed:
+            return control.upsample(q, qd, qdd, dt, n)
+        h = dt / n
+        tau = (jnp.arange(n) * h).reshape((n,) + (1,) * jnp.ndim(q))
+        return q + qd * tau + 0.5 * qdd * tau**2, qd + qdd * (tau + 0.5 * h)
 
     def execute(self, model: mjx.Model, p: ObjectParams, q, qd, qdd):
         """The arm driven along the knots of a plan (q, qd [T+1, 6], qdd [T, 6]) from the
         start of ``p`` -> (the last mjx.Data, the poses at every knot: box_pos [T+1, 3],
         box_rot [T+1, 3, 3], tray_pos, tray_rot, qpos [T+1, 6]). Pure and jittable."""
-        def read(d):
+        def read(d, q_knot):
             # poses of the current qpos: mjx.step leaves the kinematics of the one before
             # the last integration (1/120 s behind), which the drawn arm (q) would not match
             d = self.kinematics(model, d)
-            return (*self.box_pose(d), *self.tray_pose(d), d.qpos[:6])
+            return (*self.box_pose(d), *self.tray_pose(d), self.joints(d, q_knot))
 
         def body(d, knot):
-            d = self.step(model, d, *knot)
-            return d, read(d)
+            *now, q_next = knot
+            d = self.step(model, d, *now)
+            return d, read(d, q_next)
 
         data0 = self.initial_data(model, p)
-        knots = (jnp.asarray(q)[:-1], jnp.asarray(qd)[:-1], jnp.asarray(qdd))
+        q = jnp.asarray(q)
+        knots = (q[:-1], jnp.asarray(qd)[:-1], jnp.asarray(qdd), q[1:])
         d_end, traj = jax.lax.scan(body, data0, knots)
-        return d_end, jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), read(data0), traj)
+        return d_end, jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]),
+                                   read(data0, q[0]), traj)
 
     @at_physics_precision
     def substep(self, model: mjx.Model, data: mjx.Data, q_ref, qd_ref) -> mjx.Data:
-        """One physics step tracking (q_ref, qd_ref), with the bounce threshold and the
-        box's gyroscopic term made implicit."""
-        data = data.replace(ctrl=self.pd_ctrl(q_ref, qd_ref),
-                            qfrc_applied=data.qfrc_applied.at[BOX_ANGULAR].set(
-                                gyroscopic_correction(model, data, self.box_body)))
+        """One physics step tracking (q_ref, qd_ref) (``ticks``: a PD target, or a prescribed
+        tray's joints and velocity), with the bounce threshold and the box's gyroscopic term
+        made implicit."""
+        data = (self.prescribe(data, q_ref, qd_ref) if self.prescribed
+                else data.replace(ctrl=self.pd_ctrl(q_ref, qd_ref)))
+        data = data.replace(qfrc_applied=data.qfrc_applied.at[BOX_ANGULAR].set(
+            gyroscopic_correction(model, data, self.box_body)))
         model, data = self.contact_regime(model, data)
         return mjx.step(model, data)
 
@@ -440,6 +508,20 @@ class Scene:
         """Box linear [3] (centre, world) and angular [3] (world) velocity."""
         R = data.xmat[self.box_body].reshape(3, 3)
         return jnp.concatenate([data.qvel[BOX_LINEAR], R @ data.qvel[BOX_ANGULAR]])
+
+
+def _quat_mul(a, b):
+    """Hamilton product of quaternions (w, x, y, z) [4]."""
+    w1, x1, y1, z1 = a[0], a[1], a[2], a[3]
+    w2, x2, y2, z2 = b[0], b[1], b[2], b[3]
+    return jnp.stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                      w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+
+
+def _quat_axis(angle, axis: int):
+    """The quaternion [4] of a turn by ``angle`` about coordinate axis ``axis`` (0 x, 2 z)."""
+    half = 0.5 * jnp.asarray(angle, jnp.float32)
+    return jnp.zeros(4).at[0].set(jnp.cos(half)).at[1 + axis].set(jnp.sin(half))
 
 
 def _skew(v):

@@ -274,7 +274,7 @@ class ReorientEnv(TrainingEnv):
         p_ee, R_ee = self.scene.tray_pose(data)
         p_o, R_o = self.scene.box_pose(data)
         terms = self.reward_terms(params, R_o, R_prev, p_o, p_ee, R_ee, q, qd, qdd, info["qdd"],
-                                  data.qpos[:6], step, signals,
+                                  self.scene.joints(data, q), step, signals,
                                   self.touchdown_speed(state.data, data))
         reward = self.total_reward(terms, signals, params.target)
         finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))

@@ -89,6 +89,11 @@ coupling of translation and rotation that a COM set off the origin later brings:
 box's spin came to depend on its COM offset (BUILD_NOTES "Physics settings")."""
 TRAY_GAP = 0.01  # flange face to the tray's near edge
 TRAY_MASS = 0.5  # kg
+PRESCRIBED_TRAY_MASS = 1e4
+"""[kg] The prescribed tray's mass (``EnvConfig.arm``): what a contact leaves of its motion
+within one physics step, before the next sets it again, is 1e-5 of the box's momentum or
+less. Its contacts' softness uses the arm's inverse weight at the tray instead
+(``dnpr.envs.physics.Scene``), as the arm scene's do."""
 FLOOR_Z = -3.0
 """The floor, far below the pedestal: no arm pose brings the tray (lowest ~ -1.1 m) within
 1 m of a box lying there, so a drop always ends the episode (|z_EE - z_O| > 1 m). With the
@@ -185,7 +190,9 @@ def tray_site_in_flange():
 
 
 def scene_mjcf(cfg) -> str:
-    """MJCF of arm + tray + box + floor for an ``EnvConfig`` (physics options from it)."""
+    """MJCF of arm + tray + box + floor for an ``EnvConfig`` (physics options from it); with
+    ``cfg.arm`` 'prescribed' the tray is a free body of PRESCRIBED_TRAY_MASS (with gravity
+    compensated) and the scene has no arm and no actuators."""
     bodies_open, bodies_close = [], []
     for i in range(6):
         R_const = _rot_x(DH_ALPHA[i])
@@ -222,9 +229,18 @@ def scene_mjcf(cfg) -> str:
             (2 * plate_size[0]) ** 2 + (2 * plate_size[1]) ** 2,
         ]
     )
+    prescribed = cfg.arm == "prescribed"
+    if prescribed:  # a free body the physics cannot move: its pose is set every step
+        tray_mass, plate_inertia = PRESCRIBED_TRAY_MASS, plate_inertia * (
+            PRESCRIBED_TRAY_MASS / TRAY_MASS)
+        tray_open = '<body name="tray" gravcomp="1"><freejoint name="tray"/>'
+    else:
+        tray_mass = TRAY_MASS
+        tray_open = (f'<body name="tray" pos="0 0 {DH_D[5]}" '
+                     f'gravcomp="{1 if cfg.gravity_compensation else 0}">')
     tray = (
-        f'<body name="tray" pos="0 0 {DH_D[5]}" gravcomp="{1 if cfg.gravity_compensation else 0}">'
-        f'<inertial pos="{_fmt(plate_pos)}" mass="{TRAY_MASS}" diaginertia="{_fmt(plate_inertia)}"/>'
+        tray_open +
+        f'<inertial pos="{_fmt(plate_pos)}" mass="{tray_mass}" diaginertia="{_fmt(plate_inertia)}"/>'
         f'<geom name="tray" type="box" pos="{_fmt(slab_pos)}" size="{_fmt(slab_size)}" '
         f'rgba="0 0 0 0"/>'  # collision only: alpha 0, the viewer skips it
         f'<geom name="tray_plate" type="box" pos="{_fmt(plate_pos)}" size="{_fmt(plate_size)}" '
@@ -234,7 +250,10 @@ def scene_mjcf(cfg) -> str:
         f'quat="{_fmt(quat_from_matrix(site_R))}" size="0.01"/>'
         f"</body>"
     )
-    actuators = "".join(
+    arm = f'{"".join(bodies_open)}{tray}{"".join(reversed(bodies_close))}'
+    if prescribed:
+        arm = tray
+    actuators = "" if prescribed else "".join(
         f'<general name="{n}" joint="{n}" gaintype="fixed" biastype="affine" gainprm="{kp}" biasprm="0 {-kp} {-kd}" '
         f'ctrlrange="-1e4 1e4" ctrllimited="false"/>'
         for n, kp, kd in zip(JOINT_NAMES, cfg.kp, cfg.kd)
@@ -254,7 +273,7 @@ def scene_mjcf(cfg) -> str:
     <geom name="floor" type="plane" pos="0 0 {FLOOR_Z}" size="3 3 0.1" rgba="0.9 0.9 0.9 1"/>
     <geom name="pedestal" type="cylinder" fromto="0 0 {FLOOR_Z} 0 0 0" size="0.08" rgba="0.3 0.3 0.3 1"/>
     <body name="base"><geom type="cylinder" fromto="0 0 0 0 0 0.09" size="0.075" class="visual"/></body>
-    {"".join(bodies_open)}{tray}{"".join(reversed(bodies_close))}
+    {arm}
     <body name="box" pos="0.4 0 0.5">
       <freejoint name="box"/>
       <inertial pos="{BOX_COM_SENTINEL} 0 0" mass="0.2" diaginertia="3.3e-4 3.3e-4 3.3e-4"/>

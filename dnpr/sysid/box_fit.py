@@ -22,9 +22,8 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from dnpr import control
 from dnpr.config import EnvConfig
-from dnpr.envs.physics import BOX_QPOS, ObjectParams, batched, get_scene
+from dnpr.envs.physics import ObjectParams, batched, get_scene
 from dnpr.robot.objects import ObjectModel
 from dnpr.sysid.observe import (BoxObservation, ObservationError, interpolate, interpolation,
                                 quat_to_mat)
@@ -68,16 +67,14 @@ def box_trajectory(cfg: EnvConfig, params: ObjectParams, q, qd, qdd):
     scene = get_scene(cfg)
     model = scene.apply_params(scene.model, params)
     d0 = scene.initial_data(model, params)
-    read = lambda d: d.qpos[BOX_QPOS]  # the box's free joint: current, unlike xpos (a tick old)
+    read = lambda d: d.qpos[scene.box_qpos]  # the box's free joint: current, unlike xpos (a tick old)
 
     def ctrl_step(d, knot):
-        q_ref, qd_ref = control.upsample(*knot, cfg.ctrl_dt, cfg.substeps)
-
         def sub(d, ref):
             d = scene.substep(model, d, *ref)
             return d, read(d)
 
-        return jax.lax.scan(sub, d, (q_ref, qd_ref))
+        return jax.lax.scan(sub, d, scene.ticks(*knot))
 
     _, y = jax.lax.scan(ctrl_step, d0, (q[:-1], qd[:-1], qdd))
     return jnp.concatenate([read(d0)[None], y.reshape(-1, 7)])

@@ -6,6 +6,7 @@ ValueError naming what is wrong (the package docstring lists the sources).
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import warnings
 
@@ -21,8 +22,10 @@ from dnpr.robot.objects import ObjectModel
 
 def scene_for(plan=None):
     """The scene of ``plan``'s env (``policies.env_of``: its base, home and target frame;
-    no plan: the shipped policy's), as ``simulate``'s."""
-    return get_scene(shipped_env_config() if plan is None else env_of(plan))
+    no plan: the shipped policy's), as ``simulate``'s, with its arm (``EnvConfig.arm``: a
+    prescribed tray's plan is drawn on the arm whose joints it plans)."""
+    cfg = shipped_env_config() if plan is None else env_of(plan)
+    return get_scene(dataclasses.replace(cfg, arm="pd"))
 
 
 def scene_model(plan=None):
