@@ -37,6 +37,12 @@
 #   scripts/device.sh bench [--latency] [--train] [--sweep] [--profile]
 #       The shipped bank's 4096-object evaluation, then the planner-latency,
 #       training-throughput, Fig. 4 sweep and training-profile tables asked for.
+#   scripts/device.sh arm [--profile]
+#       The prescribed tray against the PD arm (BUILD_NOTES "Physics settings"): env
+#       throughput at 16384 envs, alternated twice (-> arm_throughput.txt), the shipped
+#       bank's authors'-range evaluation executed on the prescribed tray (4096 objects,
+#       the chosen q5 -> eval_prescribed_authors.json); --profile adds the training
+#       profile at 8192 envs on it (-> train_profile_prescribed.txt).
 #
 # Several subcommands chain in one call (a machine goes back 30 s after it):
 #   bash scripts/device.sh ship D "pitch-90=runs/p ..." && bash scripts/device.sh bank-eval 4096 1024 "runs/bankD authors"
@@ -176,6 +182,22 @@ bench() {
   done
 }
 
+arm() {
+  local a
+  nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
+  for a in pd prescribed pd prescribed; do
+    python3 benchmarks/env_throughput.py --envs 16384 --steps 20 --repeats 2 env.arm=$a \
+      2>&1 | quiet | tail -2 | sed "s/^/$a /"
+  done | tee "$OUT/arm_throughput.txt"
+  python3 -m dnpr eval --n 4096 --seed 24680 --batch 1024 --mean-only --q5 chosen \
+    --ranges authors --set env.arm=prescribed --json "$OUT/eval_prescribed_authors.json" \
+    2>&1 | quiet | tail -30 | tee "$OUT/eval_prescribed.txt"
+  if [ "${1:-}" = --profile ]; then
+    python3 benchmarks/train_profile.py --envs 8192 --repeats 2 env.arm=prescribed 2>&1 \
+      | quiet | tee "$OUT/train_profile_prescribed.txt"
+  fi
+}
+
 job=${1:-}
 shift || true
 case "$job" in
@@ -186,6 +208,7 @@ case "$job" in
   robustness) robustness "$@" ;;
   fig4) fig4 "$@" ;;
   bench) bench "$@" ;;
+  arm) arm "$@" ;;
   *) sed -n '2,/^set -uo/p' "$0" | sed '$d'; exit 2 ;;
 esac
 status=$?  # the job's: a chain (job && job) stops at a failed one
