@@ -8,6 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from dnpr import control
 from dnpr.config import EnvConfig
 from dnpr.envs import ur5e
 from dnpr.envs.physics import get_scene, make_params
@@ -411,8 +412,9 @@ def test_a_prescribed_tray_follows_the_plan_exactly_and_carries_the_box():
            * np.array([1.0, 0.3, -0.6, 0.3, 0.2, 0.1])).astype(np.float32)
     q, qd = [np.asarray(scene.home_q(1.37))], [np.zeros(6, np.float32)]
     for k in range(T):  # eq. (1)
-        q.append(q[-1] + qd[-1] * cfg.ctrl_dt + 0.5 * qdd[k] * cfg.ctrl_dt ** 2)
-        qd.append(qd[-1] + qdd[k] * cfg.ctrl_dt)
+        q_next, qd_next = control.integrate(q[-1], qd[-1], qdd[k], cfg.ctrl_dt)
+        q.append(q_next)
+        qd.append(qd_next)
     q, qd = np.asarray(q, np.float32), np.asarray(qd, np.float32)
     _, (box_p, _, tray_p, tray_R, joints) = jax.jit(scene.execute)(
         scene.apply_params(scene.model, p), p, q, qd, qdd)

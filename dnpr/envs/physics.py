@@ -224,7 +224,8 @@ class Scene:
         if self.prescribed:  # its contacts as soft as the arm's: its inverse weight at the tray
             self.mj_model.body_invweight0[tray] = self.arm_model.body_invweight0[
                 self.arm_model.body("tray").id]
-        self.box_qpos = slice(7, 14) if self.prescribed else BOX_QPOS
+        adr = int(self.mj_model.jnt_qposadr[self.mj_model.joint("box").id])
+        self.box_qpos = slice(adr, adr + 7)  # BOX_QPOS after the arm, 7:14 after a free tray
         self.model = mjx.put_model(self.mj_model)
         m = self.mj_model
         self.box_body = m.body("box").id
@@ -357,30 +358,41 @@ class Scene:
                                       ctrl=self.pd_ctrl(q, jnp.zeros(6)))
         return self.kinematics(model, data)
 
-    def tray_motion(self, q, qd):
-        """The tray body's pose and twist for joints q, qd [6] through the UR5e's forward
-        kinematics (its frame is the flange's, ``ur5e.dh_fk`` turned by the base): position
-        [3], quaternion [4] (w, x, y, z), linear velocity [3] (world) and angular velocity
-        [3] (the tray's own frame): a free joint's qpos and qvel. Traceable."""
-        def pose(q):
-            T = ur5e.dh_fk(q, jnp)
-            R = jnp.asarray(ur5e.base_rotation(self.cfg.base_yaw), T.dtype)
-            return R @ T[:3, 3], R @ T[:3, :3]
+    def _flange_pose(self, q):
+        """The tray body's (the flange's) world position [3] and rotation [3, 3] at joints q
+        (``ur5e.dh_fk`` turned by the base)."""
+        T = ur5e.dh_fk(q, jnp)
+        R = jnp.asarray(ur5e.base_rotation(self.cfg.base_yaw), T.dtype)
+        return R @ T[:3, 3], R @ T[:3, :3]
 
-        (p, R), (dp, dR) = jax.jvp(pose, (q,), (qd,))
+    def tray_twist(self, q, qd):
+        """The tray body's linear velocity [3] (world) and angular velocity [3] (its own
+        frame) at joints q moving at qd: a free joint's qvel. Traceable."""
+        (_, R), (dp, dR) = jax.jvp(self._flange_pose, (q,), (qd,))
         w = R.T @ dR  # skew: the angular velocity in the tray's frame
+        return dp, jnp.stack([w[2, 1], w[0, 2], w[1, 0]])
+
+    def tray_placement(self, q):
+        """The tray body's position [3] and quaternion [4] (w, x, y, z) at joints q: a free
+        joint's qpos (the DH chain's turns composed as quaternions). Traceable."""
         quat = jnp.asarray(self._base_quat, jnp.float32)
         for i in range(6):
             quat = _quat_mul(_quat_mul(quat, _quat_axis(q[i], 2)),
                              _quat_axis(jnp.asarray(ur5e.DH_ALPHA[i], jnp.float32), 0))
-        return p, quat, dp, jnp.stack([w[2, 1], w[0, 2], w[1, 0]])
+        return self._flange_pose(q)[0], quat
+
+    def tray_motion(self, q, qd):
+        """The tray body's pose and twist for joints q, qd [6] through the UR5e's forward
+        kinematics: ``tray_placement``'s position and quaternion, ``tray_twist``'s linear
+        and angular velocity. Traceable."""
+        return (*self.tray_placement(q), *self.tray_twist(q, qd))
 
     def prescribe(self, data: mjx.Data, q, qd) -> mjx.Data:
         """A prescribed tray (``EnvConfig.arm``) set to where the joints q put it, moving as
         the joints' velocity qd moves it (its twist at q + qd h / 2, the middle of a
         physics step h, so the free joint's integration lands on the plan's pose)."""
-        p, quat, _, _ = self.tray_motion(q, qd)
-        _, _, v, w = self.tray_motion(q + 0.5 * self.mj_model.opt.timestep * qd, qd)
+        p, quat = self.tray_placement(q)
+        v, w = self.tray_twist(q + 0.5 * self.mj_model.opt.timestep * qd, qd)
         return data.replace(qpos=data.qpos.at[TRAY_QPOS].set(jnp.concatenate([p, quat])),
                             qvel=data.qvel.at[TRAY_QVEL].set(jnp.concatenate([v, w])))
 
@@ -411,12 +423,12 @@ class Scene:
         the joints at its start and their mean velocity over it (which the free joint
         integrates to the end: the knots' tray is the plan's to O(h^2) of the forward
         kinematics' curvature, a few microns)."""
-        n, dt = self.cfg.substeps, self.cfg.ctrl_dt
+        q_end, qd_end = control.upsample(q, qd, qdd, self.cfg.ctrl_dt, self.cfg.substeps)
         if not self.prescribed:
-            return control.upsample(q, qd, qdd, dt, n)
-        h = dt / n
-        tau = (jnp.arange(n) * h).reshape((n,) + (1,) * jnp.ndim(q))
-        return q + qd * tau + 0.5 * qdd * tau**2, qd + qdd * (tau + 0.5 * h)
+            return q_end, qd_end
+        start = lambda x, ends: jnp.concatenate([jnp.asarray(x)[None], ends[:-1]])  # noqa: E731
+        # qd is linear in time over a sub-tick: its mean is that of its two ends
+        return start(q, q_end), 0.5 * (start(qd, qd_end) + qd_end)
 
     def execute(self, model: mjx.Model, p: ObjectParams, q, qd, qdd):
         """The arm driven along the knots of a plan (q, qd [T+1, 6], qdd [T, 6]) from the

@@ -250,9 +250,7 @@ def scene_mjcf(cfg) -> str:
         f'quat="{_fmt(quat_from_matrix(site_R))}" size="0.01"/>'
         f"</body>"
     )
-    arm = f'{"".join(bodies_open)}{tray}{"".join(reversed(bodies_close))}'
-    if prescribed:
-        arm = tray
+    arm = tray if prescribed else f'{"".join(bodies_open)}{tray}{"".join(reversed(bodies_close))}'
     actuators = "" if prescribed else "".join(
         f'<general name="{n}" joint="{n}" gaintype="fixed" biastype="affine" gainprm="{kp}" biasprm="0 {-kp} {-kd}" '
         f'ctrlrange="-1e4 1e4" ctrllimited="false"/>'
